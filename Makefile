@@ -1,0 +1,60 @@
+# Build / test entry points. `make setup` is idempotent and cheap when nothing
+# changed: it (re)creates .venv only if missing, reinstalls requirements only
+# when requirements.txt is newer than the last successful install, and always
+# runs `colcon build` (a no-op build takes a few seconds and picks up every
+# source change).
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+.DEFAULT_GOAL := setup
+
+ROOT   := $(patsubst %/,%,$(dir $(abspath $(lastword $(MAKEFILE_LIST)))))
+PYTHON ?= python3
+VENV   := $(ROOT)/.venv
+WS     := $(ROOT)/ros2_ws
+STAMP  := $(VENV)/.requirements.stamp
+# pip is noisy here (one "Location ... is ignored" warning per package from the
+# machine's extra local indexes); -qq still prints errors.
+PIP_FLAGS ?= -qq
+# status-: no live status line; desktop_notification-: no notify2/dbus attempts.
+# PYTHONDONTWRITEBYTECODE is dropped for colcon only: with it setuptools prints
+# "byte-compiling is disabled" on stderr for every package.
+COLCON_FLAGS ?= --event-handlers status- desktop_notification-
+PYTEST_ARGS ?=
+ACTIVATE := source $(WS)/activate.sh
+
+.PHONY: setup build test demo bench clean
+
+setup: $(STAMP)
+	@$(MAKE) --no-print-directory -f $(ROOT)/Makefile build
+
+$(VENV)/bin/python:
+	@echo "==> creating $(VENV)"
+	@$(PYTHON) -m venv $(VENV)
+
+$(STAMP): $(ROOT)/requirements.txt | $(VENV)/bin/python
+	@echo "==> pip install -r requirements.txt"
+	@$(VENV)/bin/python -m pip install $(PIP_FLAGS) -r $(ROOT)/requirements.txt
+	@touch $@
+
+build:
+	@test -x $(VENV)/bin/colcon || { echo "no $(VENV)/bin/colcon: run 'make setup'" >&2; exit 1; }
+	@echo "==> colcon build ($(WS))"
+	@cd $(WS) && env -u PYTHONDONTWRITEBYTECODE \
+	    PATH="$(VENV)/bin:$$PATH" VIRTUAL_ENV="$(VENV)" \
+	    $(VENV)/bin/colcon build $(COLCON_FLAGS) \
+	    --build-base build --install-base install
+
+test: setup
+	@$(ACTIVATE) && cd $(ROOT) && pytest -q tests $(PYTEST_ARGS)
+
+demo: setup
+	@$(ACTIVATE) && cd $(ROOT) && maglev tables
+
+bench: setup
+	@$(ACTIVATE) && cd $(ROOT) && \
+	shopt -s nullglob && benches=(scripts/bench_*.py) && \
+	if [ $${#benches[@]} -eq 0 ]; then echo "no scripts/bench_*.py"; fi && \
+	for b in "$${benches[@]}"; do echo "==> $$b"; python3 "$$b"; done
+
+clean:
+	rm -rf $(WS)/build $(WS)/install $(WS)/log

@@ -1,0 +1,1 @@
+"""Controllers for the maglev simulation (ROS 2 nodes and control laws)."""

@@ -1,0 +1,1 @@
+"""Monitoring, diagnostics and plotting for the maglev simulation."""

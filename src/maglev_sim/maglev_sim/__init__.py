@@ -1,0 +1,1 @@
+"""Maglev vehicle physics simulation."""

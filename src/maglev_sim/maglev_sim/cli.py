@@ -1,0 +1,317 @@
+"""``maglev``: the command line of the maglev stability tool.
+
+Subcommands (``maglev <cmd> --help`` for each):
+
+critical   critical speed and failure mode of one configuration
+tables     the paper's Tables 1 and 2
+sweep      critical speed versus one gain or the control rate
+locus      closed-loop eigenvalues versus speed (root locus, Fig. 2)
+response   linear time history of the gaps after the paper's disturbance
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+
+EXIT_USAGE = 2
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise CliError(f"{self.prog}: {message}")
+
+
+def _number(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} expects a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} expects a finite number, got {text!r}")
+        return v
+    return parse
+
+
+def _positive(name):
+    base = _number(name)
+
+    def parse(text):
+        v = base(text)
+        if v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
+        return v
+    return parse
+
+
+def _range(name):
+    """``start:stop:step`` (inclusive) or a comma-separated list of numbers."""
+    def parse(text):
+        try:
+            if ":" in text:
+                parts = [float(p) for p in text.split(":")]
+                if len(parts) != 3:
+                    raise ValueError
+                start, stop, step = parts
+                if step <= 0 or stop < start:
+                    raise argparse.ArgumentTypeError(
+                        f"{name}: need start <= stop and step > 0 in start:stop:step, got {text!r}")
+                n = int(math.floor((stop - start) / step + 1e-9)) + 1
+                if n > 100000:
+                    raise argparse.ArgumentTypeError(f"{name}: {n} points is too many (max 100000)")
+                return [start + i * step for i in range(n)]
+            vals = [float(p) for p in text.split(",") if p.strip()]
+            if not vals:
+                raise ValueError
+            return vals
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name} expects start:stop:step or a comma-separated list, got {text!r}") from None
+    return parse
+
+
+def _add_load_and_gains(p, kp=1800.0, kd=200.0):
+    p.add_argument("--cl", type=_number("--cl"), default=0.0,
+                   help="lift coefficient C_L (positive upward, negative downward)")
+    p.add_argument("--cth", type=_number("--cth"), default=0.0,
+                   help="pitching-moment coefficient C_theta")
+    p.add_argument("--kp", type=_number("--kp"), default=kp, help="position gain k_p, V/m")
+    p.add_argument("--kd", type=_number("--kd"), default=kd, help="velocity gain k_d, V s/m")
+    p.add_argument("--ki", type=_number("--ki"), default=0.0,
+                   help="integral gain k_i, V/(m s) (0: PD, the paper's loop)")
+    p.add_argument("--control-rate", type=_positive("--control-rate"), default=None, metavar="HZ",
+                   help="sampled control at this rate (zero-order hold); default continuous")
+
+
+def _add_common(p):
+    p.add_argument("--params", default=None, metavar="FILE",
+                   help="vehicle parameter file (default: config/vehicle_tr08.yaml)")
+
+
+def _build_parser():
+    top = _Parser(prog="maglev", description="Vertical stability of an EMS maglev vehicle "
+                  "under steady aerodynamic lift and pitching moment.")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("critical", help="critical speed and failure mode of one configuration")
+    _add_load_and_gains(p)
+    _add_common(p)
+    p.add_argument("--max-speed", type=_positive("--max-speed"), default=5000.0, metavar="KMH",
+                   help="top of the search when no magnet can lock (km/h)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("tables", help="the paper's Tables 1 and 2")
+    _add_common(p)
+    p.add_argument("--control-rate", type=_positive("--control-rate"), default=None, metavar="HZ")
+    p.add_argument("--json", action="store_true", help="print one JSON object per entry (a list)")
+
+    p = sub.add_parser("sweep", help="critical speed versus one gain or the control rate")
+    p.add_argument("--param", required=True, choices=["kp", "kd", "ki", "control-rate"],
+                   help="what to vary")
+    p.add_argument("--values", required=True, type=_range("--values"),
+                   help="start:stop:step (inclusive) or a comma-separated list")
+    _add_load_and_gains(p)
+    _add_common(p)
+    p.add_argument("--out", metavar="FILE", help="write .csv or .json (default: print a table)")
+    p.add_argument("--plot", metavar="FILE.png", help="save a plot")
+
+    p = sub.add_parser("locus", help="closed-loop eigenvalues versus speed")
+    p.add_argument("--speeds", required=True, type=_range("--speeds"), metavar="KMH",
+                   help="speeds in km/h: start:stop:step or a list")
+    _add_load_and_gains(p)
+    _add_common(p)
+    p.add_argument("--out", metavar="FILE", help="write .csv or .json")
+    p.add_argument("--plot", metavar="FILE.png", help="save a plot")
+    p.add_argument("--kind", choices=["locus", "max_real"], default="locus",
+                   help="root locus (Figs. 7-9) or largest real part vs speed (Fig. 2)")
+
+    p = sub.add_parser("response", help="linear time history after the z_b1 = 0.1 mm disturbance")
+    p.add_argument("--speed", required=True, type=_number("--speed"), metavar="KMH")
+    _add_load_and_gains(p)
+    _add_common(p)
+    p.add_argument("--duration", type=_positive("--duration"), default=10.0, metavar="S")
+    p.add_argument("--dt", type=_positive("--dt"), default=1e-3, metavar="S",
+                   help="output step for continuous control (ignored when sampled)")
+    p.add_argument("--magnet", default="5", help="magnet number 1..16 or f{j}m{k} for --plot")
+    p.add_argument("--out", metavar="FILE", help="write .csv or .json")
+    p.add_argument("--plot", metavar="FILE.png", help="save a plot")
+    return top
+
+
+# ---------------------------------------------------------------------------
+def _params(args):
+    from .core.params import load_vehicle_params
+    return load_vehicle_params(args.params)
+
+
+def _gains(args):
+    from .core.model import Gains
+    return Gains(args.kp, args.kd, args.ki)
+
+
+def _write_rows(path, rows):
+    if path.endswith(".json"):
+        with open(path, "w") as f:
+            json.dump(rows, f, indent=1)
+    elif path.endswith(".csv"):
+        with open(path, "w", newline="") as f:
+            if rows:
+                w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+                w.writeheader()
+                w.writerows(rows)
+    else:
+        raise CliError(f"--out {path}: expected a .csv or .json file name")
+
+
+def _save_plot(ax, path):
+    if not path.endswith(".png"):
+        raise CliError(f"--plot {path}: expected a .png file name")
+    from .core.plotting import save
+    save(ax, path)
+
+
+def _describe(r) -> str:
+    if r.critical_speed_kmh is None:
+        head = f"stable up to {r.max_speed_kmh:g} km/h"
+    else:
+        head = f"critical speed {r.critical_speed_kmh:.1f} km/h: {r.mode.replace('_', ' ')}"
+    lines = [head, f"  criterion: {r.criterion}"]
+    if r.eigenvalue is not None:
+        ev = r.eigenvalue.value
+        lines.append(f"  crossing eigenvalue: {ev.real:+.4g} {ev.imag:+.4f}j 1/s "
+                     f"({r.eigenvalue.frequency_hz:.3f} Hz)")
+    if r.magnet_lock_speed_kmh is not None:
+        lines.append(f"  magnet lock (F_m0 <= 0, Eq. 14) would occur at "
+                     f"{r.magnet_lock_speed_kmh:.1f} km/h ({r.locked_magnet})")
+    rate = f"sampled at {r.control_rate_hz:g} Hz" if r.control_rate_hz else "continuous control"
+    lines.append(f"  C_L = {r.cl:g}, C_theta = {r.cth:g}, kp = {r.gains.kp:g}, "
+                 f"kd = {r.gains.kd:g}, ki = {r.gains.ki:g}, {rate}")
+    return "\n".join(lines)
+
+
+def cmd_critical(args):
+    from .core.stability import CriticalSpeedSolver
+    params = _params(args)
+    solver = CriticalSpeedSolver(params, max_speed_kmh=args.max_speed)
+    g = _gains(args)
+    r = solver.critical_speed(args.cl, args.cth, g, args.control_rate)
+    out = r.to_dict()
+    if args.control_rate:
+        c = solver.critical_speed(args.cl, args.cth, g, None)
+        out["continuous_critical_speed_kmh"] = c.critical_speed_kmh
+        out["continuous_mode"] = c.mode
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print(_describe(r))
+        if args.control_rate:
+            cs = out["continuous_critical_speed_kmh"]
+            print(f"  continuous control: {'stable' if cs is None else format(cs, '.1f') + ' km/h'}"
+                  f" ({out['continuous_mode'].replace('_', ' ')})")
+    return 0
+
+
+def cmd_tables(args):
+    from .core.sweeps import format_tables, paper_tables, table_rows
+    entries = paper_tables(_params(args), args.control_rate)
+    if args.json:
+        print(json.dumps(table_rows(entries), indent=1))
+    else:
+        print(format_tables(entries))
+    return 0
+
+
+def cmd_sweep(args):
+    from .core.sweeps import critical_speed_sweep
+    param = "control_rate_hz" if args.param == "control-rate" else args.param
+    if param == "control_rate_hz" and any(v <= 0 for v in args.values):
+        raise CliError("--values: control rates must be positive (Hz)")
+    res = critical_speed_sweep(_params(args), param, args.values, args.cl, args.cth,
+                               _gains(args), args.control_rate)
+    rows = res.to_rows()
+    if args.out:
+        _write_rows(args.out, rows)
+    else:
+        print(f"{param:>16} {'critical km/h':>14}  mode")
+        for v, r in zip(res.values, res.results):
+            cs = "-" if r.critical_speed_kmh is None else f"{r.critical_speed_kmh:.2f}"
+            print(f"{v:16g} {cs:>14}  {r.mode}")
+    if args.plot:
+        _save_plot(res.plot(), args.plot)
+    return 0
+
+
+def cmd_locus(args):
+    from .core.sweeps import eigenvalue_locus
+    if any(v < 0 for v in args.speeds):
+        raise CliError("--speeds: speeds must be non-negative (km/h)")
+    res = eigenvalue_locus(_params(args), args.speeds, args.cl, args.cth, _gains(args),
+                           args.control_rate)
+    if args.out:
+        _write_rows(args.out, res.to_rows())
+    else:
+        print(f"{'speed km/h':>10} {'max real 1/s':>14} {'min F_m0 N':>12}")
+        for v, m, f in zip(res.speeds_kmh, res.largest_real_part, res.min_magnet_force):
+            print(f"{v:10g} {m:14.5g} {f:12.1f}")
+    if args.plot:
+        _save_plot(res.plot(kind=args.kind), args.plot)
+    return 0
+
+
+def cmd_response(args):
+    from .core.response import linear_response
+    params = _params(args)
+    magnet = args.magnet
+    if magnet.isdigit():
+        magnet = int(magnet)
+        if not 1 <= magnet <= params.n_magnets:
+            raise CliError(f"--magnet: expected 1..{params.n_magnets} or f{{j}}m{{k}}, got {args.magnet!r}")
+    elif magnet not in params.magnet_names():
+        raise CliError(f"--magnet: expected 1..{params.n_magnets} or f{{j}}m{{k}}, got {args.magnet!r}")
+    try:
+        res = linear_response(params, args.speed, args.cl, args.cth, _gains(args), args.duration,
+                              args.dt, args.control_rate)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if args.out:
+        _write_rows(args.out, res.to_rows())
+    else:
+        print(f"magnet {magnet}: envelope growth rate {res.envelope_growth_rate(magnet):+.4f} 1/s, "
+              f"{res.sign_changes(magnet)} zero crossings in {args.duration:g} s")
+    if args.plot:
+        _save_plot(res.plot(magnets=(magnet,)), args.plot)
+    return 0
+
+
+COMMANDS = {"critical": cmd_critical, "tables": cmd_tables, "sweep": cmd_sweep,
+            "locus": cmd_locus, "response": cmd_response}
+
+
+def main(argv=None) -> int:
+    parser = _build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if not args.command:
+            parser.print_help()
+            return EXIT_USAGE
+        return COMMANDS[args.command](args) or 0
+    except CliError as exc:
+        print(f"{exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except (ValueError, OSError) as exc:
+        # ParameterError is a ValueError and names file, key and unit
+        print(f"maglev {getattr(args, 'command', '')}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

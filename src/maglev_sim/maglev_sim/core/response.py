@@ -1,0 +1,139 @@
+"""Linear time responses of the closed loop by exact discretisation.
+
+Continuous control: x_{n+1} = e^{A_cl dt} x_n, exact at the sample instants.
+Sampled control at period T: the plant of Eq. (15) advanced exactly over
+each period with the voltage computed at its start held (zero-order hold),
+the same loop the ROS controllers close.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import model
+from .model import Gains
+from .params import VehicleParams
+
+
+@dataclass(frozen=True)
+class TimeResponse:
+    """Gap and coil-current fluctuations of all 16 magnets over time.
+
+    Attributes
+    ----------
+    t : (n,) s
+    gap : (n, 16) gap fluctuation s_jk, m (columns ``names``)
+    current : (n, 16) coil current fluctuation i_jk, A
+    names : ``f{j}m{k}``; magnet number 4(j-1)+k is the paper's "magnet n"
+    """
+
+    t: np.ndarray
+    gap: np.ndarray
+    current: np.ndarray
+    names: tuple
+    speed_kmh: float
+    cl: float
+    cth: float
+    gains: Gains
+    control_rate_hz: float | None
+
+    def envelope_growth_rate(self, magnet: int | str = 5) -> float:
+        """Growth rate (1/s) of the gap envelope of one magnet over the second half.
+
+        Fits log of the running peak of |gap| per quarter of the record.
+        """
+        s = np.abs(self._column(magnet))
+        n = len(s)
+        h = n // 2
+        q = max((n - h) // 4, 1)
+        peaks, times = [], []
+        for i in range(h, n - q + 1, q):
+            seg = s[i:i + q]
+            j = int(np.argmax(seg))
+            peaks.append(max(seg[j], 1e-300))
+            times.append(self.t[i + j])
+        if len(peaks) < 2:
+            return 0.0
+        return float(np.polyfit(times, np.log(peaks), 1)[0])
+
+    def sign_changes(self, magnet: int | str = 5) -> int:
+        """Zero crossings of one magnet's gap fluctuation after the first 10 % of the record."""
+        s = self._column(magnet)
+        s = s[len(s) // 10:]
+        s = s[np.abs(s) > 1e-15]
+        return int(np.count_nonzero(np.diff(np.sign(s)) != 0))
+
+    def _column(self, magnet):
+        if isinstance(magnet, str):
+            return self.gap[:, self.names.index(magnet)]
+        return self.gap[:, int(magnet) - 1]
+
+    def to_rows(self) -> list:
+        return [{"t_s": float(t), **{f"gap_{n}_m": float(g) for n, g in zip(self.names, grow)},
+                 **{f"current_{n}_a": float(c) for n, c in zip(self.names, crow)}}
+                for t, grow, crow in zip(self.t, self.gap, self.current)]
+
+    def plot(self, magnets=(5,), ax=None, title=None):
+        from .plotting import plot_time_response
+        return plot_time_response(self, magnets=magnets, ax=ax, title=title)
+
+
+def initial_state(params: VehicleParams, n_states: int, **displacements) -> np.ndarray:
+    """State vector with given mechanical displacements, e.g. ``z_b1=1e-4`` (m or rad)."""
+    x = np.zeros(n_states)
+    for name, value in displacements.items():
+        if name not in model.DOF_NAMES:
+            raise ValueError(f"unknown degree of freedom {name!r}; "
+                             f"choose from {', '.join(model.DOF_NAMES)}")
+        x[2 * model.DOF_NAMES.index(name)] = float(value)
+    return x
+
+
+def linear_response(params: VehicleParams, speed_kmh: float, cl: float, cth: float,
+                    gains: Gains, duration_s: float, dt: float = 1e-3,
+                    control_rate_hz: float | None = None, initial: dict | None = None) -> TimeResponse:
+    """Closed-loop response of Eq. (15) to an initial displacement.
+
+    ``initial`` defaults to the paper's z_b1 = 0.1 mm (Section 5). With
+    ``control_rate_hz`` the loop is sampled at that rate and ``dt`` is the
+    control period.
+    """
+    from scipy.linalg import expm
+    if duration_s <= 0 or dt <= 0:
+        raise ValueError("duration_s and dt must be positive")
+    eq = model.equilibrium(params, model.aero_load(params, speed_kmh * model.KMH, cl, cth))
+    if eq.locked:
+        j, k = eq.weakest_magnet
+        raise ValueError(f"magnet f{j}m{k} has no equilibrium force at {speed_kmh} km/h "
+                         "(Eq. 14 violated): no linearisation exists")
+    ss = model.state_space(params, eq, gains)
+    n = ss.A_cl.shape[0]
+    x = initial_state(params, n, **(initial if initial is not None else {"z_b1": 1e-4}))
+    if control_rate_hz:
+        T = 1.0 / control_rate_hz
+        from .stability import _zoh
+        Phi, Gam = _zoh(ss.A, ss.B, T)
+        F = np.zeros((n, n))
+        F[:36, :36] = Phi + Gam @ ss.K
+        if gains.has_integral:
+            Cs, _ = model.gap_output_matrix(params)
+            ki_col = np.zeros((36, 16))
+            ki_col[20:36, :] = np.eye(16) * gains.ki
+            F[:36, 36:] = Gam @ ki_col
+            F[36:, :36] = T * Cs
+            F[36:, 36:] = np.eye(16)
+        step = T
+    else:
+        F = expm(ss.A_cl * dt)
+        step = dt
+    steps = int(round(duration_s / step))
+    X = np.empty((steps + 1, n))
+    X[0] = x
+    for i in range(steps):
+        X[i + 1] = F @ X[i]
+    Cs, _ = model.gap_output_matrix(params, n)
+    t = np.arange(steps + 1) * step
+    return TimeResponse(t=t, gap=X @ Cs.T, current=X[:, 20:36].copy(),
+                        names=tuple(params.magnet_names()), speed_kmh=float(speed_kmh),
+                        cl=cl, cth=cth, gains=gains, control_rate_hz=control_rate_hz or None)

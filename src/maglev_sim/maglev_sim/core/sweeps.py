@@ -1,0 +1,205 @@
+"""Parameter studies: critical speed versus a gain, eigenvalue loci versus speed,
+and the paper's Tables 1 and 2.
+
+Results are small data objects with ``to_rows()`` (for CSV/JSON) and a
+``plot()`` that draws with matplotlib (imported only when plotting).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import model
+from .model import Gains
+from .params import VehicleParams
+from .stability import CriticalSpeed, CriticalSpeedSolver, eigen_analysis
+
+#: Gain sets of the paper's tables: (kp, kd).
+PAPER_GAIN_SETS = ((1800.0, 200.0), (1400.0, 160.0))
+#: Table 1 lift coefficients (upward and downward).
+TABLE1_CL = tuple(round(0.4 + 0.2 * i, 1) for i in range(8))
+#: Table 2 pitching-moment coefficients (positive and negative).
+TABLE2_CTH = tuple(round(0.3 + 0.1 * i, 1) for i in range(16))
+
+SWEEP_PARAMETERS = ("kp", "kd", "ki", "control_rate_hz")
+
+
+# --------------------------------------------------------------------------
+# critical speed versus one parameter
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SweepResult:
+    """Critical speed versus one control parameter (paper Figs. 11-15, 19).
+
+    ``parameter`` is ``kp``, ``kd``, ``ki`` or ``control_rate_hz``.
+    """
+
+    parameter: str
+    values: tuple
+    results: tuple  # of CriticalSpeed
+
+    def to_rows(self) -> list:
+        rows = []
+        for v, r in zip(self.values, self.results):
+            d = r.to_dict()
+            d.pop("eigenvalue")
+            rows.append({self.parameter: v, **d,
+                         "frequency_hz": None if r.eigenvalue is None else r.eigenvalue.frequency_hz})
+        return rows
+
+    def plot(self, ax=None, title=None):
+        from .plotting import plot_sweep
+        return plot_sweep(self, ax=ax, title=title)
+
+
+def critical_speed_sweep(params: VehicleParams, parameter: str, values, cl: float, cth: float,
+                         gains: Gains, control_rate_hz=None,
+                         solver: CriticalSpeedSolver | None = None) -> SweepResult:
+    """Critical speed for each value of ``parameter`` with the others fixed."""
+    if parameter not in SWEEP_PARAMETERS:
+        raise ValueError(f"cannot sweep {parameter!r}; choose one of {', '.join(SWEEP_PARAMETERS)}")
+    solver = solver or CriticalSpeedSolver(params)
+    results = []
+    for v in values:
+        v = float(v)
+        g, rate = gains, control_rate_hz
+        if parameter == "control_rate_hz":
+            rate = v
+        else:
+            g = Gains(**{**{"kp": gains.kp, "kd": gains.kd, "ki": gains.ki}, parameter: v})
+        results.append(solver.critical_speed(cl, cth, g, rate))
+    return SweepResult(parameter, tuple(float(v) for v in values), tuple(results))
+
+
+# --------------------------------------------------------------------------
+# eigenvalues versus speed
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LocusResult:
+    """Closed-loop eigenvalues at each speed (paper Figs. 2, 7-9, 16-18).
+
+    Attributes
+    ----------
+    speeds_kmh : (n,)
+    eigenvalues : (n, m) complex, s-plane (continuous equivalents if sampled);
+        structural modes left out; NaN past a magnet lock
+    min_magnet_force : (n,) smallest equilibrium magnet force, N
+    """
+
+    speeds_kmh: np.ndarray
+    eigenvalues: np.ndarray
+    min_magnet_force: np.ndarray
+    cl: float
+    cth: float
+    gains: Gains
+    control_rate_hz: float | None
+
+    @property
+    def largest_real_part(self) -> np.ndarray:
+        """Largest real part at each speed, 1/s (paper Fig. 2)."""
+        with np.errstate(invalid="ignore"):
+            return np.nanmax(self.eigenvalues.real, axis=1) if self.eigenvalues.size else np.array([])
+
+    def to_rows(self) -> list:
+        rows = []
+        for v, lam, f in zip(self.speeds_kmh, self.eigenvalues, self.min_magnet_force):
+            for n, l in enumerate(lam):
+                rows.append({"speed_kmh": float(v), "index": n, "real": float(l.real),
+                             "imag": float(l.imag), "min_magnet_force_n": float(f)})
+        return rows
+
+    def plot(self, kind: str = "locus", ax=None, title=None):
+        """``kind='locus'``: root locus coloured by speed; ``'max_real'``: Fig. 2."""
+        from .plotting import plot_locus
+        return plot_locus(self, kind=kind, ax=ax, title=title)
+
+
+def eigenvalue_locus(params: VehicleParams, speeds_kmh, cl: float, cth: float, gains: Gains,
+                     control_rate_hz=None) -> LocusResult:
+    """Eigenvalues of the closed loop at each speed (km/h)."""
+    speeds = np.asarray(speeds_kmh, dtype=float)
+    T = 1.0 / control_rate_hz if control_rate_hz else None
+    rows, fmin = [], []
+    n_eig = None
+    for v in speeds:
+        eq = model.equilibrium(params, model.aero_load(params, v * model.KMH, cl, cth))
+        fmin.append(eq.min_force)
+        if eq.locked:
+            rows.append(None)
+            continue
+        lam = eigen_analysis(params, eq, gains, T).eigenvalues
+        order = np.lexsort((lam.imag, lam.real))
+        rows.append(lam[order])
+        n_eig = len(lam)
+    n_eig = n_eig or 0
+    eig = np.full((len(speeds), n_eig), np.nan, dtype=complex)
+    for i, r in enumerate(rows):
+        if r is not None:
+            eig[i] = r
+    return LocusResult(speeds, eig, np.array(fmin), cl, cth, gains, control_rate_hz or None)
+
+
+# --------------------------------------------------------------------------
+# the paper's tables
+# --------------------------------------------------------------------------
+def paper_tables(params: VehicleParams, control_rate_hz=None,
+                 solver: CriticalSpeedSolver | None = None) -> list:
+    """Every entry of Tables 1 and 2: list of :class:`CriticalSpeed`.
+
+    Table 1: C_L = +-0.4 ... +-1.8 (step 0.2), C_theta = 0; Table 2:
+    C_theta = +-0.3 ... +-1.8 (step 0.1), C_L = 0; both gain sets each.
+    Downward lift and negative moment are negative coefficients.
+    """
+    solver = solver or CriticalSpeedSolver(params)
+    out = []
+    for sign in (1.0, -1.0):
+        for c in TABLE1_CL:
+            for kp, kd in PAPER_GAIN_SETS:
+                out.append(("table1", solver.critical_speed(sign * c, 0.0, Gains(kp, kd), control_rate_hz)))
+    for sign in (1.0, -1.0):
+        for c in TABLE2_CTH:
+            for kp, kd in PAPER_GAIN_SETS:
+                out.append(("table2", solver.critical_speed(0.0, sign * c, Gains(kp, kd), control_rate_hz)))
+    return out
+
+
+def table_rows(entries) -> list:
+    """JSON rows: cl, cth, kp, kd, critical_speed_kmh, mode (+ table, criterion)."""
+    rows = []
+    for table, r in entries:
+        rows.append({"table": table, "cl": r.cl, "cth": r.cth, "kp": r.gains.kp, "kd": r.gains.kd,
+                     "critical_speed_kmh": (None if r.critical_speed_kmh is None
+                                            else round(r.critical_speed_kmh, 3)),
+                     "mode": r.mode, "criterion": r.criterion})
+    return rows
+
+
+def format_tables(entries) -> str:
+    """The two tables laid out as in the paper, with the failure mode of each entry."""
+    abbrev = {"dynamic_instability": "dyn", "static_instability": "sta",
+              "magnet_lock": "lock", "stable": "-"}
+    by = {}
+    for table, r in entries:
+        by[(table, r.cl, r.cth, r.gains.kp, r.gains.kd)] = r
+
+    def cell(r):
+        if r.critical_speed_kmh is None:
+            return f"{'>' + format(r.max_speed_kmh, '.0f'):>8} {abbrev[r.mode]:<4}"
+        return f"{r.critical_speed_kmh:8.1f} {abbrev[r.mode]:<4}"
+
+    lines = ["Table 1 - critical speed (km/h) under different lift coefficients (C_theta = 0)",
+             f"{'C_L':>5} | {'upward lift':^27} | {'downward lift':^27}",
+             f"{'':>5} | {'kp1800 kd200':>13} {'kp1400 kd160':>13} | {'kp1800 kd200':>13} {'kp1400 kd160':>13}"]
+    for c in TABLE1_CL:
+        cells = [cell(by[("table1", s * c, 0.0, kp, kd)]) for s in (1.0, -1.0) for kp, kd in PAPER_GAIN_SETS]
+        lines.append(f"{c:5.1f} | {cells[0]} {cells[1]} | {cells[2]} {cells[3]}")
+    lines += ["", "Table 2 - critical speed (km/h) under different pitching coefficients (C_L = 0)",
+              f"{'C_th':>5} | {'positive moment':^27} | {'negative moment':^27}",
+              f"{'':>5} | {'kp1800 kd200':>13} {'kp1400 kd160':>13} | {'kp1800 kd200':>13} {'kp1400 kd160':>13}"]
+    for c in TABLE2_CTH:
+        cells = [cell(by[("table2", 0.0, s * c, kp, kd)]) for s in (1.0, -1.0) for kp, kd in PAPER_GAIN_SETS]
+        lines.append(f"{c:5.1f} | {cells[0]} {cells[1]} | {cells[2]} {cells[3]}")
+    lines += ["", "modes: dyn = dynamic instability (complex pair), sta = static instability "
+              "(real eigenvalue), lock = magnet lock (F_m0 <= 0, Eq. 14)"]
+    return "\n".join(lines)

@@ -1,0 +1,30 @@
+"""Shared pytest setup.
+
+At import (before any test can start a ROS node) keep ROS discovery on this
+machine and give this pytest process its own ROS domain, so parallel runs and
+other sessions on the same host don't see each other's topics. Values the
+user already set are kept.
+"""
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+if not os.environ.get('ROS_DOMAIN_ID'):
+    # 1..100: avoids the default domain 0 and stays well inside the valid range.
+    os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope='session')
+def repo_root() -> Path:
+    """The repository root."""
+    return REPO_ROOT
+
+
+@pytest.fixture(scope='session')
+def install_dir(repo_root: Path) -> Path:
+    """The colcon install space, ros2_ws/install (made by `make setup`)."""
+    return repo_root / 'ros2_ws' / 'install'
