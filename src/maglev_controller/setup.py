@@ -19,6 +19,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'pd = maglev_controller.controller_node:main_pd',
+            'pid = maglev_controller.controller_node:main_pid',
         ],
     },
 )

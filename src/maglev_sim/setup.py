@@ -46,6 +46,8 @@ setup(
     entry_points={
         'console_scripts': [
             'maglev = maglev_sim.cli:main',
+            'plant = maglev_sim.plant_node:main',
+            'aero = maglev_sim.aero_node:main',
         ],
     },
 )

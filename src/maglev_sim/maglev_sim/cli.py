@@ -7,6 +7,7 @@ tables     the paper's Tables 1 and 2
 sweep      critical speed versus one gain or the control rate
 locus      closed-loop eigenvalues versus speed (root locus, Fig. 2)
 response   linear time history of the gaps after the paper's disturbance
+run        run a scenario: plant, aero and controller nodes over ROS 2
 """
 from __future__ import annotations
 
@@ -142,6 +143,11 @@ def _build_parser():
     p.add_argument("--magnet", default="5", help="magnet number 1..16 or f{j}m{k} for --plot")
     p.add_argument("--out", metavar="FILE", help="write .csv or .json")
     p.add_argument("--plot", metavar="FILE.png", help="save a plot")
+
+    p = sub.add_parser("run", help="run a scenario over ROS 2 (plant, aero, controllers)")
+    p.add_argument("scenario", help="scenario YAML (see config/scenarios/)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (summary.json, logs)")
+    p.add_argument("--json", action="store_true", help="print summary.json instead of a digest")
     return top
 
 
@@ -290,7 +296,18 @@ def cmd_response(args):
     return 0
 
 
-COMMANDS = {"critical": cmd_critical, "tables": cmd_tables, "sweep": cmd_sweep,
+def cmd_run(args):
+    from .core.scenario import ScenarioError
+    from .runner import RunError, format_summary, run_scenario
+    try:
+        summary = run_scenario(args.scenario, args.out, quiet=args.json)
+    except (ScenarioError, RunError) as exc:
+        raise CliError(f"maglev run: {exc}") from None
+    print(json.dumps(summary, indent=1) if args.json else format_summary(summary))
+    return 130 if summary.get("interrupted") else 0
+
+
+COMMANDS = {"run": cmd_run, "critical": cmd_critical, "tables": cmd_tables, "sweep": cmd_sweep,
             "locus": cmd_locus, "response": cmd_response}
 
 

@@ -1,0 +1,196 @@
+"""``pd`` and ``pid``: the per-frame gap controller node.
+
+One node per maglev frame (parameter ``frame`` = 1..4). On every
+``/maglev/gaps`` message it computes the four coil voltages of its frame
+with a :mod:`maglev_controller.laws` law and publishes them on
+``/maglev/frame{j}/voltage`` with the stamp of the gaps message it answers.
+The feedforward R I0 follows ``/maglev/aero``.
+
+Gains are ROS parameters (kp, kd, and ki for pid), changeable at runtime
+(``ros2 param set /maglev_pd_frame1 kp 1500.0``); a non-finite or
+non-numeric value is refused with a reason. The node also publishes its
+gains, latched, on ``/maglev/frame{j}/gains`` (std_msgs/String, JSON) so a
+monitor can follow them.
+
+Malformed gaps messages (wrong length, unknown names, NaN/inf, stale stamp)
+are rejected, counted and logged (rate-limited); the node keeps running
+and reports the counts on ``/diagnostics``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from maglev_sim import contract, ros_io
+from maglev_sim.core.model import AeroLoad, Gains
+from maglev_sim.core.params import ParameterError, load_vehicle_params
+
+from .laws import make_law
+
+GAINS_TOPIC_TEMPLATE = "/maglev/frame{j}/gains"
+
+
+def gains_topic(frame: int) -> str:
+    return GAINS_TOPIC_TEMPLATE.format(j=int(frame))
+
+
+class ControllerNode(Node):
+    def __init__(self, law_kind: str):
+        frame = None
+        super().__init__(f"maglev_{law_kind}")
+        P = self.declare_parameter
+        frame = P("frame", 1).value
+        if not isinstance(frame, int) or not 1 <= frame <= 4:
+            raise ValueError(f"parameter frame: expected an integer 1..4, got {frame!r}")
+        self.frame = frame
+        self.law_kind = law_kind
+        self.params = load_vehicle_params(P("vehicle_file", "").value or None)
+        kp = float(P("kp", 1800.0).value)
+        kd = float(P("kd", 200.0).value)
+        ki = float(P("ki", 50.0 if law_kind == "pid" else 0.0).value) if law_kind == "pid" else 0.0
+        self.control_rate = float(P("control_rate_hz", 1000.0).value)
+        self.law = make_law(law_kind, self.params, frame, Gains(kp, kd, ki))
+        self.add_on_set_parameters_callback(self._on_params)
+        self.names = contract.magnet_names()
+        self.index = {n: i for i, n in enumerate(self.names)}
+        self.sl = slice(4 * (frame - 1), 4 * frame)
+        q = ros_io.stream_qos()
+        self.pub_v = self.create_publisher(JointState, contract.voltage_topic(frame), q)
+        self.pub_gains = self.create_publisher(String, gains_topic(frame), ros_io.latched_qos())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
+        self.create_subscription(JointState, contract.GAPS, self._on_gaps, q)
+        self.create_subscription(WrenchStamped, contract.AERO, self._on_aero, q)
+        self.rejects = ros_io.Rejects(self.get_logger())
+        self.m_v = JointState(name=contract.frame_magnet_names(frame))
+        self.last_ns = None
+        self.n_answered = 0
+        self.create_timer(1.0, self._diagnostics)
+        self._publish_gains()
+
+    # ---- parameters ---------------------------------------------------
+    def _on_params(self, params):
+        g = {"kp": self.law.gains.kp, "kd": self.law.gains.kd, "ki": self.law.gains.ki}
+        for p in params:
+            if p.name in ("kp", "kd", "ki"):
+                if p.name == "ki" and self.law_kind == "pd":
+                    return SetParametersResult(successful=False,
+                                               reason="ki: a pd controller has no integral gain")
+                v = p.value
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    return SetParametersResult(successful=False,
+                                               reason=f"{p.name}: expected a number, got {v!r}")
+                if not math.isfinite(float(v)):
+                    return SetParametersResult(successful=False,
+                                               reason=f"{p.name}: must be finite, got {v!r}")
+                g[p.name] = float(v)
+            elif p.name in ("frame", "vehicle_file"):
+                return SetParametersResult(successful=False,
+                                           reason=f"{p.name} cannot change at runtime")
+        self.law.set_gains(Gains(**g))
+        self.get_logger().info(f"gains now kp={g['kp']:g} kd={g['kd']:g} ki={g['ki']:g}")
+        self._publish_gains(g)
+        return SetParametersResult(successful=True)
+
+    def _publish_gains(self, g=None):
+        g = g or {"kp": self.law.gains.kp, "kd": self.law.gains.kd, "ki": self.law.gains.ki}
+        self.pub_gains.publish(String(data=json.dumps(
+            {"frame": self.frame, "law": self.law_kind, **g,
+             "control_rate_hz": self.control_rate, "node": self.get_fully_qualified_name()})))
+
+    # ---- data -----------------------------------------------------------
+    def _on_aero(self, m):
+        lift, mom = m.wrench.force.z, m.wrench.torque.y
+        if not (math.isfinite(lift) and math.isfinite(mom)):
+            self.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
+            return
+        self.law.set_load(AeroLoad(lift, mom))
+
+    def _on_gaps(self, m):
+        pos, why = ros_io.check_joint_state(m, self.names, "position", self.index)
+        if why is None:
+            vel, why = ros_io.check_joint_state(m, self.names, "velocity", self.index)
+        if why:
+            self.rejects.reject(contract.GAPS, why.split(":")[0], why)
+            return
+        ns = ros_io.stamp_to_ns(m.header.stamp)
+        if self.last_ns is not None and ns <= self.last_ns:
+            if ns < self.last_ns:   # the plant restarted or the message is old
+                self.rejects.reject(contract.GAPS, "stale stamp",
+                                    f"{ns * 1e-9:.6f} s after {self.last_ns * 1e-9:.6f} s")
+                if self.last_ns - ns < 10**9:
+                    return
+                self.law.reset()    # clock jumped back by > 1 s: a new run
+            else:
+                self.rejects.reject(contract.GAPS, "duplicate stamp", f"{ns * 1e-9:.6f} s")
+                return
+        dt = 0.0 if self.last_ns is None or ns < self.last_ns else (ns - self.last_ns) * 1e-9
+        self.last_ns = ns
+        v = self.law.voltages(pos[self.sl], vel[self.sl], dt)
+        self.m_v.header.stamp = m.header.stamp
+        self.m_v.effort = np.asarray(v, dtype=float).tolist()
+        self.pub_v.publish(self.m_v)
+        self.n_answered += 1
+
+    def _diagnostics(self):
+        level = DiagnosticStatus.WARN if self.rejects.total else DiagnosticStatus.OK
+        msg = f"frame {self.frame} {self.law_kind}: answered {self.n_answered} gap messages"
+        if self.rejects.total:
+            msg += f", rejected {self.rejects.total}"
+        vals = {"frame": self.frame, "law": self.law_kind, "kp": self.law.gains.kp,
+                "kd": self.law.gains.kd, "ki": self.law.gains.ki, "answered": self.n_answered,
+                "rejected_total": self.rejects.total}
+        for (topic, reason), n in self.rejects.counts.items():
+            vals[f"rejected {topic} {reason}"] = n
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [ros_io.diagnostic_status(f"maglev controller frame {self.frame}",
+                                               self.get_name(), level, msg, vals)]
+        self.pub_diag.publish(arr)
+
+
+def _main(law_kind, args=None):
+    ros_io.default_env()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = ControllerNode(law_kind)
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        ex.spin()
+    except (ValueError, ParameterError) as exc:
+        print(f"{law_kind}: {exc}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, SystemExit):
+        pass
+    except Exception as exc:  # noqa: BLE001 - ExternalShutdownException and friends
+        if type(exc).__name__ != "ExternalShutdownException":
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main_pd(args=None):
+    return _main("pd", args)
+
+
+def main_pid(args=None):
+    return _main("pid", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main_pd())

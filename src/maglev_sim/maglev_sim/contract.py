@@ -1,0 +1,75 @@
+"""The topic contract: every topic name, message type and QoS of the system.
+
+This is the one place that defines them (documented in docs/interfaces.md);
+an outside controller is written against this table. No ROS import here, so
+tools and tests can read the contract without a ROS environment.
+
+=============================  ==========================  ===============================
+topic                          type                        content
+=============================  ==========================  ===============================
+/clock                         rosgraph_msgs/Clock         sim time, published by the plant
+/maglev/gaps                   sensor_msgs/JointState      name[16] f{j}m{k}; position = gap
+                                                           delta (m); velocity = d delta/dt
+                                                           (m/s); stamp = sim time of step k
+/maglev/currents               sensor_msgs/JointState      same names; effort = coil current (A)
+/maglev/frame{j}/voltage       sensor_msgs/JointState      stamp = stamp of the gaps message it
+                                                           answers; names f{j}m1..f{j}m4;
+                                                           effort = absolute coil voltage (V)
+/maglev/aero                   geometry_msgs/WrenchStamped force.z = lift F_Az (N, up +);
+                                                           torque.y = pitching moment (N m,
+                                                           sign of Eqs. 12-13 as printed)
+/maglev/speed                  std_msgs/Float64            vehicle speed (m/s)
+=============================  ==========================  ===============================
+"""
+from __future__ import annotations
+
+N_FRAMES = 4
+MAGNETS_PER_FRAME = 4
+
+CLOCK = "/clock"
+GAPS = "/maglev/gaps"
+CURRENTS = "/maglev/currents"
+AERO = "/maglev/aero"
+SPEED = "/maglev/speed"
+VOLTAGE_TEMPLATE = "/maglev/frame{j}/voltage"
+
+#: type names as ROS spells them (package/msg/Type)
+TYPES = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    GAPS: "sensor_msgs/msg/JointState",
+    CURRENTS: "sensor_msgs/msg/JointState",
+    AERO: "geometry_msgs/msg/WrenchStamped",
+    SPEED: "std_msgs/msg/Float64",
+}
+
+#: Depth of the KEEP_LAST, RELIABLE queues of every topic (deep enough that a
+#: subscriber that falls behind for a moment loses nothing at 1 kHz).
+QOS_DEPTH = 100
+
+
+def voltage_topic(frame: int) -> str:
+    """``/maglev/frame{j}/voltage`` for frame j = 1..4."""
+    if not 1 <= int(frame) <= N_FRAMES:
+        raise ValueError(f"frame must be 1..{N_FRAMES}, got {frame!r}")
+    return VOLTAGE_TEMPLATE.format(j=int(frame))
+
+
+def magnet_name(frame: int, magnet: int) -> str:
+    return f"f{frame}m{magnet}"
+
+
+def magnet_names() -> list:
+    """The 16 names in state order (Eq. 16): f1m1, f1m2, ..., f4m4."""
+    return [magnet_name(j, k) for j in range(1, N_FRAMES + 1) for k in range(1, MAGNETS_PER_FRAME + 1)]
+
+
+def frame_magnet_names(frame: int) -> list:
+    return [magnet_name(frame, k) for k in range(1, MAGNETS_PER_FRAME + 1)]
+
+
+def all_topics() -> dict:
+    """Every topic of the contract with its type name."""
+    t = dict(TYPES)
+    for j in range(1, N_FRAMES + 1):
+        t[voltage_topic(j)] = "sensor_msgs/msg/JointState"
+    return t

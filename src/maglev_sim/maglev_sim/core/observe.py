@@ -1,0 +1,153 @@
+"""Judging stability from measured gap signals (no model needed).
+
+:func:`dominant_mode` fits a few exponentially damped sinusoids to a window
+of multi-channel gap data (Prony's method: a linear predictor shared by all
+channels, its roots, then each root's amplitude by least squares) and returns
+the mode with the largest amplitude at the end of the window: its growth
+rate (1/s) and frequency (Hz).
+
+:func:`judge` turns a record into a verdict: ``magnet_lock`` if any gap
+reached the mechanical stop, ``dynamic_instability`` for a growing
+oscillation, ``static_instability`` for a growing drift (or an oscillation
+slower than ``static_frequency_hz``: with integral action the static mode
+oscillates slowly, paper Fig. 10b), else ``stable``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+STABLE = "stable"
+DYNAMIC = "dynamic_instability"
+STATIC = "static_instability"
+MAGNET_LOCK = "magnet_lock"
+
+#: Unstable modes slower than this count as static (Hz).
+STATIC_FREQUENCY_HZ = 0.5
+#: Growth rates within +-this are "not growing" (1/s).
+GROWTH_TOL = 0.004
+
+
+@dataclass(frozen=True)
+class ModeEstimate:
+    growth_rate_per_s: float
+    frequency_hz: float
+    amplitude: float          # of the mode at the window end, m (RMS over channels)
+    fit_residual: float       # relative RMS residual of the fit
+
+
+def _decimate(t, x, max_rate_hz):
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    step = max(1, int(round(1.0 / (max_rate_hz * dt))))
+    return t[::step], x[::step], dt * step
+
+
+def dominant_mode(t, x, order: int = 8, sample_rate_hz: float = 50.0) -> ModeEstimate | None:
+    """Dominant exponential mode of the signals ``x`` (n samples x m channels).
+
+    Returns None when the window is too short or flat.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if len(t) < 4:
+        return None
+    t, x, h = _decimate(t, x, sample_rate_hz)
+    x = x - 0.0
+    n, m = x.shape
+    scale = float(np.max(np.abs(x)))
+    if n < 3 * order or scale == 0.0 or not math.isfinite(scale):
+        return None
+    x = x / scale
+    p = order
+    # x[k] = sum_i a_i x[k-i], all channels share a
+    rows = [np.column_stack([x[p - i - 1:n - i - 1, c] for i in range(p)]) for c in range(m)]
+    Y = np.concatenate([x[p:, c] for c in range(m)])
+    X = np.vstack(rows)
+    a, *_ = np.linalg.lstsq(X, Y, rcond=None)
+    z = np.roots(np.concatenate([[1.0], -a]))
+    z = z[np.abs(z) > 1e-8]
+    if len(z) == 0:
+        return None
+    k = np.arange(n)
+    with np.errstate(over="ignore", invalid="ignore"):
+        V = np.power.outer(z, k).T                      # (n, modes)
+    if not np.all(np.isfinite(V)):
+        return None
+    B, *_ = np.linalg.lstsq(V, x.astype(complex), rcond=None)   # (modes, m)
+    fit = (V @ B).real
+    resid = float(np.sqrt(np.mean((fit - x) ** 2)) / max(np.sqrt(np.mean(x ** 2)), 1e-300))
+    end_amp = np.sqrt(np.sum(np.abs(B * (z[:, None] ** (n - 1))) ** 2, axis=1) / m)
+    # a complex pair contributes twice; their amplitudes are equal, so argmax is fine
+    i = int(np.argmax(end_amp))
+    lam = np.log(z[i]) / h
+    return ModeEstimate(growth_rate_per_s=float(lam.real),
+                        frequency_hz=float(abs(lam.imag) / (2 * math.pi)),
+                        amplitude=float(end_amp[i] * scale * (2 if abs(lam.imag) > 0 else 1)),
+                        fit_residual=resid)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the gap signals say.
+
+    verdict : stable | dynamic_instability | static_instability | magnet_lock
+    growth_rate_per_s, frequency_hz : of the dominant mode in the judged window
+    onset_time_s : first time a magnet was at the stop (magnet lock), else None
+    locked_magnets : names of magnets at the stop
+    """
+
+    verdict: str
+    growth_rate_per_s: float | None
+    frequency_hz: float | None
+    onset_time_s: float | None = None
+    locked_magnets: tuple = ()
+    window_s: tuple | None = None
+
+    def to_dict(self) -> dict:
+        return {"verdict": self.verdict, "growth_rate_per_s": self.growth_rate_per_s,
+                "frequency_hz": self.frequency_hz, "onset_time_s": self.onset_time_s,
+                "locked_magnets": list(self.locked_magnets),
+                "window_s": None if self.window_s is None else list(self.window_s)}
+
+
+def classify(growth_rate: float, frequency_hz: float, growth_tol: float = GROWTH_TOL,
+             static_frequency_hz: float = STATIC_FREQUENCY_HZ) -> str:
+    if growth_rate <= growth_tol:
+        return STABLE
+    return DYNAMIC if frequency_hz >= static_frequency_hz else STATIC
+
+
+def judge(t, gaps, nominal_gap: float, names=None, stop_gap: float = 0.0,
+          stop_tol: float = 2e-4, window_s: float | None = None, skip_s: float = 2.0,
+          growth_tol: float = GROWTH_TOL,
+          static_frequency_hz: float = STATIC_FREQUENCY_HZ) -> Verdict:
+    """Verdict on a record of gaps (n samples x 16) sampled at times ``t`` (s).
+
+    The dominant mode is fitted over the last ``window_s`` seconds (default:
+    everything after the first ``skip_s`` seconds, where faster modes of the
+    initial disturbance have died out).
+    """
+    t = np.asarray(t, dtype=float)
+    g = np.asarray(gaps, dtype=float)
+    names = tuple(names) if names is not None else tuple(f"m{i + 1}" for i in range(g.shape[1]))
+    at_stop = g <= stop_gap + stop_tol
+    if at_stop.any():
+        first = int(np.argmax(at_stop.any(axis=1)))
+        locked = tuple(n for n, hit in zip(names, at_stop.any(axis=0)) if hit)
+        est = dominant_mode(t[:first + 1], g[:first + 1] - nominal_gap) if first > 10 else None
+        return Verdict(MAGNET_LOCK, None if est is None else est.growth_rate_per_s,
+                       None if est is None else est.frequency_hz, float(t[first]), locked)
+    if len(t) < 2:
+        return Verdict(STABLE, None, None)
+    start = t[-1] - window_s if window_s else min(t[0] + skip_s, t[0] + 0.5 * (t[-1] - t[0]))
+    sel = t >= start
+    est = dominant_mode(t[sel], g[sel] - nominal_gap)
+    if est is None:
+        return Verdict(STABLE, None, None, window_s=(float(t[sel][0]), float(t[-1])))
+    v = classify(est.growth_rate_per_s, est.frequency_hz, growth_tol, static_frequency_hz)
+    return Verdict(v, est.growth_rate_per_s, est.frequency_hz,
+                   window_s=(float(t[sel][0]), float(t[-1])))

@@ -1,0 +1,271 @@
+"""The 36-state vehicle as a time-stepping plant (no ROS).
+
+Two models behind one interface (``reset``, ``set_load``, ``step``, outputs):
+
+:class:`NonlinearPlant`
+    Eq. (2)-(3) mechanics with the full magnet force of Eq. (5),
+    F = mu0 A N^2 I^2 / (4 delta^2), gap-dependent inductance
+    L(delta) = mu0 A N^2 / (2 delta) in the coil equation
+    dI/dt = (V - R I)/L(delta) + I (d delta/dt)/delta, unidirectional coil
+    current (I >= 0), and a mechanical stop at gap 0 where the magnet locks
+    onto the rail (stiff one-sided contact). Secondary springs carry their
+    static preload; gravity, lift and pitching moment act as forces.
+:class:`LinearPlant`
+    exactly Eq. (15): x' = A x + B u at the equilibrium of the current
+    aerodynamic load, advanced by the exact zero-order-hold transition over
+    each step.
+
+Both take absolute coil voltages (V) and give absolute gaps (m), gap rates
+(m/s) and coil currents (A), ordered f1m1..f4m4 (frame j, magnet k).
+Sign conventions are those of :mod:`maglev_sim.core.model` (heave down).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import model
+from .model import AeroLoad
+from .params import VehicleParams
+
+#: Contact stiffness of the mechanical stop per magnet (N/m) and its damping (N s/m).
+STOP_STIFFNESS = 1.0e9
+STOP_DAMPING = 1.0e6
+#: Near the stop (gap below stop + this, m) each step is split into CONTACT_SUBSTEPS.
+CONTACT_ZONE = 1.0e-3
+CONTACT_SUBSTEPS = 10
+#: Below this gap the force and inductance formulas use this gap (iron saturation), m.
+FORCE_GAP_FLOOR = 1.0e-3
+
+
+def static_car_body_offset(params: VehicleParams, load: AeroLoad):
+    """Heave and pitch of the car body that balance the load with all gaps at delta0."""
+    x = np.array([lc + lb for lc in params.l_c for lb in params.l_b])
+    z_c = -load.lift / (len(x) * params.k_s)
+    th_c = load.moment / (params.k_s * float(np.sum(x * x)))
+    return z_c, th_c
+
+
+class NonlinearPlant:
+    """Nonlinear 10-DOF vehicle with 16 coils (see module docstring).
+
+    Parameters
+    ----------
+    params : VehicleParams
+    substeps : RK4 substeps per :meth:`step`
+    stop_gap : gap of the mechanical stop, m (0: magnet on the rail)
+    """
+
+    kind = "nonlinear"
+
+    def __init__(self, params: VehicleParams, substeps: int = 1, stop_gap: float = 0.0,
+                 unipolar_current: bool = False):
+        if substeps < 1:
+            raise ValueError("substeps must be >= 1")
+        self.unipolar_current = bool(unipolar_current)
+        self.p = params
+        self.substeps = int(substeps)
+        self.stop_gap = float(stop_gap)
+        st = model.structure(params)
+        self._H = st.H
+        self._HT = st.H.T.copy()
+        self._Minv = st.M_inv
+        G = []
+        for j in range(params.n_frames):
+            for lb in params.l_b:
+                g = np.zeros(model.N_DOF)
+                g[0], g[1] = 1.0, params.l_c[j] + lb
+                g[2 + 2 * j], g[3 + 2 * j] = -1.0, -lb
+                G.append(g)
+        self._G = np.array(G)
+        self._GT = self._G.T.copy()
+        self._preload = params.m_c * params.g / len(G)
+        grav = np.zeros(model.N_DOF)
+        grav[0] = params.m_c * params.g
+        grav[2::2] = params.m_b * params.g
+        self._gravity = grav
+        self._Cf = params.force_constant
+        self._inv_2Cf = 1.0 / (2.0 * params.force_constant)
+        # spring forces: -G^T (P0 + k_s G q + c_s G q') = -G^T P0 - Ks q - Cs q'
+        self._Ks = st.Ks
+        self._Cs = st.Cs
+        self._spring_preload = self._GT @ np.full(len(G), self._preload)
+        self._load = AeroLoad(0.0, 0.0)
+        self._ext = self._gravity.copy()
+        self.q = np.zeros(model.N_DOF)
+        self.qd = np.zeros(model.N_DOF)
+        self.current = np.zeros(params.n_magnets)
+        self.time = 0.0
+
+    # -- set-up -----------------------------------------------------------
+    def set_load(self, load: AeroLoad):
+        self._load = load
+        ext = self._gravity - self._spring_preload
+        ext[0] -= load.lift
+        ext[1] += load.moment
+        self._ext = ext
+
+    @property
+    def load(self) -> AeroLoad:
+        return self._load
+
+    def reset(self, load: AeroLoad, displacements: dict | None = None):
+        """Start at the paper's equilibrium for ``load`` plus displacements (m, rad)."""
+        self.set_load(load)
+        eq = model.equilibrium(self.p, load)
+        self.q[:] = 0.0
+        self.qd[:] = 0.0
+        self.q[0], self.q[1] = static_car_body_offset(self.p, load)
+        self.current[:] = np.nan_to_num(eq.current.reshape(-1), nan=0.0)
+        for name, v in (displacements or {}).items():
+            self.q[model.DOF_NAMES.index(name)] += float(v)
+        self.time = 0.0
+
+    # -- dynamics ---------------------------------------------------------
+    def _deriv(self, q, qd, I, V):
+        gap = self.p.delta0 + self._H @ q
+        gap_rate = self._H @ qd
+        geff = np.maximum(gap - self.stop_gap, FORCE_GAP_FLOOR)
+        ratio = I / geff
+        force = self._Cf * ratio * ratio
+        if gap.min() < self.stop_gap:
+            pen = self.stop_gap - gap
+            contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * gap_rate, 0.0)
+            force = force - np.maximum(contact, 0.0)
+        qdd = self._Minv * (self._ext - self._Ks @ q - self._Cs @ qd - self._HT @ force)
+        # dI/dt = (V - R I)/L(delta) + I delta'/delta, L = 2 Cf / delta
+        Id = (V - self.p.R * I) * geff * self._inv_2Cf + ratio * gap_rate
+        return qdd, Id
+
+    def step(self, voltages, dt: float):
+        """Advance by ``dt`` with the 16 coil voltages held (V)."""
+        V = np.asarray(voltages, dtype=float)
+        n = self.substeps
+        if float(np.min(self.gaps())) < self.stop_gap + CONTACT_ZONE:
+            n = max(n, CONTACT_SUBSTEPS)   # the stiff stop needs short steps
+        h = dt / n
+        q, qd, I = self.q, self.qd, self.current
+        for _ in range(n):
+            a1, i1 = self._deriv(q, qd, I, V)
+            q2, qd2, I2 = q + 0.5 * h * qd, qd + 0.5 * h * a1, I + 0.5 * h * i1
+            a2, i2 = self._deriv(q2, qd2, I2, V)
+            q3, qd3, I3 = q + 0.5 * h * qd2, qd + 0.5 * h * a2, I + 0.5 * h * i2
+            a3, i3 = self._deriv(q3, qd3, I3, V)
+            q4, qd4, I4 = q + h * qd3, qd + h * a3, I + h * i3
+            a4, i4 = self._deriv(q4, qd4, I4, V)
+            q = q + h / 6.0 * (qd + 2 * qd2 + 2 * qd3 + qd4)
+            qd = qd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+            I = I + h / 6.0 * (i1 + 2 * i2 + 2 * i3 + i4)
+            if self.unipolar_current:
+                I = np.maximum(I, 0.0)
+        self.q, self.qd, self.current = q, qd, I
+        self.time += dt
+
+    # -- outputs ----------------------------------------------------------
+    def gaps(self) -> np.ndarray:
+        return self.p.delta0 + self._H @ self.q
+
+    def gap_rates(self) -> np.ndarray:
+        return self._H @ self.qd
+
+    def currents(self) -> np.ndarray:
+        return self.current.copy()
+
+    def at_stop(self, tol: float = 2e-4) -> np.ndarray:
+        """Magnets whose gap is at the mechanical stop (locked onto the rail)."""
+        return self.gaps() <= self.stop_gap + tol
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.current)))
+
+
+class LinearPlant:
+    """Exactly Eq. (15) about the equilibrium of the current load (see module docstring).
+
+    The state is the deviation from that equilibrium; when the load changes
+    the same deviation is kept and the matrices are re-linearised (whenever
+    the dynamic-pressure-equivalent load moved by more than ``relin_rtol``).
+    Voltages are absolute: u = V - R I0 is what enters Eq. (15).
+    """
+
+    kind = "linear"
+
+    def __init__(self, params: VehicleParams, relin_rtol: float = 5e-4):
+        self.p = params
+        self.relin_rtol = float(relin_rtol)
+        self.x = np.zeros(model.N_STATES)
+        self.time = 0.0
+        self._H = model.structure(params).H
+        self._load = AeroLoad(0.0, 0.0)
+        self._lin_load = None
+        self._eq = None
+        self._cache = {}
+
+    def set_load(self, load: AeroLoad):
+        self._load = load
+        ref = self._lin_load
+        scale = max(abs(load.lift), abs(load.moment) / self.p.L_ref, 1.0)
+        if ref is None or (abs(load.lift - ref.lift) + abs(load.moment - ref.moment) / self.p.L_ref
+                           > self.relin_rtol * scale):
+            self._lin_load = load
+            self._eq = model.equilibrium(self.p, load)
+            self._cache = {}
+
+    @property
+    def load(self) -> AeroLoad:
+        return self._load
+
+    @property
+    def equilibrium(self) -> model.Equilibrium:
+        return self._eq
+
+    def reset(self, load: AeroLoad, displacements: dict | None = None):
+        self._lin_load = None
+        self.set_load(load)
+        self.x[:] = 0.0
+        for name, v in (displacements or {}).items():
+            self.x[2 * model.DOF_NAMES.index(name)] += float(v)
+        self.time = 0.0
+
+    def _transition(self, dt):
+        key = round(dt, 12)
+        F = self._cache.get(key)
+        if F is None:
+            from .stability import _zoh
+            ss = model.state_space(self.p, self._eq, model.Gains(0.0, 0.0))
+            Phi, Gam = _zoh(ss.A, ss.B[:, 20:36], dt)
+            F = self._cache[key] = (Phi, Gam)
+        return F
+
+    def step(self, voltages, dt: float):
+        eq = self._eq
+        I0 = np.nan_to_num(eq.current.reshape(-1), nan=0.0)
+        u = np.asarray(voltages, dtype=float) - self.p.R * I0
+        Phi, Gam = self._transition(dt)
+        self.x = Phi @ self.x + Gam @ u
+        self.time += dt
+
+    def gaps(self) -> np.ndarray:
+        return self.p.delta0 + self._H @ self.x[0:20:2]
+
+    def gap_rates(self) -> np.ndarray:
+        return self._H @ self.x[1:20:2]
+
+    def currents(self) -> np.ndarray:
+        return np.nan_to_num(self._eq.current.reshape(-1), nan=0.0) + self.x[20:36]
+
+    def at_stop(self, tol: float = 1e-4) -> np.ndarray:
+        return self.gaps() <= tol
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.x)))
+
+
+def make_plant(params: VehicleParams, kind: str, **options):
+    """``nonlinear`` (default in scenarios) or ``linear``."""
+    if kind == "nonlinear":
+        return NonlinearPlant(params, **options)
+    if kind == "linear":
+        return LinearPlant(params, **{k: v for k, v in options.items() if k == "relin_rtol"})
+    raise ValueError(f"plant model must be 'nonlinear' or 'linear', got {kind!r}")

@@ -1,0 +1,284 @@
+"""Scenario files for ``maglev run``: schema, defaults and validation.
+
+Example (all keys; see config/scenarios/ and the README)::
+
+    duration_s: 30.0
+    control_rate_hz: 1000
+    vehicle: vehicle_tr08.yaml        # optional: parameter file (relative to config/)
+    plant: {model: nonlinear, mode: lockstep, substeps: 1, stop_on_lock_s: 0.5}
+    speed: {profile: ramp, from_kmh: 400, to_kmh: 560, rate_kmh_per_s: 8}
+    aero: {cl: 0.6, cth: 0.0, publish_rate_hz: 100}
+    controller: {type: pd, kp: 1800, kd: 200, ki: 0}
+    disturbance: {frame: 1, dz_m: 1.0e-4}
+    record: false
+
+Every error names the file and the key (``speed.rate_kmh_per_s``) and says
+what was expected.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names file and key."""
+
+
+SPEED_PROFILES = ("constant", "ramp", "table")
+PLANT_MODELS = ("nonlinear", "linear")
+PLANT_MODES = ("lockstep", "freerun")
+CONTROLLER_TYPES = ("pd", "pid", "external")
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """Vehicle speed versus sim time (km/h in, m/s out)."""
+
+    profile: str
+    kmh: float = 0.0
+    from_kmh: float = 0.0
+    to_kmh: float = 0.0
+    rate_kmh_per_s: float = 0.0
+    start_s: float = 0.0
+    points: tuple = ()           # ((t_s, kmh), ...) for 'table'
+
+    def speed_kmh(self, t: float) -> float:
+        if self.profile == "constant":
+            return self.kmh
+        if self.profile == "ramp":
+            if t <= self.start_s:
+                return self.from_kmh
+            dv = self.rate_kmh_per_s * (t - self.start_s)
+            if self.to_kmh >= self.from_kmh:
+                return min(self.from_kmh + dv, self.to_kmh)
+            return max(self.from_kmh - dv, self.to_kmh)
+        ts = [p[0] for p in self.points]
+        vs = [p[1] for p in self.points]
+        if t <= ts[0]:
+            return vs[0]
+        if t >= ts[-1]:
+            return vs[-1]
+        for i in range(1, len(ts)):
+            if t <= ts[i]:
+                f = (t - ts[i - 1]) / (ts[i] - ts[i - 1])
+                return vs[i - 1] + f * (vs[i] - vs[i - 1])
+        return vs[-1]
+
+    def speed_mps(self, t: float) -> float:
+        return self.speed_kmh(t) / 3.6
+
+    def time_at_kmh(self, kmh: float):
+        """First sim time at which the profile reaches ``kmh`` (None if never)."""
+        if self.profile == "constant":
+            return 0.0 if self.kmh >= kmh else None
+        if self.profile == "ramp":
+            lo, hi = sorted((self.from_kmh, self.to_kmh))
+            if not lo <= kmh <= hi:
+                return None
+            if self.rate_kmh_per_s == 0:
+                return None
+            return self.start_s + abs(kmh - self.from_kmh) / self.rate_kmh_per_s
+        for (t0, v0), (t1, v1) in zip(self.points, self.points[1:]):
+            if (v0 - kmh) * (v1 - kmh) <= 0 and v0 != v1:
+                return t0 + (kmh - v0) / (v1 - v0) * (t1 - t0)
+        return None
+
+    def to_dict(self):
+        d = {"profile": self.profile}
+        if self.profile == "constant":
+            d["kmh"] = self.kmh
+        elif self.profile == "ramp":
+            d.update(from_kmh=self.from_kmh, to_kmh=self.to_kmh,
+                     rate_kmh_per_s=self.rate_kmh_per_s, start_s=self.start_s)
+        else:
+            d["points"] = [list(p) for p in self.points]
+        return d
+
+
+@dataclass(frozen=True)
+class Scenario:
+    duration_s: float
+    control_rate_hz: float
+    speed: SpeedProfile
+    cl: float
+    cth: float
+    aero_rate_hz: float
+    controller_type: str
+    kp: float
+    kd: float
+    ki: float
+    plant_model: str
+    plant_mode: str
+    substeps: int
+    stop_on_lock_s: float | None
+    disturbance_frame: int
+    disturbance_dz_m: float
+    record: bool
+    vehicle_file: str | None
+    source: str = "<dict>"
+    extra: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration_s * self.control_rate_hz))
+
+
+def _err(src, key, msg):
+    return ScenarioError(f"{src}: {key}: {msg}")
+
+
+def _num(d, key, src, path, default=None, positive=False, nonneg=False, integer=False):
+    if key not in d:
+        if default is None:
+            raise _err(src, f"{path}{key}", "missing (required)")
+        return default
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _err(src, f"{path}{key}", f"expected a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise _err(src, f"{path}{key}", f"expected a finite number, got {d[key]!r}")
+    if positive and v <= 0:
+        raise _err(src, f"{path}{key}", f"must be positive, got {d[key]!r}")
+    if nonneg and v < 0:
+        raise _err(src, f"{path}{key}", f"must be non-negative, got {d[key]!r}")
+    if integer:
+        if v != int(v):
+            raise _err(src, f"{path}{key}", f"expected a whole number, got {d[key]!r}")
+        return int(v)
+    return v
+
+
+def _section(data, key, src, required=False):
+    if key not in data:
+        if required:
+            raise _err(src, key, "missing (required)")
+        return {}
+    v = data[key]
+    if not isinstance(v, dict):
+        raise _err(src, key, f"expected a mapping, got {type(v).__name__} {v!r}")
+    return v
+
+
+def _check_keys(d, allowed, src, path):
+    for k in d:
+        if k not in allowed:
+            raise _err(src, f"{path}{k}", f"unknown key; allowed: {', '.join(sorted(allowed))}")
+
+
+def _choice(d, key, choices, src, path, default):
+    v = d.get(key, default)
+    if v not in choices:
+        raise _err(src, f"{path}{key}", f"expected one of {', '.join(choices)}, got {v!r}")
+    return v
+
+
+TOP_KEYS = {"duration_s", "control_rate_hz", "vehicle", "plant", "speed", "aero", "controller",
+            "disturbance", "record", "monitor", "name", "description"}
+
+
+def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
+    src = source
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{src}: expected a mapping at the top level, got {type(data).__name__}")
+    _check_keys(data, TOP_KEYS, src, "")
+    duration = _num(data, "duration_s", src, "", positive=True)
+    rate = _num(data, "control_rate_hz", src, "", default=1000.0, positive=True)
+    if rate > 20000:
+        raise _err(src, "control_rate_hz", f"at most 20000 Hz supported, got {rate:g}")
+
+    plant = _section(data, "plant", src)
+    _check_keys(plant, {"model", "mode", "substeps", "stop_on_lock_s"}, src, "plant.")
+    model = _choice(plant, "model", PLANT_MODELS, src, "plant.", "nonlinear")
+    mode = _choice(plant, "mode", PLANT_MODES, src, "plant.", "lockstep")
+    substeps = _num(plant, "substeps", src, "plant.", default=1, positive=True, integer=True)
+    stop_on_lock = 0.5
+    if "stop_on_lock_s" in plant:
+        stop_on_lock = (None if plant["stop_on_lock_s"] is None
+                        else _num(plant, "stop_on_lock_s", src, "plant.", nonneg=True))
+
+    speed = _section(data, "speed", src, required=True)
+    prof = _choice(speed, "profile", SPEED_PROFILES, src, "speed.", None)
+    if prof == "constant":
+        _check_keys(speed, {"profile", "kmh"}, src, "speed.")
+        sp = SpeedProfile("constant", kmh=_num(speed, "kmh", src, "speed.", nonneg=True))
+    elif prof == "ramp":
+        _check_keys(speed, {"profile", "from_kmh", "to_kmh", "rate_kmh_per_s", "start_s"}, src, "speed.")
+        sp = SpeedProfile("ramp", from_kmh=_num(speed, "from_kmh", src, "speed.", nonneg=True),
+                          to_kmh=_num(speed, "to_kmh", src, "speed.", nonneg=True),
+                          rate_kmh_per_s=_num(speed, "rate_kmh_per_s", src, "speed.", positive=True),
+                          start_s=_num(speed, "start_s", src, "speed.", default=0.0, nonneg=True))
+    else:
+        _check_keys(speed, {"profile", "points"}, src, "speed.")
+        pts = speed.get("points")
+        if not isinstance(pts, list) or len(pts) < 2:
+            raise _err(src, "speed.points", "expected a list of at least two [t_s, kmh] pairs")
+        clean = []
+        for i, pt in enumerate(pts):
+            if (not isinstance(pt, (list, tuple)) or len(pt) != 2
+                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in pt)):
+                raise _err(src, f"speed.points[{i}]", f"expected [t_s, kmh], got {pt!r}")
+            if pt[1] < 0:
+                raise _err(src, f"speed.points[{i}]", f"speed must be non-negative, got {pt[1]!r}")
+            if clean and pt[0] <= clean[-1][0]:
+                raise _err(src, f"speed.points[{i}]", "times must increase")
+            clean.append((float(pt[0]), float(pt[1])))
+        sp = SpeedProfile("table", points=tuple(clean))
+
+    aero = _section(data, "aero", src)
+    _check_keys(aero, {"cl", "cth", "publish_rate_hz"}, src, "aero.")
+    cl = _num(aero, "cl", src, "aero.", default=0.0)
+    cth = _num(aero, "cth", src, "aero.", default=0.0)
+    aero_rate = _num(aero, "publish_rate_hz", src, "aero.", default=100.0, positive=True)
+
+    ctl = _section(data, "controller", src)
+    _check_keys(ctl, {"type", "kp", "kd", "ki"}, src, "controller.")
+    ctype = _choice(ctl, "type", CONTROLLER_TYPES, src, "controller.", "pd")
+    kp = _num(ctl, "kp", src, "controller.", default=1800.0)
+    kd = _num(ctl, "kd", src, "controller.", default=200.0)
+    ki = _num(ctl, "ki", src, "controller.", default=50.0 if ctype == "pid" else 0.0)
+    if ctype == "pd" and ki != 0.0:
+        raise _err(src, "controller.ki", "a pd controller has no integral gain; use type: pid")
+
+    dist = _section(data, "disturbance", src)
+    _check_keys(dist, {"frame", "dz_m"}, src, "disturbance.")
+    frame = _num(dist, "frame", src, "disturbance.", default=1, integer=True)
+    if not 1 <= frame <= 4:
+        raise _err(src, "disturbance.frame", f"expected a frame 1..4, got {dist['frame']!r}")
+    dz = _num(dist, "dz_m", src, "disturbance.", default=1.0e-4)
+    if abs(dz) >= 0.009:
+        raise _err(src, "disturbance.dz_m", f"must be smaller than the 10 mm gap, got {dz!r} m")
+
+    record = data.get("record", False)
+    if not isinstance(record, bool):
+        raise _err(src, "record", f"expected true or false, got {record!r}")
+    vehicle = data.get("vehicle")
+    if vehicle is not None and not isinstance(vehicle, str):
+        raise _err(src, "vehicle", f"expected a file name, got {vehicle!r}")
+    monitor = _section(data, "monitor", src)
+    return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
+                    aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
+                    plant_model=model, plant_mode=mode, substeps=substeps,
+                    stop_on_lock_s=stop_on_lock, disturbance_frame=frame, disturbance_dz_m=dz,
+                    record=record, vehicle_file=vehicle, source=src,
+                    extra={"monitor": monitor, "name": data.get("name", Path(src).stem)})
+
+
+def load_scenario(path) -> Scenario:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+    import yaml
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{path}: not valid YAML ({exc})") from None
+    return scenario_from_dict(data, source=str(path))

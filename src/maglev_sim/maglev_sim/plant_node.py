@@ -1,0 +1,375 @@
+"""``plant``: integrates the 36-state vehicle and closes the loop over topics.
+
+Lock-step (default): for step k it publishes ``/clock`` = t_k, the gaps and
+currents stamped t_k, waits for all four frames' voltages stamped t_k, and
+advances the model over [t_k, t_k + T) with them held (zero-order hold, no
+computation delay). Waits use wall-clock timeouts: a frame that never
+answers ends the run with an error naming it. Free-run: steps on a wall
+timer and holds the latest good voltages.
+
+The aerodynamic load is the latest ``/maglev/aero``; the plant waits for the
+first one before step 0 and starts at the equilibrium of that load plus the
+disturbance (z_bj += dz, default the paper's z_b1 = 0.1 mm).
+
+Parameters (ROS): vehicle_file, model (nonlinear|linear), mode
+(lockstep|freerun), control_rate_hz, duration_s (0: until stopped),
+substeps, disturbance_frame, disturbance_dz_m, voltage_timeout_s,
+startup_timeout_s, stop_on_lock_s (<0: never), history_file (.npz written at
+exit: t, gaps, gap rates, currents, speed, run metadata), diagnostics_period_s.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from . import contract, ros_io
+from .core.model import AeroLoad
+from .core.params import ParameterError, load_vehicle_params
+from .core.plant import make_plant
+
+EXIT_OK = 0
+EXIT_TIMEOUT = 3
+EXIT_CONFIG = 2
+
+
+class PlantError(RuntimeError):
+    pass
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("maglev_plant")
+        P = self.declare_parameter
+        self.vehicle_file = P("vehicle_file", "").value
+        self.model_kind = P("model", "nonlinear").value
+        self.mode = P("mode", "lockstep").value
+        self.rate = float(P("control_rate_hz", 1000.0).value)
+        self.duration = float(P("duration_s", 0.0).value)
+        self.substeps = int(P("substeps", 1).value)
+        self.dist_frame = int(P("disturbance_frame", 1).value)
+        self.dist_dz = float(P("disturbance_dz_m", 1.0e-4).value)
+        self.voltage_timeout = float(P("voltage_timeout_s", 2.0).value)
+        self.startup_timeout = float(P("startup_timeout_s", 30.0).value)
+        self.stop_on_lock = float(P("stop_on_lock_s", 0.5).value)
+        self.history_file = P("history_file", "").value
+        self.diag_period = float(P("diagnostics_period_s", 1.0).value)
+        self._validate()
+        self.params = load_vehicle_params(self.vehicle_file or None)
+        opts = {"substeps": self.substeps} if self.model_kind == "nonlinear" else {}
+        self.plant = make_plant(self.params, self.model_kind, **opts)
+        self.T = 1.0 / self.rate
+        self.T_ns = int(round(1e9 / self.rate))
+        self.names = contract.magnet_names()
+        self.frame_names = {j: contract.frame_magnet_names(j) for j in range(1, 5)}
+        self.frame_index = {j: {n: i for i, n in enumerate(v)} for j, v in self.frame_names.items()}
+        q = ros_io.stream_qos()
+        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, q)
+        self.pub_gaps = self.create_publisher(JointState, contract.GAPS, q)
+        self.pub_cur = self.create_publisher(JointState, contract.CURRENTS, q)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
+        noop = lambda m: None  # noqa: E731 - messages are taken in the loop
+        self.sub_v = {j: self.create_subscription(JointState, contract.voltage_topic(j), noop, q)
+                      for j in range(1, 5)}
+        self.sub_aero = self.create_subscription(WrenchStamped, contract.AERO, noop, q)
+        self.sub_speed = self.create_subscription(Float64, contract.SPEED, noop, q)
+        self.loop = ros_io.WaitLoop(self, list(self.sub_v.values()) + [self.sub_aero, self.sub_speed])
+        self.rejects = ros_io.Rejects(self.get_logger())
+        self.speed = 0.0
+        self.load = None
+        # reusable messages
+        self.m_clock = Clock()
+        self.m_gaps = JointState(name=self.names)
+        self.m_cur = JointState(name=self.names)
+        self.voltages = np.zeros(16)
+        self.got = {}
+        self.step = 0
+        self.lock_since = None
+        self.locked_magnets = []
+        self.status = "running"
+        self.error = None
+        self._hist = []
+        self._last_diag = -1e9
+        self.wall_start = None
+        self.wall_loop = 0.0
+
+    def _validate(self):
+        if self.model_kind not in ("nonlinear", "linear"):
+            raise PlantError(f"parameter model: expected nonlinear or linear, got {self.model_kind!r}")
+        if self.mode not in ("lockstep", "freerun"):
+            raise PlantError(f"parameter mode: expected lockstep or freerun, got {self.mode!r}")
+        if not (math.isfinite(self.rate) and 0 < self.rate <= 20000):
+            raise PlantError(f"parameter control_rate_hz: expected 0 < rate <= 20000, got {self.rate!r}")
+        if not 1 <= self.dist_frame <= 4:
+            raise PlantError(f"parameter disturbance_frame: expected 1..4, got {self.dist_frame!r}")
+        if self.substeps < 1:
+            raise PlantError(f"parameter substeps: expected >= 1, got {self.substeps!r}")
+
+    # ---- inputs -----------------------------------------------------------
+    def _drain_aero(self):
+        for m in ros_io.take_all(self.sub_speed, Float64):
+            if math.isfinite(m.data) and m.data >= 0:
+                self.speed = float(m.data)
+            else:
+                self.rejects.reject(contract.SPEED, "non-finite or negative speed", repr(m.data))
+        for m in ros_io.take_all(self.sub_aero, WrenchStamped):
+            lift, mom = m.wrench.force.z, m.wrench.torque.y
+            if not (math.isfinite(lift) and math.isfinite(mom)):
+                self.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
+                continue
+            self.load = AeroLoad(float(lift), float(mom))
+            if self.step > 0 or self.plant.time > 0:
+                self.plant.set_load(self.load)
+
+    def _drain_voltages(self, stamp_ns):
+        for j, sub in self.sub_v.items():
+            topic = contract.voltage_topic(j)
+            for m in ros_io.take_all(sub, JointState):
+                ns = ros_io.stamp_to_ns(m.header.stamp)
+                vals, why = ros_io.check_joint_state(m, self.frame_names[j], "effort", self.frame_index[j])
+                if why:
+                    self.rejects.reject(topic, why.split(":")[0], why)
+                    continue
+                if stamp_ns is not None:
+                    if ns < stamp_ns:
+                        self.rejects.reject(topic, "stale stamp",
+                                            f"stamp {ns * 1e-9:.6f} s, expected {stamp_ns * 1e-9:.6f} s")
+                        continue
+                    if ns > stamp_ns:
+                        self.rejects.reject(topic, "unknown stamp",
+                                            f"stamp {ns * 1e-9:.6f} s is ahead of step {stamp_ns * 1e-9:.6f} s")
+                        continue
+                else:
+                    last = self.got.get(j)
+                    if last is not None and ns < last:
+                        self.rejects.reject(topic, "stale stamp", f"{ns} < {last}")
+                        continue
+                self.voltages[4 * (j - 1):4 * j] = vals
+                self.got[j] = ns
+
+    # ---- outputs ----------------------------------------------------------
+    def _publish(self, t_ns):
+        st = Time()
+        ros_io.set_stamp(st, t_ns)
+        self.m_clock.clock = st
+        self.pub_clock.publish(self.m_clock)
+        p = self.plant
+        g, gr, cur = p.gaps(), p.gap_rates(), p.currents()
+        self.m_gaps.header.stamp = st
+        self.m_gaps.position = g.tolist()
+        self.m_gaps.velocity = gr.tolist()
+        self.pub_gaps.publish(self.m_gaps)
+        self.m_cur.header.stamp = st
+        self.m_cur.effort = cur.tolist()
+        self.pub_cur.publish(self.m_cur)
+        self._hist.append((t_ns * 1e-9, g, gr, cur, self.speed))
+        return g
+
+    def _diagnostics(self, force=False):
+        now = time.monotonic()
+        if not force and now - self._last_diag < self.diag_period:
+            return
+        self._last_diag = now
+        level = DiagnosticStatus.OK
+        msg = f"{self.status}: step {self.step}, sim time {self.plant.time:.3f} s"
+        if self.rejects.total:
+            level = DiagnosticStatus.WARN
+            msg += f", {self.rejects.total} rejected messages"
+        if self.locked_magnets:
+            level = DiagnosticStatus.ERROR
+            msg += f", magnets at the stop: {', '.join(self.locked_magnets)}"
+        if self.error:
+            level = DiagnosticStatus.ERROR
+            msg = self.error
+        vals = {"step": self.step, "sim_time_s": self.plant.time, "model": self.model_kind,
+                "mode": self.mode, "rejected_total": self.rejects.total,
+                "locked_magnets": ",".join(self.locked_magnets)}
+        for (topic, reason), n in self.rejects.counts.items():
+            vals[f"rejected {topic} {reason}"] = n
+        arr = DiagnosticArray()
+        ros_io.set_stamp(arr.header.stamp, self.step * self.T_ns)
+        arr.status = [ros_io.diagnostic_status("maglev plant", "maglev_plant", level, msg, vals)]
+        self.pub_diag.publish(arr)
+
+    # ---- run --------------------------------------------------------------
+    def _wait_startup(self):
+        """Wait for discovery of the controllers and the first aero load."""
+        t0 = time.monotonic()
+        while True:
+            missing = [j for j in range(1, 5)
+                       if self.count_publishers(contract.voltage_topic(j)) < 1]
+            n_gap_subs = self.pub_gaps.get_subscription_count()
+            self.loop.wait(0.02)
+            self._drain_aero()
+            if not missing and self.load is not None and n_gap_subs >= 4 - 0:
+                # every frame's publisher is matched to us: check subscription side too
+                if all(self.sub_v[j].get_publisher_count() >= 1 for j in range(1, 5)):
+                    break
+            if time.monotonic() - t0 > self.startup_timeout:
+                what = []
+                if missing:
+                    what.append("no voltage publisher on " + ", ".join(contract.voltage_topic(j) for j in missing))
+                if self.load is None:
+                    what.append(f"no message on {contract.AERO}")
+                raise PlantError(f"startup timed out after {self.startup_timeout:g} s: " + "; ".join(what))
+        dz = {f"z_b{self.dist_frame}": self.dist_dz} if self.dist_dz else {}
+        self.plant.reset(self.load, dz)
+        # let the subscribers of gaps finish matching (controllers subscribe before they publish)
+        time.sleep(0.2)
+
+    def run(self) -> int:
+        try:
+            self._wait_startup()
+        except PlantError as exc:
+            self.error = str(exc)
+            self.get_logger().error(self.error)
+            self.status = "startup failed"
+            self._diagnostics(force=True)
+            return EXIT_TIMEOUT
+        steps = int(round(self.duration * self.rate)) if self.duration > 0 else None
+        self.get_logger().info(
+            f"running {self.model_kind} plant, {self.mode}, {self.rate:g} Hz"
+            + (f", {steps} steps" if steps else ", until stopped"))
+        self.wall_start = time.monotonic()
+        code = EXIT_OK
+        try:
+            code = self._run_lockstep(steps) if self.mode == "lockstep" else self._run_freerun(steps)
+        finally:
+            self.wall_loop = time.monotonic() - self.wall_start
+            self._diagnostics(force=True)
+        return code
+
+    def _check_state(self):
+        if not self.plant.is_finite():
+            self.error = f"state diverged to non-finite values at t = {self.plant.time:.3f} s"
+            return False
+        at = self.plant.at_stop()
+        if at.any():
+            self.locked_magnets = [n for n, a in zip(self.names, at) if a]
+            if self.lock_since is None:
+                self.lock_since = self.plant.time
+                self.get_logger().warning(
+                    f"magnet lock: {', '.join(self.locked_magnets)} at the stop at t = {self.plant.time:.3f} s")
+            if 0 <= self.stop_on_lock <= self.plant.time - self.lock_since:
+                self.status = "stopped: magnet lock"
+                return False
+        return True
+
+    def _run_lockstep(self, steps):
+        k = 0
+        while steps is None or k < steps:
+            t_ns = k * self.T_ns
+            self.step = k
+            self._publish(t_ns)
+            self.got = {}
+            deadline = time.monotonic() + self.voltage_timeout
+            while len(self.got) < 4:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    missing = [contract.voltage_topic(j) for j in range(1, 5) if j not in self.got]
+                    self.error = (f"no voltage for step {k} (t = {t_ns * 1e-9:.3f} s) within "
+                                  f"{self.voltage_timeout:g} s on {', '.join(missing)}")
+                    self.get_logger().error(self.error)
+                    self.status = "stopped: controller timeout"
+                    return EXIT_TIMEOUT
+                self.loop.wait(remaining)
+                self._drain_voltages(t_ns)
+                self._drain_aero()
+            self.plant.step(self.voltages, self.T)
+            k += 1
+            self.step = k
+            if not self._check_state():
+                break
+            self._diagnostics()
+        else:
+            self.status = "finished"
+        self._publish(k * self.T_ns)
+        if self.status == "running":
+            self.status = "finished"
+        return EXIT_OK
+
+    def _run_freerun(self, steps):
+        k = 0
+        next_t = time.monotonic()
+        while steps is None or k < steps:
+            t_ns = k * self.T_ns
+            self.step = k
+            self._publish(t_ns)
+            next_t += self.T
+            while True:
+                remaining = next_t - time.monotonic()
+                if remaining <= 0:
+                    break
+                self.loop.wait(remaining)
+                self._drain_voltages(None)
+                self._drain_aero()
+            self.plant.step(self.voltages, self.T)
+            k += 1
+            self.step = k
+            if not self._check_state():
+                break
+            self._diagnostics()
+        if self.status == "running":
+            self.status = "finished"
+        return EXIT_OK
+
+    def write_history(self):
+        if not self.history_file:
+            return
+        if self._hist:
+            t = np.array([h[0] for h in self._hist])
+            g = np.array([h[1] for h in self._hist])
+            gr = np.array([h[2] for h in self._hist])
+            c = np.array([h[3] for h in self._hist])
+            v = np.array([h[4] for h in self._hist])
+        else:
+            t = np.zeros(0)
+            g = gr = c = np.zeros((0, 16))
+            v = np.zeros(0)
+        meta = {"steps": self.step, "sim_time_s": self.step * self.T, "wall_time_s": self.wall_loop,
+                "status": self.status, "error": self.error, "model": self.model_kind,
+                "mode": self.mode, "control_rate_hz": self.rate,
+                "rejected": self.rejects.as_dict(), "rejected_total": self.rejects.total,
+                "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
+                "names": self.names}
+        np.savez_compressed(self.history_file, t=t, gaps=g, gap_rates=gr, currents=c, speed=v,
+                            meta=json.dumps(meta))
+
+
+def main(args=None):
+    ros_io.default_env()
+    rclpy.init(args=args)
+    node = None
+    code = EXIT_OK
+    try:
+        node = PlantNode()
+        code = node.run()
+    except (PlantError, ParameterError) as exc:
+        print(f"plant: {exc}", file=sys.stderr)
+        code = EXIT_CONFIG
+    except (KeyboardInterrupt, SystemExit):
+        if node is not None:
+            node.status = "interrupted"
+    finally:
+        if node is not None:
+            try:
+                node.write_history()
+            finally:
+                node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,298 @@
+"""``maglev run SCENARIO.yaml --out DIR``: the main job.
+
+Starts aero, the four controllers (unless ``controller.type: external``) and
+the plant as separate processes (the executables ``ros2 run`` would pick),
+waits for the plant to finish the scenario, stops everything (SIGINT, then
+SIGTERM/SIGKILL; also on Ctrl-C; children die with the runner), and writes
+``DIR/summary.json``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .core import model
+from .core.observe import judge
+from .core.params import default_config_dir, load_vehicle_params
+from .core.scenario import Scenario, load_scenario
+from .core.stability import CriticalSpeedSolver
+
+#: Where each node lives: (package, executable).
+EXECUTABLES = {
+    "plant": ("maglev_sim", "plant"),
+    "aero": ("maglev_sim", "aero"),
+    "pd": ("maglev_controller", "pd"),
+    "pid": ("maglev_controller", "pid"),
+}
+#: Fallback module entry points when no install space is found (development trees).
+MODULES = {
+    "plant": ("maglev_sim.plant_node", "main"),
+    "aero": ("maglev_sim.aero_node", "main"),
+    "pd": ("maglev_controller.controller_node", "main_pd"),
+    "pid": ("maglev_controller.controller_node", "main_pid"),
+}
+
+
+class RunError(RuntimeError):
+    pass
+
+
+def executable(name: str) -> list:
+    """Command line of a node executable, resolved like ``ros2 run`` (ament index)."""
+    pkg, exe = EXECUTABLES[name]
+    try:
+        from ament_index_python.packages import get_package_prefix
+        path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    except Exception:  # noqa: BLE001 - not in an ament environment
+        pass
+    mod, fn = MODULES[name]
+    return [sys.executable, "-c", f"import sys; from {mod} import {fn} as m; sys.exit(m())"]
+
+
+def ros_env(base=None) -> dict:
+    """The environment for the nodes: localhost discovery and a domain of our own."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if not env.get("ROS_DOMAIN_ID"):
+        env["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    return env
+
+
+def _preexec():
+    # the child gets SIGTERM if the runner dies (no orphans even on SIGKILL)
+    try:
+        import ctypes
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001
+        pass
+    os.setpgrp()
+
+
+def _ros_args(node_name: str, params: dict, out: Path) -> list:
+    """``--ros-args`` naming the node and loading its parameters from a file in ``out``."""
+    import yaml
+    f = out / f"{node_name}.params.yaml"
+    f.write_text(yaml.safe_dump({node_name: {"ros__parameters": params}}, sort_keys=False))
+    return ["--ros-args", "-r", f"__node:={node_name}", "--params-file", str(f)]
+
+
+def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
+    """The processes of a scenario: name -> argv."""
+    cmds = {}
+    sp = sc.speed
+    aero = {"profile": sp.profile, "cl": float(sc.cl), "cth": float(sc.cth),
+            "publish_rate_hz": float(sc.aero_rate_hz), "vehicle_file": vehicle_file}
+    if sp.profile == "constant":
+        aero["kmh"] = float(sp.kmh)
+    elif sp.profile == "ramp":
+        aero.update(from_kmh=float(sp.from_kmh), to_kmh=float(sp.to_kmh),
+                    rate_kmh_per_s=float(sp.rate_kmh_per_s), start_s=float(sp.start_s))
+    else:
+        aero["table_t_s"] = [p[0] for p in sp.points]
+        aero["table_kmh"] = [p[1] for p in sp.points]
+    cmds["aero"] = executable("aero") + _ros_args("maglev_aero", aero, out)
+    if sc.controller_type != "external":
+        for j in range(1, 5):
+            p = {"frame": j, "kp": float(sc.kp), "kd": float(sc.kd), "vehicle_file": vehicle_file,
+                 "control_rate_hz": float(sc.control_rate_hz)}
+            if sc.controller_type == "pid":
+                p["ki"] = float(sc.ki)
+            cmds[f"controller{j}"] = (executable(sc.controller_type)
+                                      + _ros_args(f"maglev_{sc.controller_type}_frame{j}", p, out))
+    plant = {"model": sc.plant_model, "mode": sc.plant_mode,
+             "control_rate_hz": float(sc.control_rate_hz), "duration_s": float(sc.duration_s),
+             "substeps": int(sc.substeps), "disturbance_frame": int(sc.disturbance_frame),
+             "disturbance_dz_m": float(sc.disturbance_dz_m),
+             "stop_on_lock_s": -1.0 if sc.stop_on_lock_s is None else float(sc.stop_on_lock_s),
+             "history_file": str(out / "plant_history.npz"), "vehicle_file": vehicle_file,
+             "startup_timeout_s": 60.0 if sc.controller_type == "external" else 30.0}
+    cmds["plant"] = executable("plant") + _ros_args("maglev_plant", plant, out)
+    return cmds
+
+
+class ProcessGroup:
+    """Child processes that are always stopped together."""
+
+    def __init__(self, env, log_dir: Path):
+        self.env = env
+        self.log_dir = log_dir
+        self.procs = {}
+        self._logs = []
+
+    def start(self, name, argv):
+        log = open(self.log_dir / f"{name}.log", "w")
+        self._logs.append(log)
+        self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, preexec_fn=_preexec)
+
+    def stop(self, grace_s: float = 5.0):
+        alive = {n: p for n, p in self.procs.items() if p.poll() is None}
+        for p in alive.values():
+            _signal(p, signal.SIGINT)
+        deadline = time.monotonic() + grace_s
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            while time.monotonic() < deadline and any(p.poll() is None for p in alive.values()):
+                time.sleep(0.05)
+            for p in alive.values():
+                if p.poll() is None:
+                    _signal(p, sig)
+            deadline = time.monotonic() + 2.0
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                pass
+        for log in self._logs:
+            log.close()
+
+
+def _signal(p, sig):
+    try:
+        os.killpg(p.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        try:
+            p.send_signal(sig)
+        except ProcessLookupError:
+            pass
+
+
+def predict(sc: Scenario, params) -> dict:
+    """Critical speeds of the scenario's loop from the model core."""
+    from .core.model import Gains
+    s = CriticalSpeedSolver(params)
+    g = Gains(sc.kp, sc.kd, sc.ki)
+    sampled = s.critical_speed(sc.cl, sc.cth, g, sc.control_rate_hz)
+    cont = s.critical_speed(sc.cl, sc.cth, g, None)
+    return {"predicted_critical_speed_kmh": sampled.critical_speed_kmh,
+            "predicted_mode": sampled.mode,
+            "predicted_criterion": sampled.criterion,
+            "predicted_eigenvalue": None if sampled.eigenvalue is None else sampled.eigenvalue.to_dict(),
+            "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
+            "predicted_continuous_mode": cont.mode}
+
+
+def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
+    sc = load_scenario(scenario_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    vehicle_file = ""
+    if sc.vehicle_file:
+        vf = Path(sc.vehicle_file)
+        if not vf.is_absolute():
+            cand = Path(scenario_path).parent / vf
+            vf = cand if cand.is_file() else default_config_dir() / vf
+        vehicle_file = str(vf.resolve())
+    params = load_vehicle_params(vehicle_file or None)
+    prediction = predict(sc, params) if sc.controller_type != "external" else {
+        "predicted_critical_speed_kmh": None, "predicted_mode": None,
+        "predicted_continuous_critical_speed_kmh": None, "predicted_continuous_mode": None}
+    hist = out / "plant_history.npz"
+    if hist.exists():
+        hist.unlink()
+    env = ros_env()
+    group = ProcessGroup(env, out)
+    cmds = node_commands(sc, out, vehicle_file)
+    (out / "commands.json").write_text(json.dumps(cmds, indent=1))
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+    say(f"maglev run: {sc.source} -> {out}  (ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']})")
+    t_start = time.monotonic()
+    interrupted = False
+    plant_code = None
+    try:
+        for name, argv in cmds.items():
+            if name != "plant":
+                group.start(name, argv)
+        group.start("plant", cmds["plant"])
+        plant = group.procs["plant"]
+        limit = 120.0 + 20.0 * sc.duration_s
+        while plant.poll() is None:
+            time.sleep(0.1)
+            for name, p in group.procs.items():
+                if name != "plant" and p.poll() is not None and p.returncode not in (0, None):
+                    raise RunError(f"{name} exited with status {p.returncode}; see {out / (name + '.log')}")
+            if time.monotonic() - t_start > limit:
+                raise RunError(f"plant did not finish within {limit:.0f} s wall time")
+        plant_code = plant.returncode
+    except KeyboardInterrupt:
+        interrupted = True
+        say("maglev run: interrupted, stopping nodes")
+    finally:
+        group.stop()
+    wall_total = time.monotonic() - t_start
+    summary = summarize(sc, params, out, prediction, wall_total, interrupted, plant_code)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    if plant_code not in (0, None) and not interrupted:
+        err = summary.get("error") or f"plant exited with status {plant_code}"
+        raise RunError(f"{err}; see {out / 'plant.log'}")
+    return summary
+
+
+def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) -> dict:
+    hist = out / "plant_history.npz"
+    summary = {"scenario": sc.source, "name": sc.extra.get("name"), "steps": 0, "sim_time_s": 0.0,
+               "wall_time_s": None, "real_time_factor": None, "wall_time_total_s": wall_total,
+               "control_rate_hz": sc.control_rate_hz, "plant_model": sc.plant_model,
+               "plant_mode": sc.plant_mode, "controller": sc.controller_type,
+               "gains": {"kp": sc.kp, "kd": sc.kd, "ki": sc.ki}, "cl": sc.cl, "cth": sc.cth,
+               "speed": sc.speed.to_dict(), **prediction,
+               "observed": {"verdict": None, "growth_rate_per_s": None, "frequency_hz": None},
+               "failure_mode": None, "failure_speed_kmh": None, "mcap": None,
+               "interrupted": interrupted, "plant_exit_code": plant_code}
+    if not hist.exists():
+        summary["error"] = "the plant wrote no history"
+        return summary
+    with np.load(hist) as h:
+        t, gaps, speed = h["t"], h["gaps"], h["speed"]
+        meta = json.loads(str(h["meta"]))
+    summary.update(steps=meta["steps"], sim_time_s=meta["sim_time_s"], wall_time_s=meta["wall_time_s"],
+                   real_time_factor=(meta["sim_time_s"] / meta["wall_time_s"]
+                                     if meta["wall_time_s"] else None),
+                   plant_status=meta["status"], rejected_messages=meta["rejected"],
+                   error=meta.get("error"))
+    if len(t) > 1:
+        v = judge(t, gaps, params.delta0, names=meta["names"])
+        obs = v.to_dict()
+        if v.onset_time_s is not None:
+            i = int(np.searchsorted(t, v.onset_time_s))
+            obs["onset_speed_kmh"] = float(speed[min(i, len(speed) - 1)] * 3.6)
+        obs["final_speed_kmh"] = float(speed[-1] * 3.6)
+        obs["max_gap_deviation_m"] = float(np.max(np.abs(gaps - params.delta0)))
+        summary["observed"] = obs
+    return summary
+
+
+def format_summary(s: dict) -> str:
+    def f(v, fmt="{:.1f}"):
+        return "-" if v is None else fmt.format(v)
+    o = s["observed"]
+    lines = [f"scenario {s['scenario']}",
+             f"  plant {s['plant_model']} ({s['plant_mode']}), {s['controller']} kp={s['gains']['kp']:g} "
+             f"kd={s['gains']['kd']:g} ki={s['gains']['ki']:g}, C_L={s['cl']:g}, C_theta={s['cth']:g}, "
+             f"{s['control_rate_hz']:g} Hz",
+             f"  {s['steps']} steps, {f(s['sim_time_s'], '{:.2f}')} s sim in {f(s['wall_time_s'], '{:.2f}')} s "
+             f"wall: real-time factor {f(s['real_time_factor'], '{:.2f}')}",
+             f"  predicted: {f(s['predicted_critical_speed_kmh'])} km/h ({s['predicted_mode']}) at "
+             f"{s['control_rate_hz']:g} Hz; continuous {f(s['predicted_continuous_critical_speed_kmh'])} km/h",
+             f"  observed: {o.get('verdict')} (growth {f(o.get('growth_rate_per_s'), '{:+.4f}')} 1/s, "
+             f"{f(o.get('frequency_hz'), '{:.2f}')} Hz)"
+             + (f", final speed {o['final_speed_kmh']:.1f} km/h" if o.get("final_speed_kmh") is not None else "")]
+    if s.get("failure_mode"):
+        lines.append(f"  monitor: {s['failure_mode']} at {f(s['failure_speed_kmh'])} km/h")
+    rej = s.get("rejected_messages") or {}
+    if rej:
+        lines.append(f"  rejected messages: {json.dumps(rej)}")
+    if s.get("error"):
+        lines.append(f"  error: {s['error']}")
+    return "\n".join(lines)
