@@ -22,7 +22,6 @@ import json
 import math
 import sys
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
@@ -36,13 +35,6 @@ from maglev_sim.core.model import AeroLoad, Gains
 from maglev_sim.core.params import ParameterError, load_vehicle_params
 
 from .laws import make_law
-
-GAINS_TOPIC_TEMPLATE = "/maglev/frame{j}/gains"
-
-
-def gains_topic(frame: int) -> str:
-    return GAINS_TOPIC_TEMPLATE.format(j=int(frame))
-
 
 class ControllerNode(Node):
     def __init__(self, law_kind: str):
@@ -65,13 +57,23 @@ class ControllerNode(Node):
         self.index = {n: i for i, n in enumerate(self.names)}
         self.sl = slice(4 * (frame - 1), 4 * frame)
         q = ros_io.stream_qos()
-        self.pub_v = self.create_publisher(JointState, contract.voltage_topic(frame), q)
-        self.pub_gains = self.create_publisher(String, gains_topic(frame), ros_io.latched_qos())
+        # The data path lives on a companion node that no executor spins: its
+        # subscriptions are served by a light wait loop (see spin()), while this
+        # node's parameter services and timers go through a normal executor.
+        self.io = rclpy.create_node(f"{self.get_name()}_io", namespace=self.get_namespace(),
+                                    context=self.context, start_parameter_services=False,
+                                    enable_rosout=False)
+        self.pub_v = self.io.create_publisher(JointState, contract.local(contract.voltage_topic(frame)), q)
+        self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS),
+                                                    lambda m: None, q, raw=True)
+        self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO),
+                                                    lambda m: None, q)
+        self.pub_gains = self.create_publisher(String, contract.local(contract.gains_topic(frame)),
+                                               ros_io.latched_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
-        self.create_subscription(JointState, contract.GAPS, self._on_gaps, q)
-        self.create_subscription(WrenchStamped, contract.AERO, self._on_aero, q)
         self.rejects = ros_io.Rejects(self.get_logger())
-        self.m_v = JointState(name=contract.frame_magnet_names(frame))
+        self.c_gaps = ros_io.JointStateCodec(self.names, fields=("position", "velocity"))
+        self.c_v = ros_io.JointStateCodec(contract.frame_magnet_names(frame), fields=("effort",))
         self.last_ns = None
         self.n_answered = 0
         self.create_timer(1.0, self._diagnostics)
@@ -115,14 +117,12 @@ class ControllerNode(Node):
             return
         self.law.set_load(AeroLoad(lift, mom))
 
-    def _on_gaps(self, m):
-        pos, why = ros_io.check_joint_state(m, self.names, "position", self.index)
-        if why is None:
-            vel, why = ros_io.check_joint_state(m, self.names, "velocity", self.index)
+    def _on_gaps(self, raw):
+        ns, vals, why = self.c_gaps.decode(raw, index=self.index)
         if why:
             self.rejects.reject(contract.GAPS, why.split(":")[0], why)
             return
-        ns = ros_io.stamp_to_ns(m.header.stamp)
+        pos, vel = vals["position"], vals["velocity"]
         if self.last_ns is not None and ns <= self.last_ns:
             if ns < self.last_ns:   # the plant restarted or the message is old
                 self.rejects.reject(contract.GAPS, "stale stamp",
@@ -136,10 +136,31 @@ class ControllerNode(Node):
         dt = 0.0 if self.last_ns is None or ns < self.last_ns else (ns - self.last_ns) * 1e-9
         self.last_ns = ns
         v = self.law.voltages(pos[self.sl], vel[self.sl], dt)
-        self.m_v.header.stamp = m.header.stamp
-        self.m_v.effort = np.asarray(v, dtype=float).tolist()
-        self.pub_v.publish(self.m_v)
+        self.pub_v.publish(self.c_v.encode(ns, effort=v))
         self.n_answered += 1
+
+    def spin(self, executor):
+        """Serve gaps as they come; parameters, timers and services every 20 ms."""
+        loop = ros_io.WaitLoop(self.io, [self.sub_gaps, self.sub_aero])
+        import time as _time
+        next_service = 0.0
+        try:
+            while True:
+                loop.wait(0.02)
+                for m in ros_io.take_all(self.sub_aero, WrenchStamped):
+                    self._on_aero(m)
+                for raw in ros_io.take_raw(self.sub_gaps, JointState):
+                    self._on_gaps(raw)
+                now = _time.monotonic()
+                if now >= next_service:
+                    next_service = now + 0.02
+                    executor.spin_once(timeout_sec=0.0)
+        finally:
+            loop.destroy()
+
+    def destroy_node(self):
+        self.io.destroy_node()
+        super().destroy_node()
 
     def _diagnostics(self):
         level = DiagnosticStatus.WARN if self.rejects.total else DiagnosticStatus.OK
@@ -168,7 +189,7 @@ def _main(law_kind, args=None):
         from rclpy.executors import SingleThreadedExecutor
         ex = SingleThreadedExecutor()
         ex.add_node(node)
-        ex.spin()
+        node.spin(ex)
     except (ValueError, ParameterError) as exc:
         print(f"{law_kind}: {exc}", file=sys.stderr)
         code = 2

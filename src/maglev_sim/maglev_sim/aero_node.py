@@ -55,9 +55,10 @@ class AeroNode(Node):
         self.period_ns = int(round(1e9 / sc.aero_rate_hz))
         self.params = load_vehicle_params(P("vehicle_file", "").value or None)
         q = ros_io.stream_qos()
-        self.pub_speed = self.create_publisher(Float64, contract.SPEED, q)
-        self.pub_aero = self.create_publisher(WrenchStamped, contract.AERO, q)
-        self.sub_clock = self.create_subscription(Clock, contract.CLOCK, lambda m: None, q)
+        self.pub_speed = self.create_publisher(Float64, contract.local(contract.SPEED), q)
+        self.pub_aero = self.create_publisher(WrenchStamped, contract.local(contract.AERO), q)
+        self.sub_clock = self.create_subscription(Clock, contract.local(contract.CLOCK), lambda m: None, q,
+                                                  raw=True)
         self.loop = ros_io.WaitLoop(self, [self.sub_clock])
         self.next_ns = 0
         self.m_speed = Float64()
@@ -82,8 +83,12 @@ class AeroNode(Node):
             got = self.loop.wait(0.1)
             last = None
             if got:
-                for m in ros_io.take_all(self.sub_clock, Clock):
-                    last = ros_io.stamp_to_ns(m.clock)
+                for raw in ros_io.take_raw(self.sub_clock, Clock):
+                    try:
+                        last = ros_io.ClockCodec.decode(raw)
+                    except Exception:  # noqa: BLE001 - a truncated message
+                        self.get_logger().warning("malformed /clock message ignored",
+                                                  throttle_duration_sec=2.0)
             if last is None:
                 if not started:
                     self.publish_at(0)

@@ -32,6 +32,9 @@ CURRENTS = "/maglev/currents"
 AERO = "/maglev/aero"
 SPEED = "/maglev/speed"
 VOLTAGE_TEMPLATE = "/maglev/frame{j}/voltage"
+#: latched (transient local) std_msgs/String, JSON {"frame", "law", "kp", "kd", "ki",
+#: "control_rate_hz"}: how a controller declares its gains to the monitor
+GAINS_TEMPLATE = "/maglev/frame{j}/gains"
 
 #: type names as ROS spells them (package/msg/Type)
 TYPES = {
@@ -47,11 +50,25 @@ TYPES = {
 QOS_DEPTH = 100
 
 
+def local(topic: str) -> str:
+    """The name a node creates the topic with: ``/maglev/...`` becomes
+    ``maglev/...`` so a node namespace (``ros2 launch ... namespace:=veh1``)
+    moves the whole system to ``/veh1/maglev/...``; ``/clock`` and
+    ``/diagnostics`` stay global, as ROS tools expect."""
+    return topic[1:] if topic.startswith("/maglev/") else topic
+
+
 def voltage_topic(frame: int) -> str:
     """``/maglev/frame{j}/voltage`` for frame j = 1..4."""
     if not 1 <= int(frame) <= N_FRAMES:
         raise ValueError(f"frame must be 1..{N_FRAMES}, got {frame!r}")
     return VOLTAGE_TEMPLATE.format(j=int(frame))
+
+
+def gains_topic(frame: int) -> str:
+    """``/maglev/frame{j}/gains``: the latched gain declaration of frame j's controller."""
+    voltage_topic(frame)  # validates the frame
+    return GAINS_TEMPLATE.format(j=int(frame))
 
 
 def magnet_name(frame: int, magnet: int) -> str:
@@ -72,4 +89,5 @@ def all_topics() -> dict:
     t = dict(TYPES)
     for j in range(1, N_FRAMES + 1):
         t[voltage_topic(j)] = "sensor_msgs/msg/JointState"
+        t[gains_topic(j)] = "std_msgs/msg/String"
     return t

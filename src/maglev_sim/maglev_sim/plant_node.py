@@ -26,11 +26,10 @@ import time
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
+from rosgraph_msgs.msg import Clock  # noqa: F401 - the /clock type
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -75,23 +74,25 @@ class PlantNode(Node):
         self.frame_names = {j: contract.frame_magnet_names(j) for j in range(1, 5)}
         self.frame_index = {j: {n: i for i, n in enumerate(v)} for j, v in self.frame_names.items()}
         q = ros_io.stream_qos()
-        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, q)
-        self.pub_gaps = self.create_publisher(JointState, contract.GAPS, q)
-        self.pub_cur = self.create_publisher(JointState, contract.CURRENTS, q)
+        self.pub_clock = self.create_publisher(Clock, contract.local(contract.CLOCK), q)
+        self.pub_gaps = self.create_publisher(JointState, contract.local(contract.GAPS), q)
+        self.pub_cur = self.create_publisher(JointState, contract.local(contract.CURRENTS), q)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
         noop = lambda m: None  # noqa: E731 - messages are taken in the loop
-        self.sub_v = {j: self.create_subscription(JointState, contract.voltage_topic(j), noop, q)
+        self.sub_v = {j: self.create_subscription(JointState, contract.local(contract.voltage_topic(j)),
+                                                  noop, q, raw=True)
                       for j in range(1, 5)}
-        self.sub_aero = self.create_subscription(WrenchStamped, contract.AERO, noop, q)
-        self.sub_speed = self.create_subscription(Float64, contract.SPEED, noop, q)
+        self.sub_aero = self.create_subscription(WrenchStamped, contract.local(contract.AERO), noop, q)
+        self.sub_speed = self.create_subscription(Float64, contract.local(contract.SPEED), noop, q)
         self.loop = ros_io.WaitLoop(self, list(self.sub_v.values()) + [self.sub_aero, self.sub_speed])
         self.rejects = ros_io.Rejects(self.get_logger())
         self.speed = 0.0
         self.load = None
-        # reusable messages
-        self.m_clock = Clock()
-        self.m_gaps = JointState(name=self.names)
-        self.m_cur = JointState(name=self.names)
+        # hot topics go out as raw CDR patched into templates (same bytes as publish(msg))
+        self.c_clock = ros_io.ClockCodec()
+        self.c_gaps = ros_io.JointStateCodec(self.names, fields=("position", "velocity"))
+        self.c_cur = ros_io.JointStateCodec(self.names, fields=("effort",))
+        self.c_volt = {j: ros_io.JointStateCodec(self.frame_names[j], fields=("effort",)) for j in range(1, 5)}
         self.voltages = np.zeros(16)
         self.got = {}
         self.step = 0
@@ -135,12 +136,13 @@ class PlantNode(Node):
     def _drain_voltages(self, stamp_ns):
         for j, sub in self.sub_v.items():
             topic = contract.voltage_topic(j)
-            for m in ros_io.take_all(sub, JointState):
-                ns = ros_io.stamp_to_ns(m.header.stamp)
-                vals, why = ros_io.check_joint_state(m, self.frame_names[j], "effort", self.frame_index[j])
+            codec = self.c_volt[j]
+            for raw in ros_io.take_raw(sub, JointState):
+                ns, vals, why = codec.decode(raw, index=self.frame_index[j])
                 if why:
                     self.rejects.reject(topic, why.split(":")[0], why)
                     continue
+                vals = vals["effort"]
                 if stamp_ns is not None:
                     if ns < stamp_ns:
                         self.rejects.reject(topic, "stale stamp",
@@ -160,19 +162,11 @@ class PlantNode(Node):
 
     # ---- outputs ----------------------------------------------------------
     def _publish(self, t_ns):
-        st = Time()
-        ros_io.set_stamp(st, t_ns)
-        self.m_clock.clock = st
-        self.pub_clock.publish(self.m_clock)
         p = self.plant
         g, gr, cur = p.gaps(), p.gap_rates(), p.currents()
-        self.m_gaps.header.stamp = st
-        self.m_gaps.position = g.tolist()
-        self.m_gaps.velocity = gr.tolist()
-        self.pub_gaps.publish(self.m_gaps)
-        self.m_cur.header.stamp = st
-        self.m_cur.effort = cur.tolist()
-        self.pub_cur.publish(self.m_cur)
+        self.pub_clock.publish(self.c_clock.encode(t_ns))
+        self.pub_gaps.publish(self.c_gaps.encode(t_ns, position=g, velocity=gr))
+        self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
         self._hist.append((t_ns * 1e-9, g, gr, cur, self.speed))
         return g
 
@@ -208,7 +202,7 @@ class PlantNode(Node):
         t0 = time.monotonic()
         while True:
             missing = [j for j in range(1, 5)
-                       if self.count_publishers(contract.voltage_topic(j)) < 1]
+                       if self.count_publishers(self.resolve_topic_name(contract.local(contract.voltage_topic(j)))) < 1]
             n_gap_subs = self.pub_gaps.get_subscription_count()
             self.loop.wait(0.02)
             self._drain_aero()

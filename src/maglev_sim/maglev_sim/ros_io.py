@@ -170,3 +170,198 @@ def diagnostic_level(name: str) -> int:
     from diagnostic_msgs.msg import DiagnosticStatus
     return {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
             "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}[name]
+
+
+# ---------------------------------------------------------------------------
+# raw CDR for the hot topics
+# ---------------------------------------------------------------------------
+import struct as _struct  # noqa: E402
+
+_CDR_ORIGIN = 4   # alignment is relative to the end of the encapsulation header
+
+
+def _align(o, a):
+    return _CDR_ORIGIN + ((o - _CDR_ORIGIN + a - 1) // a) * a
+
+
+class JointStateCodec:
+    """Fast (de)serialisation of sensor_msgs/JointState with fixed names.
+
+    Encoding patches a serialised template (built once with rclpy's own
+    serializer) with the stamp and values, so the bytes are exactly what
+    ``publish(msg)`` would send. Decoding walks the CDR buffer (little-endian
+    XCDR1, as Fast DDS writes it); names are compared as a byte block against
+    the expected ones and only parsed when they differ.
+    """
+
+    FIELDS = ("position", "velocity", "effort")
+
+    def __init__(self, names, fields=("position", "velocity"), frame_id=""):
+        from rclpy.serialization import serialize_message
+        from sensor_msgs.msg import JointState
+        self.names = list(names)
+        self.n = len(self.names)
+        self.fields = tuple(fields)
+        msg = JointState(name=self.names)
+        msg.header.frame_id = frame_id
+        for f in self.fields:
+            setattr(msg, f, [0.0] * self.n)
+        self.template = bytearray(serialize_message(msg))
+        layout = self._walk(bytes(self.template))
+        if layout is None:
+            raise RuntimeError("unexpected CDR layout for sensor_msgs/JointState")
+        self._names_block = layout["names_block"]
+        self._offsets = {f: layout["fields"][f][1] for f in self.fields}
+        # fast path: where the names block and every field sit in a message like the template
+        self._frame_len = bytes(self.template[12:16])
+        self._names_start = 16 + len(frame_id) + 1
+        self._names_start = _align(self._names_start, 4)
+        self._names_end = self._names_start + len(self._names_block)
+        self._fast = {f: (layout["count_offsets"][f], layout["fields"][f][0], layout["fields"][f][1])
+                      for f in self.FIELDS}
+        self._count_n = _struct.pack("<I", self.n)
+        self._count_0 = _struct.pack("<I", 0)
+        self._views = {f: np.frombuffer(self.template, dtype="<f8", count=self.n, offset=o)
+                       for f, o in self._offsets.items()}
+
+    @staticmethod
+    def _walk(b):
+        """Offsets of everything in a serialised JointState, or None if malformed."""
+        try:
+            if b[0:2] not in (b"\x00\x01",):   # CDR little-endian
+                return None
+            o = 4
+            sec, nsec = _struct.unpack_from("<iI", b, o)
+            o += 8
+            (L,) = _struct.unpack_from("<I", b, o)
+            o += 4 + L
+            o = _align(o, 4)
+            names_start = o
+            (count,) = _struct.unpack_from("<I", b, o)
+            o += 4
+            names = []
+            for _ in range(count):
+                o = _align(o, 4)
+                (L,) = _struct.unpack_from("<I", b, o)
+                o += 4
+                if L == 0 or o + L > len(b):
+                    return None
+                names.append(bytes(b[o:o + L - 1]))
+                o += L
+            names_end = o
+            fields = {}
+            counts = {}
+            for f in JointStateCodec.FIELDS:
+                o = _align(o, 4)
+                counts[f] = o
+                (cnt,) = _struct.unpack_from("<I", b, o)
+                o += 4
+                if cnt:
+                    o = _align(o, 8)
+                if o + 8 * cnt > len(b):
+                    return None
+                fields[f] = (cnt, o)
+                o += 8 * cnt
+            return {"stamp": (sec, nsec), "names": names,
+                    "names_block": bytes(b[names_start:names_end]), "fields": fields,
+                    "count_offsets": counts}
+        except (_struct.error, IndexError):
+            return None
+
+    def encode(self, stamp_ns: int, **values) -> bytes:
+        t = self.template
+        _struct.pack_into("<iI", t, 4, int(stamp_ns // 1_000_000_000), int(stamp_ns % 1_000_000_000))
+        for f, v in values.items():
+            self._views[f][:] = v
+        return bytes(t)
+
+    def _decode_fast(self, b, fields):
+        """Values when the message has the template's layout, else None."""
+        if len(b) != len(self.template) or b[12:16] != self._frame_len:
+            return None
+        if b[self._names_start:self._names_end] != self._names_block:
+            return None
+        out = {}
+        for f in self.FIELDS:
+            co, cnt, off = self._fast[f]
+            if b[co:co + 4] != (self._count_n if cnt else self._count_0):
+                return None
+        for f in fields:
+            out[f] = np.frombuffer(b, dtype="<f8", count=self.n, offset=self._fast[f][2])
+        return out
+
+    def decode(self, b, fields=None, index=None):
+        """``(stamp_ns, {field: array}, None)`` or ``(stamp_ns|None, None, reason)``.
+
+        Validates like :func:`check_joint_state` (lengths, names, finiteness);
+        names may come in any order when ``index`` maps name -> position.
+        """
+        fields = fields or self.fields
+        fast = self._decode_fast(b, fields) if all(self._fast[f][1] for f in fields) else None
+        if fast is not None:
+            sec, nsec = _struct.unpack_from("<iI", b, 4)
+            for f, v in fast.items():
+                if not np.isfinite(v).all():
+                    return sec * 1_000_000_000 + nsec, None, f"non-finite value in {f}"
+            return sec * 1_000_000_000 + nsec, fast, None
+        lay = self._walk(b)
+        if lay is None:
+            return None, None, "malformed message"
+        sec, nsec = lay["stamp"]
+        stamp = sec * 1_000_000_000 + nsec
+        order = None
+        if lay["names_block"] != self._names_block:
+            names = [n.decode("utf-8", "replace") for n in lay["names"]]
+            if len(names) != self.n:
+                return stamp, None, f"wrong length: name has {len(names)} entries, expected {self.n}"
+            idx = index or {nm: i for i, nm in enumerate(self.names)}
+            try:
+                order = [idx[nm] for nm in names]
+            except KeyError as exc:
+                return stamp, None, f"unknown name {exc.args[0]!r}"
+            if len(set(order)) != self.n:
+                return stamp, None, "duplicate names"
+        out = {}
+        for f in fields:
+            cnt, off = lay["fields"][f]
+            if cnt != self.n:
+                return stamp, None, f"wrong length: {f} has {cnt} entries, expected {self.n}"
+            v = np.frombuffer(b, dtype="<f8", count=cnt, offset=off)
+            if order is not None:
+                w = np.empty(self.n)
+                w[order] = v
+                v = w
+            if not np.all(np.isfinite(v)):
+                return stamp, None, f"non-finite value in {f}"
+            out[f] = v
+        return stamp, out, None
+
+
+class ClockCodec:
+    """rosgraph_msgs/Clock as 12 raw bytes."""
+
+    def __init__(self):
+        from rclpy.serialization import serialize_message
+        from rosgraph_msgs.msg import Clock
+        self.template = bytearray(serialize_message(Clock()))
+
+    def encode(self, stamp_ns: int) -> bytes:
+        _struct.pack_into("<iI", self.template, 4, int(stamp_ns // 1_000_000_000),
+                          int(stamp_ns % 1_000_000_000))
+        return bytes(self.template)
+
+    @staticmethod
+    def decode(b):
+        sec, nsec = _struct.unpack_from("<iI", b, 4)
+        return sec * 1_000_000_000 + nsec
+
+
+def take_raw(subscription, msg_type):
+    """Every serialised message waiting on a raw subscription, oldest first."""
+    take = subscription.handle.take_message
+    out = []
+    while True:
+        r = take(msg_type, True)
+        if r is None:
+            return out
+        out.append(r[0])

@@ -117,7 +117,8 @@ def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
              "disturbance_dz_m": float(sc.disturbance_dz_m),
              "stop_on_lock_s": -1.0 if sc.stop_on_lock_s is None else float(sc.stop_on_lock_s),
              "history_file": str(out / "plant_history.npz"), "vehicle_file": vehicle_file,
-             "startup_timeout_s": 60.0 if sc.controller_type == "external" else 30.0}
+             "startup_timeout_s": float(sc.startup_timeout_s),
+             "voltage_timeout_s": float(sc.voltage_timeout_s)}
     cmds["plant"] = executable("plant") + _ros_args("maglev_plant", plant, out)
     return cmds
 

@@ -113,6 +113,8 @@ class Scenario:
     plant_mode: str
     substeps: int
     stop_on_lock_s: float | None
+    startup_timeout_s: float
+    voltage_timeout_s: float
     disturbance_frame: int
     disturbance_dz_m: float
     record: bool
@@ -194,7 +196,10 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
         raise _err(src, "control_rate_hz", f"at most 20000 Hz supported, got {rate:g}")
 
     plant = _section(data, "plant", src)
-    _check_keys(plant, {"model", "mode", "substeps", "stop_on_lock_s"}, src, "plant.")
+    _check_keys(plant, {"model", "mode", "substeps", "stop_on_lock_s", "startup_timeout_s",
+                        "voltage_timeout_s"}, src, "plant.")
+    startup_timeout = _num(plant, "startup_timeout_s", src, "plant.", default=60.0, positive=True)
+    voltage_timeout = _num(plant, "voltage_timeout_s", src, "plant.", default=2.0, positive=True)
     model = _choice(plant, "model", PLANT_MODELS, src, "plant.", "nonlinear")
     mode = _choice(plant, "mode", PLANT_MODES, src, "plant.", "lockstep")
     substeps = _num(plant, "substeps", src, "plant.", default=1, positive=True, integer=True)
@@ -265,7 +270,8 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
-                    stop_on_lock_s=stop_on_lock, disturbance_frame=frame, disturbance_dz_m=dz,
+                    stop_on_lock_s=stop_on_lock, startup_timeout_s=startup_timeout,
+                    voltage_timeout_s=voltage_timeout, disturbance_frame=frame, disturbance_dz_m=dz,
                     record=record, vehicle_file=vehicle, source=src,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)})
 

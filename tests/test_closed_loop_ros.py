@@ -1,0 +1,231 @@
+"""The closed loop over ROS 2: plant, aero and controller nodes as processes (maglev run).
+
+The ROS loop is a sampled-data loop at the scenario's control rate, so its boundary is the
+sampled critical speed v*_T of the core (ERRATA "Beyond the paper"), checked at 0.97 and
+1.03 v*_T with the nonlinear plant.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+import yaml
+
+from maglev_sim.core import CriticalSpeedSolver, Gains, load_vehicle_params, operating_point
+
+pytestmark = pytest.mark.ros
+
+DURATION = 10.0
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_vehicle_params()
+
+
+@pytest.fixture(scope="module")
+def maglev_exe(install_dir):
+    return str(install_dir / "maglev_sim" / "lib" / "maglev_sim" / "maglev")
+
+
+def run(maglev_exe, tmp_path, scenario: dict, name="s", check=True, timeout=300):
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(yaml.safe_dump(scenario))
+    out = tmp_path / name
+    p = subprocess.run([maglev_exe, "run", str(f), "--out", str(out), "--json"],
+                       capture_output=True, text=True, timeout=timeout)
+    if check:
+        assert p.returncode == 0, p.stderr + p.stdout
+        return json.loads(p.stdout), out
+    return p, out
+
+
+def scenario(kmh, cl, kp, kd, model="nonlinear", duration=DURATION, **extra):
+    s = {"duration_s": duration, "control_rate_hz": 1000, "plant": {"model": model},
+         "speed": {"profile": "constant", "kmh": float(kmh)}, "aero": {"cl": cl, "cth": 0.0},
+         "controller": {"type": "pd", "kp": kp, "kd": kd}, "disturbance": {"frame": 1, "dz_m": 1e-4}}
+    s.update(extra)
+    return s
+
+
+@pytest.mark.parametrize("case,cl,kp,kd,v_T,mode", [
+    ("dynamic: C_L 0.6, kp 1800, kd 200 (ERRATA 1 kHz: 468.3)", 0.6, 1800, 200, 468.3, "dynamic_instability"),
+    ("static: C_L -0.6, kp 1400, kd 160 (Table 1 / ERRATA: 757.0)", -0.6, 1400, 160, 757.0, "static_instability"),
+])
+def test_nonlinear_loop_over_ros_sampled_boundary(params, maglev_exe, tmp_path, case, cl, kp, kd, v_T, mode):
+    r = CriticalSpeedSolver(params).critical_speed(cl, 0.0, Gains(kp, kd), 1000)
+    assert r.critical_speed_kmh == pytest.approx(v_T, rel=1e-3)
+    lo, _ = run(maglev_exe, tmp_path, scenario(0.97 * v_T, cl, kp, kd), "lo")
+    hi, _ = run(maglev_exe, tmp_path, scenario(1.03 * v_T, cl, kp, kd), "hi")
+    assert lo["observed"]["verdict"] == "stable", lo["observed"]
+    assert hi["observed"]["verdict"] == mode, hi["observed"]
+    for s in (lo, hi):
+        assert s["steps"] == int(DURATION * 1000)
+        assert s["predicted_critical_speed_kmh"] == pytest.approx(v_T, rel=1e-3)
+        assert s["predicted_mode"] == mode
+        assert s["predicted_continuous_critical_speed_kmh"] >= s["predicted_critical_speed_kmh"] - 0.5
+        assert s["rejected_messages"] == {}
+        assert s["real_time_factor"] > 0
+
+
+def test_linear_plant_growth_matches_sampled_eigenvalue(params, maglev_exe, tmp_path):
+    """Linear plant (exactly Eq. 15) above v*_T: growth and frequency within 10 % of the
+    critical eigenvalue of the 1 kHz sampled loop."""
+    v = 1.03 * 468.3
+    s, _ = run(maglev_exe, tmp_path, scenario(v, 0.6, 1800, 200, model="linear"), "lin")
+    ev = operating_point(params, v, 0.6, 0.0, Gains(1800, 200), 1000).critical
+    obs = s["observed"]
+    assert obs["verdict"] == "dynamic_instability"
+    assert obs["growth_rate_per_s"] == pytest.approx(ev.growth_rate, rel=0.10)
+    assert obs["frequency_hz"] == pytest.approx(ev.frequency_hz, rel=0.10)
+
+
+EXTERNAL_CONTROLLER = textwrap.dedent('''
+    # A controller written against the topic contract only: no import of the maglev packages.
+    import math, sys
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+    from sensor_msgs.msg import JointState
+    from geometry_msgs.msg import WrenchStamped
+
+    KP, KD, R, DELTA0 = 1800.0, 200.0, 0.61, 0.010
+    MU0, AREA, TURNS = 4e-7 * math.pi, 0.311, 290.0
+    WEIGHT = 39000 * 9.8 / 16 + 3000 * 9.8 / 4          # per magnet at rest, N
+    BAD = sys.argv[1] == "bad"
+
+    rclpy.init()
+    node = rclpy.create_node("outside_controller")
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+    pubs = {j: node.create_publisher(JointState, f"/maglev/frame{j}/voltage", qos) for j in range(1, 5)}
+    state = {"lift": 0.0, "n": 0}
+
+    def on_aero(m):
+        state["lift"] = m.wrench.force.z
+
+    def on_gaps(m):
+        force = WEIGHT - state["lift"] / 16                  # Eq. 13 with lift only
+        i0 = 2 * DELTA0 / TURNS * math.sqrt(force / (MU0 * AREA))
+        idx = {n: i for i, n in enumerate(m.name)}
+        state["n"] += 1
+        for j in range(1, 5):
+            names = [f"f{j}m{k}" for k in range(1, 5)]
+            v = [R * i0 + KP * (m.position[idx[n]] - DELTA0) + KD * m.velocity[idx[n]] for n in names]
+            if BAD and state["n"] in (5, 6, 7, 8) and j == 2:
+                junk = JointState(name=names, effort=v)
+                junk.header.stamp = m.header.stamp
+                if state["n"] == 5:
+                    junk.effort = [float("nan")] * 4
+                elif state["n"] == 6:
+                    junk.effort = v[:3]
+                    junk.name = names[:3]
+                elif state["n"] == 7:
+                    junk.name = ["f2m1", "f2m2", "f2m3", "bogus"]
+                else:
+                    junk.header.stamp.sec = 0
+                    junk.header.stamp.nanosec = 0   # a stale stamp
+                pubs[j].publish(junk)
+            out = JointState(name=names, effort=v)
+            out.header.stamp = m.header.stamp
+            pubs[j].publish(out)
+
+    node.create_subscription(WrenchStamped, "/maglev/aero", on_aero, qos)
+    node.create_subscription(JointState, "/maglev/gaps", on_gaps, qos)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, Exception):
+        pass
+''')
+
+
+def _start_external(tmp_path, mode):
+    f = tmp_path / "outside_controller.py"
+    f.write_text(EXTERNAL_CONTROLLER)
+    return subprocess.Popen([sys.executable, str(f), mode], env=dict(os.environ),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(p):
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def test_external_controller_closes_the_loop(maglev_exe, tmp_path):
+    """controller.type external: maglev run starts no controllers; one written here closes the loop."""
+    ext = _start_external(tmp_path, "good")
+    try:
+        s, out = run(maglev_exe, tmp_path,
+                     scenario(400.0, 0.6, 1800, 200, duration=3.0, controller={"type": "external"}), "ext")
+    finally:
+        _stop(ext)
+    assert s["steps"] == 3000 and s["controller"] == "external"
+    assert s["observed"]["verdict"] == "stable"
+    assert not any(f.startswith("controller") for f in json.loads((out / "commands.json").read_text()))
+
+
+def test_malformed_voltages_are_rejected_counted_and_survived(maglev_exe, tmp_path):
+    """NaN, wrong length, unknown name and stale stamp: rejected, counted, the run goes on."""
+    ext = _start_external(tmp_path, "bad")
+    try:
+        s, out = run(maglev_exe, tmp_path,
+                     scenario(400.0, 0.6, 1800, 200, duration=2.0, controller={"type": "external"}), "bad")
+    finally:
+        _stop(ext)
+    rej = s["rejected_messages"]["/maglev/frame2/voltage"]
+    assert rej["non-finite value in effort"] == 1
+    assert rej["wrong length"] == 1
+    assert rej["unknown name 'bogus'"] == 1
+    assert rej["stale stamp"] == 1
+    assert s["steps"] == 2000 and s["observed"]["verdict"] == "stable"
+    assert "rejected message on /maglev/frame2/voltage" in (out / "plant.log").read_text()
+
+
+def test_silent_controller_ends_with_clear_error(maglev_exe, tmp_path):
+    """A scenario whose controllers never appear fails with an error naming the topics."""
+    sc = scenario(400.0, 0.6, 1800, 200, duration=1.0, controller={"type": "external"},
+                  plant={"model": "nonlinear", "startup_timeout_s": 3.0})
+    p, out = run(maglev_exe, tmp_path, sc, "silent", check=False, timeout=120)
+    assert p.returncode == 2
+    assert "startup timed out after 3 s" in p.stderr and "/maglev/frame1/voltage" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_malformed_scenario_names_the_key(maglev_exe, tmp_path):
+    sc = scenario(400.0, 0.6, 1800, 200)
+    sc["speed"] = {"profile": "ramp", "from_kmh": 1, "to_kmh": 2, "rate_kmh_per_s": "fast"}
+    p, _ = run(maglev_exe, tmp_path, sc, "malformed", check=False)
+    assert p.returncode == 2
+    assert "speed.rate_kmh_per_s: expected a number, got 'fast'" in p.stderr
+
+
+def _node_processes(out_dir):
+    """Node processes started for this run (their --params-file lies in out_dir)."""
+    ps = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
+    return [line for line in ps.splitlines() if str(out_dir) in line and "__node:=" in line]
+
+
+def test_ctrl_c_stops_everything(maglev_exe, tmp_path):
+    f = tmp_path / "long.yaml"
+    f.write_text(yaml.safe_dump(scenario(400.0, 0.6, 1800, 200, duration=600.0)))
+    out = tmp_path / "long"
+    p = subprocess.Popen([maglev_exe, "run", str(f), "--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "plant.log").exists():
+        time.sleep(0.2)
+    time.sleep(4.0)
+    assert len(_node_processes(out)) == 6
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 130, stderr
+    time.sleep(0.5)
+    assert _node_processes(out) == []
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True and s["steps"] > 0

@@ -1,0 +1,69 @@
+"""Scenario files: every error names the file and the key."""
+import pytest
+import yaml
+
+from maglev_sim.core.params import default_config_dir
+from maglev_sim.core.scenario import ScenarioError, load_scenario, scenario_from_dict
+
+BASE = {"duration_s": 5.0, "speed": {"profile": "constant", "kmh": 400},
+        "aero": {"cl": 0.6}, "controller": {"type": "pd", "kp": 1800, "kd": 200}}
+
+
+def test_shipped_scenarios_load():
+    files = sorted((default_config_dir() / "scenarios").glob("*.yaml"))
+    assert files
+    for f in files:
+        sc = load_scenario(f)
+        assert sc.duration_s > 0
+
+
+@pytest.mark.parametrize("patch,needle", [
+    ({"duration_s": -1}, "duration_s: must be positive"),
+    ({"duration_s": "ten"}, "duration_s: expected a number, got 'ten'"),
+    ({"speed": {"profile": "warp"}}, "speed.profile: expected one of constant, ramp, table"),
+    ({"speed": {"profile": "ramp", "from_kmh": 0, "to_kmh": 10}}, "speed.rate_kmh_per_s: missing"),
+    ({"speed": {"profile": "constant", "kmh": 400, "kph": 3}}, "speed.kph: unknown key"),
+    ({"controller": {"type": "lqr"}}, "controller.type: expected one of pd, pid, external"),
+    ({"controller": {"type": "pd", "ki": 5}}, "controller.ki: a pd controller has no integral gain"),
+    ({"plant": {"model": "quantum"}}, "plant.model: expected one of nonlinear, linear"),
+    ({"disturbance": {"frame": 7}}, "disturbance.frame: expected a frame 1..4"),
+    ({"disturbance": {"dz_m": 0.02}}, "disturbance.dz_m: must be smaller than the 10 mm gap"),
+    ({"control_rate_hz": float("inf")}, "control_rate_hz: expected a finite number"),
+    ({"record": "yes"}, "record: expected true or false"),
+    ({"speeed": 1}, "speeed: unknown key"),
+    ({"speed": {"profile": "table", "points": [[0, 1], [0, 2]]}}, "speed.points[1]: times must increase"),
+])
+def test_bad_scenarios_name_the_key(patch, needle):
+    data = {**BASE, **patch}
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_dict(data, source="scn.yaml")
+    assert str(e.value).startswith("scn.yaml: ")
+    assert needle in str(e.value)
+
+
+def test_missing_speed_section():
+    data = dict(BASE)
+    del data["speed"]
+    with pytest.raises(ScenarioError, match="scn.yaml: speed: missing"):
+        scenario_from_dict(data, source="scn.yaml")
+
+
+def test_profiles():
+    ramp = scenario_from_dict({**BASE, "speed": {"profile": "ramp", "from_kmh": 100, "to_kmh": 200,
+                                                  "rate_kmh_per_s": 10, "start_s": 1}}).speed
+    assert ramp.speed_kmh(0.5) == 100 and ramp.speed_kmh(6.0) == 150 and ramp.speed_kmh(100) == 200
+    assert ramp.time_at_kmh(150) == pytest.approx(6.0)
+    tab = scenario_from_dict({**BASE, "speed": {"profile": "table", "points": [[0, 0], [10, 100]]}}).speed
+    assert tab.speed_kmh(2.5) == pytest.approx(25.0)
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read scenario file"):
+        load_scenario(tmp_path / "none.yaml")
+    f = tmp_path / "bad.yaml"
+    f.write_text("duration_s: [1\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(f)
+    f.write_text(yaml.safe_dump({**BASE, "aero": {"cl": "high"}}))
+    with pytest.raises(ScenarioError, match=f"{f}: aero.cl: expected a number"):
+        load_scenario(f)
