@@ -116,7 +116,8 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
             v = [R * i0 + KP * (m.position[idx[n]] - DELTA0) + KD * m.velocity[idx[n]] for n in names]
             if BAD and state["n"] in (5, 6, 7, 8) and j == 2:
                 junk = JointState(name=names, effort=v)
-                junk.header.stamp = m.header.stamp
+                junk.header.stamp.sec = m.header.stamp.sec       # a copy: m's stamp stays intact
+                junk.header.stamp.nanosec = m.header.stamp.nanosec
                 if state["n"] == 5:
                     junk.effort = [float("nan")] * 4
                 elif state["n"] == 6:
@@ -207,7 +208,7 @@ def test_malformed_scenario_names_the_key(maglev_exe, tmp_path):
 
 def _node_processes(out_dir):
     """Node processes started for this run (their --params-file lies in out_dir)."""
-    ps = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
+    ps = subprocess.run(["ps", "-eww", "-o", "pid,args"], capture_output=True, text=True).stdout
     return [line for line in ps.splitlines() if str(out_dir) in line and "__node:=" in line]
 
 
@@ -217,15 +218,91 @@ def test_ctrl_c_stops_everything(maglev_exe, tmp_path):
     out = tmp_path / "long"
     p = subprocess.Popen([maglev_exe, "run", str(f), "--out", str(out)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and not (out / "plant.log").exists():
-        time.sleep(0.2)
-    time.sleep(4.0)
-    assert len(_node_processes(out)) == 6
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=60)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and len(_node_processes(out)) < 6:
+            time.sleep(0.2)
+        time.sleep(3.0)
+        assert len(_node_processes(out)) == 6
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     assert p.returncode == 130, stderr
     time.sleep(0.5)
     assert _node_processes(out) == []
     s = json.loads((out / "summary.json").read_text())
     assert s["interrupted"] is True and s["steps"] > 0
+
+
+@pytest.mark.parametrize("exe", [("maglev_controller", "pd"), ("maglev_controller", "pid"),
+                                 ("maglev_sim", "aero"), ("maglev_sim", "plant")])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_nodes_exit_on_signal(install_dir, exe, sig):
+    """Each node ends promptly on SIGINT/SIGTERM (no busy loop left behind)."""
+    pkg, name = exe
+    path = install_dir / pkg / "lib" / pkg / name
+    p = subprocess.Popen([str(path), "--ros-args", "-p", "startup_timeout_s:=100.0"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(2.5)
+        assert p.poll() is None, p.stderr.read()
+        p.send_signal(sig)
+        p.wait(timeout=5)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+            pytest.fail(f"{name} did not exit within 5 s of {sig!r}")
+    err = p.stderr.read()
+    assert "Traceback" not in err and "terminate called" not in err, err
+    assert p.returncode == 0, (p.returncode, err)
+
+
+def test_controller_gains_at_runtime(install_dir):
+    """kp set at runtime is taken and re-declared on /maglev/frame1/gains; NaN and text are refused."""
+    import rclpy
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    path = install_dir / "maglev_controller" / "lib" / "maglev_controller" / "pd"
+    p = subprocess.Popen([str(path), "--ros-args", "-r", "__node:=maglev_pd_frame1", "-p", "frame:=1"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy.init()
+    node = rclpy.create_node("gain_tester")
+    try:
+        cli = node.create_client(SetParameters, "/maglev_pd_frame1/set_parameters")
+        assert cli.wait_for_service(timeout_sec=20.0)
+        declared = []
+        node.create_subscription(String, "/maglev/frame1/gains", lambda m: declared.append(json.loads(m.data)),
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+        def set_param(name, value):
+            v = ParameterValue()
+            if isinstance(value, str):
+                v.type, v.string_value = ParameterType.PARAMETER_STRING, value
+            else:
+                v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
+            fut = cli.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=v)]))
+            rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+            return fut.result().results[0]
+
+        ok = set_param("kp", 1500.0)
+        assert ok.successful
+        nan = set_param("kd", float("nan"))
+        assert not nan.successful and "must be finite" in nan.reason
+        text = set_param("kp", "fast")
+        assert not text.successful
+        t0 = time.time()
+        while time.time() - t0 < 10 and not any(d.get("kp") == 1500.0 for d in declared):
+            rclpy.spin_once(node, timeout_sec=0.1)
+        assert any(d["kp"] == 1500.0 and d["kd"] == 200.0 and d["law"] == "pd" for d in declared)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=10)

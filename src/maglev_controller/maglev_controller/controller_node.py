@@ -67,7 +67,7 @@ class ControllerNode(Node):
         self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS),
                                                     lambda m: None, q, raw=True)
         self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO),
-                                                    lambda m: None, q)
+                                                    lambda m: None, ros_io.state_qos())
         self.pub_gains = self.create_publisher(String, contract.local(contract.gains_topic(frame)),
                                                ros_io.latched_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
@@ -75,6 +75,9 @@ class ControllerNode(Node):
         self.c_gaps = ros_io.JointStateCodec(self.names, fields=("position", "velocity"))
         self.c_v = ros_io.JointStateCodec(contract.frame_magnet_names(frame), fields=("effort",))
         self.last_ns = None
+        self._last_v = None
+        self.have_load = False
+        self.waiting_for_load = 0
         self.n_answered = 0
         self.create_timer(1.0, self._diagnostics)
         self._publish_gains()
@@ -116,8 +119,14 @@ class ControllerNode(Node):
             self.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
             return
         self.law.set_load(AeroLoad(lift, mom))
+        self.have_load = True
 
     def _on_gaps(self, raw):
+        if not self.have_load:
+            # without the aero load the feedforward R I0 would be wrong: stay silent, the
+            # lock-step plant asks again (stall re-publish) and the load is there by then
+            self.waiting_for_load += 1
+            return
         ns, vals, why = self.c_gaps.decode(raw, index=self.index)
         if why:
             self.rejects.reject(contract.GAPS, why.split(":")[0], why)
@@ -131,32 +140,52 @@ class ControllerNode(Node):
                     return
                 self.law.reset()    # clock jumped back by > 1 s: a new run
             else:
-                self.rejects.reject(contract.GAPS, "duplicate stamp", f"{ns * 1e-9:.6f} s")
+                # the plant said step k again (its first sample may not have got through):
+                # answer it again with the same voltages, without advancing the law
+                if self._last_v is not None:
+                    self.pub_v.publish(self._last_v)
                 return
         dt = 0.0 if self.last_ns is None or ns < self.last_ns else (ns - self.last_ns) * 1e-9
         self.last_ns = ns
         v = self.law.voltages(pos[self.sl], vel[self.sl], dt)
-        self.pub_v.publish(self.c_v.encode(ns, effort=v))
+        self._last_v = self.c_v.encode(ns, effort=v)
+        self.pub_v.publish(self._last_v)
         self.n_answered += 1
 
     def spin(self, executor):
-        """Serve gaps as they come; parameters, timers and services every 20 ms."""
+        """Serve gaps in this thread; parameters, timers and services in another.
+
+        The executor thread sleeps in its wait set (GIL released) until a
+        parameter request or the diagnostics timer needs it, so it costs the
+        1 kHz data path nothing.
+        """
+        import threading
+        t = threading.Thread(target=self._spin_executor, args=(executor,), daemon=True,
+                             name="ros-services")
+        t.start()
+        self._service_thread = t
         loop = ros_io.WaitLoop(self.io, [self.sub_gaps, self.sub_aero])
-        import time as _time
-        next_service = 0.0
+        p_aero = self.sub_aero.handle.pointer
         try:
             while True:
-                loop.wait(0.02)
-                for m in ros_io.take_all(self.sub_aero, WrenchStamped):
-                    self._on_aero(m)
-                for raw in ros_io.take_raw(self.sub_gaps, JointState):
-                    self._on_gaps(raw)
-                now = _time.monotonic()
-                if now >= next_service:
-                    next_service = now + 0.02
-                    executor.spin_once(timeout_sec=0.0)
+                ready = loop.wait(0.5)
+                if ready:
+                    if p_aero in ready:
+                        for m in ros_io.take_all(self.sub_aero, WrenchStamped):
+                            self._on_aero(m)
+                    for raw in ros_io.take_raw(self.sub_gaps, JointState):
+                        self._on_gaps(raw)
         finally:
             loop.destroy()
+            executor.shutdown(timeout_sec=1.0)
+            t.join(timeout=2.0)
+
+    @staticmethod
+    def _spin_executor(executor):
+        try:
+            executor.spin()
+        except Exception:  # noqa: BLE001 - shutdown races end the thread quietly
+            pass
 
     def destroy_node(self):
         self.io.destroy_node()
@@ -167,7 +196,8 @@ class ControllerNode(Node):
         msg = f"frame {self.frame} {self.law_kind}: answered {self.n_answered} gap messages"
         if self.rejects.total:
             msg += f", rejected {self.rejects.total}"
-        vals = {"frame": self.frame, "law": self.law_kind, "kp": self.law.gains.kp,
+        vals = {"frame": self.frame, "law": self.law_kind, "have_aero_load": self.have_load,
+                "gaps_ignored_waiting_for_load": self.waiting_for_load, "kp": self.law.gains.kp,
                 "kd": self.law.gains.kd, "ki": self.law.gains.ki, "answered": self.n_answered,
                 "rejected_total": self.rejects.total}
         for (topic, reason), n in self.rejects.counts.items():

@@ -55,8 +55,9 @@ class AeroNode(Node):
         self.period_ns = int(round(1e9 / sc.aero_rate_hz))
         self.params = load_vehicle_params(P("vehicle_file", "").value or None)
         q = ros_io.stream_qos()
-        self.pub_speed = self.create_publisher(Float64, contract.local(contract.SPEED), q)
-        self.pub_aero = self.create_publisher(WrenchStamped, contract.local(contract.AERO), q)
+        lq = ros_io.state_qos()
+        self.pub_speed = self.create_publisher(Float64, contract.local(contract.SPEED), lq)
+        self.pub_aero = self.create_publisher(WrenchStamped, contract.local(contract.AERO), lq)
         self.sub_clock = self.create_subscription(Clock, contract.local(contract.CLOCK), lambda m: None, q,
                                                   raw=True)
         self.loop = ros_io.WaitLoop(self, [self.sub_clock])
@@ -80,7 +81,7 @@ class AeroNode(Node):
         # t = 0 until the plant's clock arrives; repeat it while nobody listens yet
         started = False
         while True:
-            got = self.loop.wait(0.1)
+            got = self.loop.wait(0.1 if started else 0.02)
             last = None
             if got:
                 for raw in ros_io.take_raw(self.sub_clock, Clock):

@@ -26,6 +26,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
@@ -47,6 +48,41 @@ class PlantError(RuntimeError):
     pass
 
 
+class _History:
+    """Every published sample, in preallocated blocks (no per-step Python objects)."""
+
+    BLOCK = 8192
+
+    def __init__(self):
+        self._blocks = []
+        self._n = self.BLOCK
+
+    def _new_block(self):
+        self._blocks.append((np.empty(self.BLOCK), np.empty((self.BLOCK, 16)),
+                             np.empty((self.BLOCK, 16)), np.empty((self.BLOCK, 16)),
+                             np.empty(self.BLOCK)))
+        self._n = 0
+
+    def append(self, t, gaps, rates, currents, speed):
+        if self._n == self.BLOCK:
+            self._new_block()
+        b, i = self._blocks[-1], self._n
+        b[0][i] = t
+        b[1][i] = gaps
+        b[2][i] = rates
+        b[3][i] = currents
+        b[4][i] = speed
+        self._n += 1
+
+    def arrays(self):
+        if not self._blocks:
+            return np.zeros(0), np.zeros((0, 16)), np.zeros((0, 16)), np.zeros((0, 16)), np.zeros(0)
+        parts = [[blk[k] for blk in self._blocks] for k in range(5)]
+        for p in parts:
+            p[-1] = p[-1][:self._n]
+        return tuple(np.concatenate(p) for p in parts)
+
+
 class PlantNode(Node):
     def __init__(self):
         super().__init__("maglev_plant")
@@ -64,6 +100,8 @@ class PlantNode(Node):
         self.stop_on_lock = float(P("stop_on_lock_s", 0.5).value)
         self.history_file = P("history_file", "").value
         self.diag_period = float(P("diagnostics_period_s", 1.0).value)
+        self.rtf_target = float(P("real_time_factor", 1.0).value)
+        self.stall_s = float(P("stall_republish_s", 0.05).value)
         self._validate()
         self.params = load_vehicle_params(self.vehicle_file or None)
         opts = {"substeps": self.substeps} if self.model_kind == "nonlinear" else {}
@@ -82,9 +120,14 @@ class PlantNode(Node):
         self.sub_v = {j: self.create_subscription(JointState, contract.local(contract.voltage_topic(j)),
                                                   noop, q, raw=True)
                       for j in range(1, 5)}
-        self.sub_aero = self.create_subscription(WrenchStamped, contract.local(contract.AERO), noop, q)
-        self.sub_speed = self.create_subscription(Float64, contract.local(contract.SPEED), noop, q)
+        self.sub_aero = self.create_subscription(WrenchStamped, contract.local(contract.AERO), noop,
+                                                 ros_io.state_qos())
+        self.sub_speed = self.create_subscription(Float64, contract.local(contract.SPEED), noop,
+                                                  ros_io.state_qos())
         self.loop = ros_io.WaitLoop(self, list(self.sub_v.values()) + [self.sub_aero, self.sub_speed])
+        self.v_topics = {j: contract.voltage_topic(j) for j in range(1, 5)}
+        self._ptr = {j: s.handle.pointer for j, s in self.sub_v.items()}
+        self._aero_ptrs = {self.sub_aero.handle.pointer, self.sub_speed.handle.pointer}
         self.rejects = ros_io.Rejects(self.get_logger())
         self.speed = 0.0
         self.load = None
@@ -95,12 +138,15 @@ class PlantNode(Node):
         self.c_volt = {j: ros_io.JointStateCodec(self.frame_names[j], fields=("effort",)) for j in range(1, 5)}
         self.voltages = np.zeros(16)
         self.got = {}
+        self.republished = set()   # stamps sent twice: a late second answer is not an error
+        self.late_duplicates = 0
+        self.republish_count = 0
         self.step = 0
         self.lock_since = None
         self.locked_magnets = []
         self.status = "running"
         self.error = None
-        self._hist = []
+        self._hist = _History()
         self._last_diag = -1e9
         self.wall_start = None
         self.wall_loop = 0.0
@@ -116,6 +162,9 @@ class PlantNode(Node):
             raise PlantError(f"parameter disturbance_frame: expected 1..4, got {self.dist_frame!r}")
         if self.substeps < 1:
             raise PlantError(f"parameter substeps: expected >= 1, got {self.substeps!r}")
+        if not (math.isfinite(self.rtf_target) and self.rtf_target >= 0):
+            raise PlantError(f"parameter real_time_factor: expected >= 0 (0: as fast as possible), "
+                             f"got {self.rtf_target!r}")
 
     # ---- inputs -----------------------------------------------------------
     def _drain_aero(self):
@@ -133,9 +182,11 @@ class PlantNode(Node):
             if self.step > 0 or self.plant.time > 0:
                 self.plant.set_load(self.load)
 
-    def _drain_voltages(self, stamp_ns):
+    def _drain_voltages(self, stamp_ns, ready=None):
         for j, sub in self.sub_v.items():
-            topic = contract.voltage_topic(j)
+            if ready is not None and self._ptr[j] not in ready:
+                continue
+            topic = self.v_topics[j]
             codec = self.c_volt[j]
             for raw in ros_io.take_raw(sub, JointState):
                 ns, vals, why = codec.decode(raw, index=self.frame_index[j])
@@ -144,6 +195,9 @@ class PlantNode(Node):
                     continue
                 vals = vals["effort"]
                 if stamp_ns is not None:
+                    if ns < stamp_ns and ns in self.republished:
+                        self.late_duplicates += 1
+                        continue
                     if ns < stamp_ns:
                         self.rejects.reject(topic, "stale stamp",
                                             f"stamp {ns * 1e-9:.6f} s, expected {stamp_ns * 1e-9:.6f} s")
@@ -164,10 +218,11 @@ class PlantNode(Node):
     def _publish(self, t_ns):
         p = self.plant
         g, gr, cur = p.gaps(), p.gap_rates(), p.currents()
+        self._gaps_bytes = self.c_gaps.encode(t_ns, position=g, velocity=gr)
+        self.pub_gaps.publish(self._gaps_bytes)      # first: the controllers start at once
         self.pub_clock.publish(self.c_clock.encode(t_ns))
-        self.pub_gaps.publish(self.c_gaps.encode(t_ns, position=g, velocity=gr))
         self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
-        self._hist.append((t_ns * 1e-9, g, gr, cur, self.speed))
+        self._hist.append(t_ns * 1e-9, g, gr, cur, self.speed)
         return g
 
     def _diagnostics(self, force=False):
@@ -187,6 +242,7 @@ class PlantNode(Node):
             level = DiagnosticStatus.ERROR
             msg = self.error
         vals = {"step": self.step, "sim_time_s": self.plant.time, "model": self.model_kind,
+                "republished_steps": self.republish_count,
                 "mode": self.mode, "rejected_total": self.rejects.total,
                 "locked_magnets": ",".join(self.locked_magnets)}
         for (topic, reason), n in self.rejects.counts.items():
@@ -194,26 +250,30 @@ class PlantNode(Node):
         arr = DiagnosticArray()
         ros_io.set_stamp(arr.header.stamp, self.step * self.T_ns)
         arr.status = [ros_io.diagnostic_status("maglev plant", "maglev_plant", level, msg, vals)]
-        self.pub_diag.publish(arr)
+        if self.context.ok():
+            self.pub_diag.publish(arr)
 
     # ---- run --------------------------------------------------------------
     def _wait_startup(self):
         """Wait for discovery of the controllers and the first aero load."""
         t0 = time.monotonic()
         while True:
-            missing = [j for j in range(1, 5)
-                       if self.count_publishers(self.resolve_topic_name(contract.local(contract.voltage_topic(j)))) < 1]
-            n_gap_subs = self.pub_gaps.get_subscription_count()
             self.loop.wait(0.02)
             self._drain_aero()
-            if not missing and self.load is not None and n_gap_subs >= 4 - 0:
-                # every frame's publisher is matched to us: check subscription side too
-                if all(self.sub_v[j].get_publisher_count() >= 1 for j in range(1, 5)):
-                    break
+            missing = [j for j in range(1, 5) if self.sub_v[j].get_publisher_count() < 1]
+            n_gap_subs = self.pub_gaps.get_subscription_count()
+            # one controller process may serve several frames, so one subscriber of the
+            # gaps is enough; a frame whose subscription matches late is covered by the
+            # stall re-publish of the lock-step loop
+            if not missing and self.load is not None and n_gap_subs >= 1:
+                break
             if time.monotonic() - t0 > self.startup_timeout:
                 what = []
                 if missing:
-                    what.append("no voltage publisher on " + ", ".join(contract.voltage_topic(j) for j in missing))
+                    what.append("no voltage publisher on "
+                                + ", ".join(contract.voltage_topic(j) for j in missing))
+                if n_gap_subs < 1:
+                    what.append(f"no subscriber of {contract.GAPS}")
                 if self.load is None:
                     what.append(f"no message on {contract.AERO}")
                 raise PlantError(f"startup timed out after {self.startup_timeout:g} s: " + "; ".join(what))
@@ -235,10 +295,18 @@ class PlantNode(Node):
         self.get_logger().info(
             f"running {self.model_kind} plant, {self.mode}, {self.rate:g} Hz"
             + (f", {steps} steps" if steps else ", until stopped"))
+        import gc
+        gc.collect()
+        gc.freeze()   # start-up objects need no more collecting: keeps GC pauses out of the loop
         self.wall_start = time.monotonic()
         code = EXIT_OK
         try:
             code = self._run_lockstep(steps) if self.mode == "lockstep" else self._run_freerun(steps)
+        except RCLError:
+            if self.context.ok():
+                raise
+            self.status = "interrupted"     # shut down (SIGINT/SIGTERM) in the middle of a publish
+            code = EXIT_OK
         finally:
             self.wall_loop = time.monotonic() - self.wall_start
             self._diagnostics(force=True)
@@ -260,16 +328,42 @@ class PlantNode(Node):
                 return False
         return True
 
+    #: the plant may run this far ahead of the wall clock before it sleeps (s): fewer,
+    #: longer sleeps keep the loop's throughput; the sim clock leads by at most this
+    PACE_SLACK_S = 0.005
+
+    def _pace(self, k):
+        """Hold the real-time factor at its target (0: as fast as possible)."""
+        if self.rtf_target > 0:
+            due = self.wall_start + k * self.T / self.rtf_target
+            delay = due - time.monotonic()
+            if delay > self.PACE_SLACK_S:
+                time.sleep(delay)
+
     def _run_lockstep(self, steps):
         k = 0
         while steps is None or k < steps:
             t_ns = k * self.T_ns
             self.step = k
+            self._pace(k)
             self._publish(t_ns)
             self.got = {}
-            deadline = time.monotonic() + self.voltage_timeout
+            now = time.monotonic()
+            # step 0 may still be waiting for late discovery (a controller answers only once it
+            # has the aero load): allow it the start-up timeout
+            deadline = now + (self.voltage_timeout if k > 0 else max(self.voltage_timeout,
+                                                                     self.startup_timeout))
+            stall = now + self.stall_s
             while len(self.got) < 4:
-                remaining = deadline - time.monotonic()
+                now = time.monotonic()
+                if now >= stall:
+                    # discovery can match before the first sample gets through: say it again
+                    # (the stamp makes the controllers answer the same step, idempotently)
+                    self.pub_gaps.publish(self._gaps_bytes)
+                    self.republished.add(t_ns)
+                    self.republish_count += 1
+                    stall = now + self.stall_s
+                remaining = deadline - now
                 if remaining <= 0:
                     missing = [contract.voltage_topic(j) for j in range(1, 5) if j not in self.got]
                     self.error = (f"no voltage for step {k} (t = {t_ns * 1e-9:.3f} s) within "
@@ -277,17 +371,17 @@ class PlantNode(Node):
                     self.get_logger().error(self.error)
                     self.status = "stopped: controller timeout"
                     return EXIT_TIMEOUT
-                self.loop.wait(remaining)
-                self._drain_voltages(t_ns)
-                self._drain_aero()
+                ready = self.loop.wait(min(remaining, max(stall - now, 0.001)))
+                if ready:
+                    self._drain_voltages(t_ns, ready)
+                    if not ready.isdisjoint(self._aero_ptrs):
+                        self._drain_aero()
             self.plant.step(self.voltages, self.T)
             k += 1
             self.step = k
             if not self._check_state():
                 break
             self._diagnostics()
-        else:
-            self.status = "finished"
         self._publish(k * self.T_ns)
         if self.status == "running":
             self.status = "finished"
@@ -321,20 +415,13 @@ class PlantNode(Node):
     def write_history(self):
         if not self.history_file:
             return
-        if self._hist:
-            t = np.array([h[0] for h in self._hist])
-            g = np.array([h[1] for h in self._hist])
-            gr = np.array([h[2] for h in self._hist])
-            c = np.array([h[3] for h in self._hist])
-            v = np.array([h[4] for h in self._hist])
-        else:
-            t = np.zeros(0)
-            g = gr = c = np.zeros((0, 16))
-            v = np.zeros(0)
+        t, g, gr, c, v = self._hist.arrays()
         meta = {"steps": self.step, "sim_time_s": self.step * self.T, "wall_time_s": self.wall_loop,
                 "status": self.status, "error": self.error, "model": self.model_kind,
                 "mode": self.mode, "control_rate_hz": self.rate,
                 "rejected": self.rejects.as_dict(), "rejected_total": self.rejects.total,
+                "republished_steps": self.republish_count, "late_duplicates": self.late_duplicates,
+                "real_time_factor_target": self.rtf_target,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
                 "names": self.names}
         np.savez_compressed(self.history_file, t=t, gaps=g, gap_rates=gr, currents=c, speed=v,

@@ -27,6 +27,15 @@ def stream_qos(depth: int = contract.QOS_DEPTH) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def state_qos(depth: int = contract.QOS_DEPTH) -> QoSProfile:
+    """RELIABLE, KEEP_LAST(depth), TRANSIENT_LOCAL: the slowly changing inputs
+    (/maglev/aero, /maglev/speed) that a node joining late must still get;
+    VOLATILE subscribers match it too."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def latched_qos() -> QoSProfile:
     """RELIABLE, KEEP_LAST(1), TRANSIENT_LOCAL: state that late joiners must see."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -108,8 +117,10 @@ class WaitLoop:
     """A minimal executor replacement for hot loops: one rcl wait set over
     the given subscriptions plus the SIGINT guard condition.
 
-    ``wait(timeout_s)`` returns True when something may be ready, False on
-    timeout, and raises :class:`SystemExit` once the context is shut down.
+    ``wait(timeout_s)`` returns the set of ready subscription pointers
+    (``sub.handle.pointer``; empty on timeout), and raises
+    :class:`SystemExit` once the context is shut down. Never poll with a
+    zero timeout in a hot loop: an empty wait costs ~60 us.
     """
 
     def __init__(self, node, subscriptions):
@@ -129,7 +140,7 @@ class WaitLoop:
         ws.wait(-1 if timeout_s is None else max(0, int(timeout_s * 1e9)))
         if not self._ctx.ok():
             raise SystemExit(0)
-        return bool(ws.get_ready_entities("subscription"))
+        return set(ws.get_ready_entities("subscription"))
 
     def destroy(self):
         try:
@@ -210,13 +221,16 @@ class JointStateCodec:
         layout = self._walk(bytes(self.template))
         if layout is None:
             raise RuntimeError("unexpected CDR layout for sensor_msgs/JointState")
+        # CDR padding between strings is not initialised by every serializer: compare
+        # only the spans that carry the names (length, characters, NUL)
         self._names_block = layout["names_block"]
+        self._name_spans = layout["name_spans"]
+        for (i, j), (k, _) in zip(self._name_spans, self._name_spans[1:] + [(None, None)]):
+            if k is not None:
+                self.template[j:k] = bytes(k - j)   # deterministic zero padding in what we send
         self._offsets = {f: layout["fields"][f][1] for f in self.fields}
         # fast path: where the names block and every field sit in a message like the template
         self._frame_len = bytes(self.template[12:16])
-        self._names_start = 16 + len(frame_id) + 1
-        self._names_start = _align(self._names_start, 4)
-        self._names_end = self._names_start + len(self._names_block)
         self._fast = {f: (layout["count_offsets"][f], layout["fields"][f][0], layout["fields"][f][1])
                       for f in self.FIELDS}
         self._count_n = _struct.pack("<I", self.n)
@@ -240,12 +254,14 @@ class JointStateCodec:
             (count,) = _struct.unpack_from("<I", b, o)
             o += 4
             names = []
+            spans = [(names_start, names_start + 4)]
             for _ in range(count):
                 o = _align(o, 4)
                 (L,) = _struct.unpack_from("<I", b, o)
-                o += 4
-                if L == 0 or o + L > len(b):
+                if L == 0 or o + 4 + L > len(b):
                     return None
+                spans.append((o, o + 4 + L))      # length, characters, NUL; not the padding
+                o += 4
                 names.append(bytes(b[o:o + L - 1]))
                 o += L
             names_end = o
@@ -262,8 +278,8 @@ class JointStateCodec:
                     return None
                 fields[f] = (cnt, o)
                 o += 8 * cnt
-            return {"stamp": (sec, nsec), "names": names,
-                    "names_block": bytes(b[names_start:names_end]), "fields": fields,
+            return {"stamp": (sec, nsec), "names": names, "name_spans": spans,
+                    "names_block": b"".join(bytes(b[i:j]) for i, j in spans), "fields": fields,
                     "count_offsets": counts}
         except (_struct.error, IndexError):
             return None
@@ -279,7 +295,7 @@ class JointStateCodec:
         """Values when the message has the template's layout, else None."""
         if len(b) != len(self.template) or b[12:16] != self._frame_len:
             return None
-        if b[self._names_start:self._names_end] != self._names_block:
+        if b"".join([b[i:j] for i, j in self._name_spans]) != self._names_block:
             return None
         out = {}
         for f in self.FIELDS:

@@ -69,15 +69,43 @@ def ros_env(base=None) -> dict:
     return env
 
 
-def _preexec():
-    # the child gets SIGTERM if the runner dies (no orphans even on SIGKILL)
+def _preexec(rt_priority: int = 0):
+    def setup():
+        # the child gets SIGTERM if the runner dies (no orphans even on SIGKILL)
+        try:
+            import ctypes
+            libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except Exception:  # noqa: BLE001
+            pass
+        os.setpgrp()
+        if rt_priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+            except (PermissionError, OSError):
+                pass  # not permitted here: normal scheduling (reported in the summary)
+    return setup
+
+
+def realtime_available(priority: int) -> bool:
+    """Whether this process may give its children SCHED_FIFO ``priority``."""
+    if priority <= 0:
+        return False
     try:
-        import ctypes
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except Exception:  # noqa: BLE001
-        pass
-    os.setpgrp()
+        lo, hi = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+        if not lo <= priority <= hi:
+            return False
+        pid = os.fork()
+        if pid == 0:  # try in a throw-away child, never in the runner itself
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                os._exit(0)
+            except BaseException:  # noqa: BLE001
+                os._exit(1)
+        _, status = os.waitpid(pid, 0)
+        return os.waitstatus_to_exitcode(status) == 0
+    except (AttributeError, OSError):
+        return False
 
 
 def _ros_args(node_name: str, params: dict, out: Path) -> list:
@@ -118,7 +146,8 @@ def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
              "stop_on_lock_s": -1.0 if sc.stop_on_lock_s is None else float(sc.stop_on_lock_s),
              "history_file": str(out / "plant_history.npz"), "vehicle_file": vehicle_file,
              "startup_timeout_s": float(sc.startup_timeout_s),
-             "voltage_timeout_s": float(sc.voltage_timeout_s)}
+             "voltage_timeout_s": float(sc.voltage_timeout_s),
+             "real_time_factor": float(sc.real_time_factor)}
     cmds["plant"] = executable("plant") + _ros_args("maglev_plant", plant, out)
     return cmds
 
@@ -132,11 +161,11 @@ class ProcessGroup:
         self.procs = {}
         self._logs = []
 
-    def start(self, name, argv):
+    def start(self, name, argv, rt_priority: int = 0):
         log = open(self.log_dir / f"{name}.log", "w")
         self._logs.append(log)
         self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, preexec_fn=_preexec)
+                                            stdin=subprocess.DEVNULL, preexec_fn=_preexec(rt_priority))
 
     def stop(self, grace_s: float = 5.0):
         alive = {n: p for n, p in self.procs.items() if p.poll() is None}
@@ -211,11 +240,16 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     t_start = time.monotonic()
     interrupted = False
     plant_code = None
+    rt = sc.realtime_priority if realtime_available(sc.realtime_priority) else 0
+    if sc.realtime_priority and not rt:
+        say(f"maglev run: SCHED_FIFO {sc.realtime_priority} not permitted here; normal scheduling")
     try:
         for name, argv in cmds.items():
             if name != "plant":
-                group.start(name, argv)
-        group.start("plant", cmds["plant"])
+                # the lock-step loop (plant and controllers) runs SCHED_FIFO when permitted;
+                # aero is not on its critical path
+                group.start(name, argv, rt if name.startswith("controller") else 0)
+        group.start("plant", cmds["plant"], rt)
         plant = group.procs["plant"]
         limit = 120.0 + 20.0 * sc.duration_s
         while plant.poll() is None:
@@ -233,6 +267,7 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
         group.stop()
     wall_total = time.monotonic() - t_start
     summary = summarize(sc, params, out, prediction, wall_total, interrupted, plant_code)
+    summary["realtime_priority"] = rt
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     if plant_code not in (0, None) and not interrupted:
         err = summary.get("error") or f"plant exited with status {plant_code}"
@@ -261,6 +296,8 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    real_time_factor=(meta["sim_time_s"] / meta["wall_time_s"]
                                      if meta["wall_time_s"] else None),
                    plant_status=meta["status"], rejected_messages=meta["rejected"],
+                   republished_steps=meta.get("republished_steps"),
+                   real_time_factor_target=meta.get("real_time_factor_target"),
                    error=meta.get("error"))
     if len(t) > 1:
         v = judge(t, gaps, params.delta0, names=meta["names"])

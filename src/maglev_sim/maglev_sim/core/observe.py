@@ -39,9 +39,15 @@ class ModeEstimate:
 
 
 def _decimate(t, x, max_rate_hz):
+    """Block means of ``step`` samples: a FIR low-pass that keeps exponentials exponential
+    (z -> z^step) and stops faster content from aliasing into the fit."""
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     step = max(1, int(round(1.0 / (max_rate_hz * dt))))
-    return t[::step], x[::step], dt * step
+    n = (len(t) // step) * step
+    if step == 1 or n == 0:
+        return t, x, dt
+    xb = x[:n].reshape(n // step, step, *x.shape[1:]).mean(axis=1)
+    return t[:n:step], xb, dt * step
 
 
 def dominant_mode(t, x, order: int = 8, sample_rate_hz: float = 50.0) -> ModeEstimate | None:

@@ -93,9 +93,9 @@ class NonlinearPlant:
         self._spring_preload = self._GT @ np.full(len(G), self._preload)
         self._load = AeroLoad(0.0, 0.0)
         self._ext = self._gravity.copy()
-        self.q = np.zeros(model.N_DOF)
-        self.qd = np.zeros(model.N_DOF)
-        self.current = np.zeros(params.n_magnets)
+        self._y = np.zeros(2 * model.N_DOF + params.n_magnets)
+        self._prepare()
+        self.set_load(self._load)
         self.time = 0.0
 
     # -- set-up -----------------------------------------------------------
@@ -105,6 +105,7 @@ class NonlinearPlant:
         ext[0] -= load.lift
         ext[1] += load.moment
         self._ext = ext
+        self._ext_acc = self._Minv * ext
 
     @property
     def load(self) -> AeroLoad:
@@ -114,29 +115,43 @@ class NonlinearPlant:
         """Start at the paper's equilibrium for ``load`` plus displacements (m, rad)."""
         self.set_load(load)
         eq = model.equilibrium(self.p, load)
-        self.q[:] = 0.0
-        self.qd[:] = 0.0
-        self.q[0], self.q[1] = static_car_body_offset(self.p, load)
-        self.current[:] = np.nan_to_num(eq.current.reshape(-1), nan=0.0)
+        y = np.zeros_like(self._y)
+        y[0], y[1] = static_car_body_offset(self.p, load)
+        y[20:] = np.nan_to_num(eq.current.reshape(-1), nan=0.0)
         for name, v in (displacements or {}).items():
-            self.q[model.DOF_NAMES.index(name)] += float(v)
+            y[model.DOF_NAMES.index(name)] += float(v)
+        self._y = y
         self.time = 0.0
 
     # -- dynamics ---------------------------------------------------------
-    def _deriv(self, q, qd, I, V):
-        gap = self.p.delta0 + self._H @ q
-        gap_rate = self._H @ qd
+    def _prepare(self):
+        """Matrices of the packed state y = [q (10), q' (10), I (16)]."""
+        n = model.N_DOF
+        H2 = np.zeros((32, 2 * n))
+        H2[:16, :n] = self._H
+        H2[16:, n:] = self._H
+        self._H2 = H2                                    # [gap fluctuation; gap rate] = H2 y[:20]
+        self._Bq = -self._Minv[:, None] * np.hstack([self._Ks, self._Cs])   # (10, 20)
+        self._Bf = -self._Minv[:, None] * self._HT                           # (10, 16)
+
+    def _deriv(self, y, V):
+        gr = self._H2 @ y[:20]
+        gap = self.p.delta0 + gr[:16]
+        rate = gr[16:]
         geff = np.maximum(gap - self.stop_gap, FORCE_GAP_FLOOR)
+        I = y[20:]
         ratio = I / geff
         force = self._Cf * ratio * ratio
         if gap.min() < self.stop_gap:
             pen = self.stop_gap - gap
-            contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * gap_rate, 0.0)
+            contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * rate, 0.0)
             force = force - np.maximum(contact, 0.0)
-        qdd = self._Minv * (self._ext - self._Ks @ q - self._Cs @ qd - self._HT @ force)
+        dy = np.empty(36)
+        dy[:10] = y[10:20]
+        dy[10:20] = self._ext_acc + self._Bq @ y[:20] + self._Bf @ force
         # dI/dt = (V - R I)/L(delta) + I delta'/delta, L = 2 Cf / delta
-        Id = (V - self.p.R * I) * geff * self._inv_2Cf + ratio * gap_rate
-        return qdd, Id
+        dy[20:] = (V - self.p.R * I) * geff * self._inv_2Cf + ratio * rate
+        return dy
 
     def step(self, voltages, dt: float):
         """Advance by ``dt`` with the 16 coil voltages held (V)."""
@@ -145,22 +160,31 @@ class NonlinearPlant:
         if float(np.min(self.gaps())) < self.stop_gap + CONTACT_ZONE:
             n = max(n, CONTACT_SUBSTEPS)   # the stiff stop needs short steps
         h = dt / n
-        q, qd, I = self.q, self.qd, self.current
+        y = self._y
+        f = self._deriv
         for _ in range(n):
-            a1, i1 = self._deriv(q, qd, I, V)
-            q2, qd2, I2 = q + 0.5 * h * qd, qd + 0.5 * h * a1, I + 0.5 * h * i1
-            a2, i2 = self._deriv(q2, qd2, I2, V)
-            q3, qd3, I3 = q + 0.5 * h * qd2, qd + 0.5 * h * a2, I + 0.5 * h * i2
-            a3, i3 = self._deriv(q3, qd3, I3, V)
-            q4, qd4, I4 = q + h * qd3, qd + h * a3, I + h * i3
-            a4, i4 = self._deriv(q4, qd4, I4, V)
-            q = q + h / 6.0 * (qd + 2 * qd2 + 2 * qd3 + qd4)
-            qd = qd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-            I = I + h / 6.0 * (i1 + 2 * i2 + 2 * i3 + i4)
+            k1 = f(y, V)
+            k2 = f(y + (0.5 * h) * k1, V)
+            k3 = f(y + (0.5 * h) * k2, V)
+            k4 = f(y + h * k3, V)
+            y = y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
             if self.unipolar_current:
-                I = np.maximum(I, 0.0)
-        self.q, self.qd, self.current = q, qd, I
+                np.maximum(y[20:], 0.0, out=y[20:])
+        self._y = y
         self.time += dt
+
+    # views of the packed state
+    @property
+    def q(self):
+        return self._y[:10]
+
+    @property
+    def qd(self):
+        return self._y[10:20]
+
+    @property
+    def current(self):
+        return self._y[20:]
 
     # -- outputs ----------------------------------------------------------
     def gaps(self) -> np.ndarray:
@@ -170,14 +194,14 @@ class NonlinearPlant:
         return self._H @ self.qd
 
     def currents(self) -> np.ndarray:
-        return self.current.copy()
+        return self._y[20:].copy()
 
     def at_stop(self, tol: float = 2e-4) -> np.ndarray:
         """Magnets whose gap is at the mechanical stop (locked onto the rail)."""
         return self.gaps() <= self.stop_gap + tol
 
     def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.current)))
+        return bool(np.isfinite(self._y).all())
 
 
 class LinearPlant:

@@ -115,6 +115,8 @@ class Scenario:
     stop_on_lock_s: float | None
     startup_timeout_s: float
     voltage_timeout_s: float
+    real_time_factor: float
+    realtime_priority: int
     disturbance_frame: int
     disturbance_dz_m: float
     record: bool
@@ -197,7 +199,11 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
 
     plant = _section(data, "plant", src)
     _check_keys(plant, {"model", "mode", "substeps", "stop_on_lock_s", "startup_timeout_s",
-                        "voltage_timeout_s"}, src, "plant.")
+                        "voltage_timeout_s", "real_time_factor", "realtime_priority"}, src, "plant.")
+    rt_prio = _num(plant, "realtime_priority", src, "plant.", default=10, nonneg=True, integer=True)
+    if rt_prio > 99:
+        raise _err(src, "plant.realtime_priority", f"expected 0 (off) .. 99, got {rt_prio}")
+    rtf = _num(plant, "real_time_factor", src, "plant.", default=1.0, nonneg=True)
     startup_timeout = _num(plant, "startup_timeout_s", src, "plant.", default=60.0, positive=True)
     voltage_timeout = _num(plant, "voltage_timeout_s", src, "plant.", default=2.0, positive=True)
     model = _choice(plant, "model", PLANT_MODELS, src, "plant.", "nonlinear")
@@ -271,7 +277,8 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
                     stop_on_lock_s=stop_on_lock, startup_timeout_s=startup_timeout,
-                    voltage_timeout_s=voltage_timeout, disturbance_frame=frame, disturbance_dz_m=dz,
+                    voltage_timeout_s=voltage_timeout, real_time_factor=rtf,
+                    realtime_priority=rt_prio, disturbance_frame=frame, disturbance_dz_m=dz,
                     record=record, vehicle_file=vehicle, source=src,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)})
 
