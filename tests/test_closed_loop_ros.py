@@ -88,7 +88,7 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
     # A controller written against the topic contract only: no import of the maglev packages.
     import math, sys
     import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, DurabilityPolicy
     from sensor_msgs.msg import JointState
     from geometry_msgs.msg import WrenchStamped
 
@@ -99,7 +99,10 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
 
     rclpy.init()
     node = rclpy.create_node("outside_controller")
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+    # the lock-step streams are BEST_EFFORT (sensor-data QoS); the aero load is latched
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+    latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pubs = {j: node.create_publisher(JointState, f"/maglev/frame{j}/voltage", qos) for j in range(1, 5)}
     state = {"lift": 0.0, "n": 0}
 
@@ -133,7 +136,7 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
             out.header.stamp = m.header.stamp
             pubs[j].publish(out)
 
-    node.create_subscription(WrenchStamped, "/maglev/aero", on_aero, qos)
+    node.create_subscription(WrenchStamped, "/maglev/aero", on_aero, latched)
     node.create_subscription(JointState, "/maglev/gaps", on_gaps, qos)
     try:
         rclpy.spin(node)
@@ -219,10 +222,11 @@ def test_ctrl_c_stops_everything(maglev_exe, tmp_path):
     p = subprocess.Popen([maglev_exe, "run", str(f), "--out", str(out)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.time() + 60
-        while time.time() < deadline and len(_node_processes(out)) < 6:
+        deadline = time.time() + 90
+        log = out / "plant.log"
+        while time.time() < deadline and not (log.exists() and "loop closed" in log.read_text()):
             time.sleep(0.2)
-        time.sleep(3.0)
+        time.sleep(1.5)
         assert len(_node_processes(out)) == 6
         p.send_signal(signal.SIGINT)
         stdout, stderr = p.communicate(timeout=60)

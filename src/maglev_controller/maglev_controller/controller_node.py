@@ -56,7 +56,7 @@ class ControllerNode(Node):
         self.names = contract.magnet_names()
         self.index = {n: i for i, n in enumerate(self.names)}
         self.sl = slice(4 * (frame - 1), 4 * frame)
-        q = ros_io.stream_qos()
+        q = ros_io.sensor_qos()
         # The data path lives on a companion node that no executor spins: its
         # subscriptions are served by a light wait loop (see spin()), while this
         # node's parameter services and timers go through a normal executor.
@@ -70,7 +70,8 @@ class ControllerNode(Node):
                                                     lambda m: None, ros_io.state_qos())
         self.pub_gains = self.create_publisher(String, contract.local(contract.gains_topic(frame)),
                                                ros_io.latched_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.stream_qos())
+        self._publish_raw = self.pub_v.handle.publish_raw   # skip rclpy's type dispatch
         self.rejects = ros_io.Rejects(self.get_logger())
         self.c_gaps = ros_io.JointStateCodec(self.names, fields=("position", "velocity"))
         self.c_v = ros_io.JointStateCodec(contract.frame_magnet_names(frame), fields=("effort",))
@@ -143,13 +144,13 @@ class ControllerNode(Node):
                 # the plant said step k again (its first sample may not have got through):
                 # answer it again with the same voltages, without advancing the law
                 if self._last_v is not None:
-                    self.pub_v.publish(self._last_v)
+                    self._publish_raw(self._last_v)
                 return
         dt = 0.0 if self.last_ns is None or ns < self.last_ns else (ns - self.last_ns) * 1e-9
         self.last_ns = ns
         v = self.law.voltages(pos[self.sl], vel[self.sl], dt)
         self._last_v = self.c_v.encode(ns, effort=v)
-        self.pub_v.publish(self._last_v)
+        self._publish_raw(self._last_v)
         self.n_answered += 1
 
     def spin(self, executor):
@@ -165,6 +166,9 @@ class ControllerNode(Node):
         t.start()
         self._service_thread = t
         loop = ros_io.WaitLoop(self.io, [self.sub_gaps, self.sub_aero])
+        import gc
+        gc.collect()
+        gc.freeze()
         p_aero = self.sub_aero.handle.pointer
         try:
             while True:
@@ -225,8 +229,8 @@ def _main(law_kind, args=None):
         code = 2
     except (KeyboardInterrupt, SystemExit):
         pass
-    except Exception as exc:  # noqa: BLE001 - ExternalShutdownException and friends
-        if type(exc).__name__ != "ExternalShutdownException":
+    except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
+        if rclpy.ok():
             raise
     finally:
         if node is not None:

@@ -54,7 +54,7 @@ class AeroNode(Node):
         self.cl, self.cth = sc.cl, sc.cth
         self.period_ns = int(round(1e9 / sc.aero_rate_hz))
         self.params = load_vehicle_params(P("vehicle_file", "").value or None)
-        q = ros_io.stream_qos()
+        q = ros_io.sensor_qos()
         lq = ros_io.state_qos()
         self.pub_speed = self.create_publisher(Float64, contract.local(contract.SPEED), lq)
         self.pub_aero = self.create_publisher(WrenchStamped, contract.local(contract.AERO), lq)
@@ -115,6 +115,9 @@ def main(args=None):
         code = 2
     except (KeyboardInterrupt, SystemExit):
         pass
+    except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

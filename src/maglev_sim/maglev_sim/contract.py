@@ -45,9 +45,26 @@ TYPES = {
     SPEED: "std_msgs/msg/Float64",
 }
 
-#: Depth of the KEEP_LAST, RELIABLE queues of every topic (deep enough that a
-#: subscriber that falls behind for a moment loses nothing at 1 kHz).
+#: Queue depth (KEEP_LAST) of every topic: deep enough that a subscriber that falls
+#: behind for a moment at 1 kHz loses nothing.
 QOS_DEPTH = 100
+
+#: QoS class of each topic (see :mod:`maglev_sim.ros_io` for the profiles):
+#: ``sensor``  BEST_EFFORT, KEEP_LAST(100), VOLATILE: the 1 kHz lock-step streams (like
+#:             ROS's sensor-data QoS; a lost sample is covered by the plant's stall
+#:             re-publish; subscribe BEST_EFFORT, any reliability may publish voltages);
+#: ``state``   RELIABLE, KEEP_LAST(100), TRANSIENT_LOCAL: slow inputs a late joiner must get;
+#: ``latched`` RELIABLE, KEEP_LAST(1), TRANSIENT_LOCAL: declarations.
+QOS_CLASS = {
+    "/clock": "sensor",
+    "/maglev/gaps": "sensor",
+    "/maglev/currents": "sensor",
+    "/maglev/frame{j}/voltage": "sensor",
+    "/maglev/aero": "state",
+    "/maglev/speed": "state",
+    "/maglev/frame{j}/gains": "latched",
+    "/diagnostics": "reliable",
+}
 
 
 def local(topic: str) -> str:

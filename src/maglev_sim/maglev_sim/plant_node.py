@@ -107,15 +107,16 @@ class PlantNode(Node):
         opts = {"substeps": self.substeps} if self.model_kind == "nonlinear" else {}
         self.plant = make_plant(self.params, self.model_kind, **opts)
         self.T = 1.0 / self.rate
+        self.plant_stop_check = 2e-4 + (self.plant.stop_gap if hasattr(self.plant, "stop_gap") else 0.0)
         self.T_ns = int(round(1e9 / self.rate))
         self.names = contract.magnet_names()
         self.frame_names = {j: contract.frame_magnet_names(j) for j in range(1, 5)}
         self.frame_index = {j: {n: i for i, n in enumerate(v)} for j, v in self.frame_names.items()}
-        q = ros_io.stream_qos()
+        q = ros_io.sensor_qos()
         self.pub_clock = self.create_publisher(Clock, contract.local(contract.CLOCK), q)
         self.pub_gaps = self.create_publisher(JointState, contract.local(contract.GAPS), q)
         self.pub_cur = self.create_publisher(JointState, contract.local(contract.CURRENTS), q)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.stream_qos())
         noop = lambda m: None  # noqa: E731 - messages are taken in the loop
         self.sub_v = {j: self.create_subscription(JointState, contract.local(contract.voltage_topic(j)),
                                                   noop, q, raw=True)
@@ -316,6 +317,8 @@ class PlantNode(Node):
         if not self.plant.is_finite():
             self.error = f"state diverged to non-finite values at t = {self.plant.time:.3f} s"
             return False
+        if self.plant.min_gap() > self.plant_stop_check:
+            return True
         at = self.plant.at_stop()
         if at.any():
             self.locked_magnets = [n for n, a in zip(self.names, at) if a]
@@ -379,6 +382,12 @@ class PlantNode(Node):
             self.plant.step(self.voltages, self.T)
             k += 1
             self.step = k
+            if k == 1:
+                # step 0 doubled as the first contact with every controller (late discovery,
+                # controllers waiting for the aero load): the real-time clock starts now
+                self.get_logger().info(f"loop closed with all 4 frames after "
+                                       f"{time.monotonic() - self.wall_start:.2f} s")
+                self.wall_start = time.monotonic() - self.T / max(self.rtf_target, 1.0)
             if not self._check_state():
                 break
             self._diagnostics()
@@ -421,6 +430,7 @@ class PlantNode(Node):
                 "mode": self.mode, "control_rate_hz": self.rate,
                 "rejected": self.rejects.as_dict(), "rejected_total": self.rejects.total,
                 "republished_steps": self.republish_count, "late_duplicates": self.late_duplicates,
+                "republished_at_s": sorted(ns * 1e-9 for ns in self.republished)[:200],
                 "real_time_factor_target": self.rtf_target,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
                 "names": self.names}
@@ -440,6 +450,11 @@ def main(args=None):
         print(f"plant: {exc}", file=sys.stderr)
         code = EXIT_CONFIG
     except (KeyboardInterrupt, SystemExit):
+        if node is not None:
+            node.status = "interrupted"
+    except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
+        if rclpy.ok():
+            raise
         if node is not None:
             node.status = "interrupted"
     finally:

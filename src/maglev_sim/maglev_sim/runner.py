@@ -300,7 +300,10 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    real_time_factor_target=meta.get("real_time_factor_target"),
                    error=meta.get("error"))
     if len(t) > 1:
-        v = judge(t, gaps, params.delta0, names=meta["names"])
+        # constant speed: the whole record after the initial transient; a speed profile
+        # changes the loop as it goes, so judge the end of the record
+        window = None if sc.speed.profile == "constant" else min(6.0, 0.3 * float(t[-1] - t[0]))
+        v = judge(t, gaps, params.delta0, names=meta["names"], window_s=window)
         obs = v.to_dict()
         if v.onset_time_s is not None:
             i = int(np.searchsorted(t, v.onset_time_s))

@@ -157,7 +157,7 @@ class NonlinearPlant:
         """Advance by ``dt`` with the 16 coil voltages held (V)."""
         V = np.asarray(voltages, dtype=float)
         n = self.substeps
-        if float(np.min(self.gaps())) < self.stop_gap + CONTACT_ZONE:
+        if self.min_gap() < self.stop_gap + CONTACT_ZONE:
             n = max(n, CONTACT_SUBSTEPS)   # the stiff stop needs short steps
         h = dt / n
         y = self._y
@@ -187,6 +187,9 @@ class NonlinearPlant:
         return self._y[20:]
 
     # -- outputs ----------------------------------------------------------
+    def min_gap(self) -> float:
+        return self.p.delta0 + float((self._H @ self._y[:10]).min())
+
     def gaps(self) -> np.ndarray:
         return self.p.delta0 + self._H @ self.q
 
@@ -279,7 +282,10 @@ class LinearPlant:
     def currents(self) -> np.ndarray:
         return np.nan_to_num(self._eq.current.reshape(-1), nan=0.0) + self.x[20:36]
 
-    def at_stop(self, tol: float = 1e-4) -> np.ndarray:
+    def min_gap(self) -> float:
+        return float(self.gaps().min())
+
+    def at_stop(self, tol: float = 2e-4) -> np.ndarray:
         return self.gaps() <= tol
 
     def is_finite(self) -> bool:
