@@ -47,8 +47,12 @@ build:
 test: setup
 	@$(ACTIVATE) && cd $(ROOT) && pytest -q tests $(PYTEST_ARGS)
 
+DEMO_SCENARIO ?= config/scenarios/demo_ramp_dynamic.yaml
+DEMO_OUT ?= out/demo
+
 demo: setup
-	@$(ACTIVATE) && cd $(ROOT) && maglev tables
+	@$(ACTIVATE) && cd $(ROOT) && maglev tables && echo && \
+	maglev run $(DEMO_SCENARIO) --out $(DEMO_OUT)
 
 bench: setup
 	@$(ACTIVATE) && cd $(ROOT) && \
