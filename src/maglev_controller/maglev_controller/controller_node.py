@@ -213,30 +213,16 @@ class ControllerNode(Node):
         self.pub_diag.publish(arr)
 
 
+def _spin(node):
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    node.spin(ex)
+
+
 def _main(law_kind, args=None):
-    ros_io.default_env()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode(law_kind)
-        from rclpy.executors import SingleThreadedExecutor
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        node.spin(ex)
-    except (ValueError, ParameterError) as exc:
-        print(f"{law_kind}: {exc}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, SystemExit):
-        pass
-    except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return ros_io.run_node(law_kind, lambda: ControllerNode(law_kind), _spin,
+                           (ValueError, ParameterError), args)
 
 
 def main_pd(args=None):

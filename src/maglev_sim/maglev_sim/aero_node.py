@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import sys
 
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -103,26 +102,7 @@ class AeroNode(Node):
 
 
 def main(args=None):
-    ros_io.default_env()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = AeroNode()
-        node.spin()
-    except (ScenarioError, ParameterError) as exc:
-        print(f"aero: {exc}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, SystemExit):
-        pass
-    except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return ros_io.run_node("aero", AeroNode, AeroNode.spin, (ScenarioError, ParameterError), args)
 
 
 if __name__ == "__main__":

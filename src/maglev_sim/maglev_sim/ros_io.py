@@ -15,6 +15,37 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from . import contract
 
 
+def run_node(name, make_node, spin, config_errors=(ValueError,), args=None) -> int:
+    """The ``main()`` of a node executable: init, build, spin, clean shutdown.
+
+    A configuration error (``config_errors``) prints one line naming it and returns 2;
+    SIGINT/SIGTERM (also when it interrupts a publish) end the node quietly with 0.
+    """
+    import sys
+
+    import rclpy
+    default_env()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        spin(node)
+    except config_errors as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, SystemExit):
+        pass
+    except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
 def default_env():
     """Keep DDS on this machine unless the user chose otherwise (and pick no domain)."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
