@@ -30,6 +30,7 @@ EXECUTABLES = {
     "aero": ("maglev_sim", "aero"),
     "pd": ("maglev_controller", "pd"),
     "pid": ("maglev_controller", "pid"),
+    "monitor": ("maglev_monitor", "monitor"),
 }
 #: Fallback module entry points when no install space is found (development trees).
 MODULES = {
@@ -37,6 +38,7 @@ MODULES = {
     "aero": ("maglev_sim.aero_node", "main"),
     "pd": ("maglev_controller.controller_node", "main_pd"),
     "pid": ("maglev_controller.controller_node", "main_pid"),
+    "monitor": ("maglev_monitor.monitor_node", "main"),
 }
 
 
@@ -148,6 +150,10 @@ def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
              "startup_timeout_s": float(sc.startup_timeout_s),
              "voltage_timeout_s": float(sc.voltage_timeout_s),
              "real_time_factor": float(sc.real_time_factor)}
+    if sc.monitor_enabled:
+        mon = {"control_rate_hz": float(sc.control_rate_hz), "vehicle_file": vehicle_file,
+               "result_file": str(out / "monitor_result.json"), **sc.monitor_params}
+        cmds["monitor"] = executable("monitor") + _ros_args("maglev_monitor", mon, out)
     cmds["plant"] = executable("plant") + _ros_args("maglev_plant", plant, out)
     return cmds
 
@@ -228,9 +234,9 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     prediction = predict(sc, params) if sc.controller_type != "external" else {
         "predicted_critical_speed_kmh": None, "predicted_mode": None,
         "predicted_continuous_critical_speed_kmh": None, "predicted_continuous_mode": None}
-    hist = out / "plant_history.npz"
-    if hist.exists():
-        hist.unlink()
+    for stale in ("plant_history.npz", "monitor_result.json", "summary.json"):
+        if (out / stale).exists():
+            (out / stale).unlink()
     env = ros_env()
     group = ProcessGroup(env, out)
     cmds = node_commands(sc, out, vehicle_file)
@@ -240,6 +246,7 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     t_start = time.monotonic()
     interrupted = False
     plant_code = None
+    run_error = None
     rt = sc.realtime_priority if realtime_available(sc.realtime_priority) else 0
     if sc.realtime_priority and not rt:
         say(f"maglev run: SCHED_FIFO {sc.realtime_priority} not permitted here; normal scheduling")
@@ -247,7 +254,8 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
         for name, argv in cmds.items():
             if name != "plant":
                 # the lock-step loop (plant and controllers) runs SCHED_FIFO when permitted;
-                # aero is not on its critical path
+                # aero and the monitor are not on its critical path (the monitor buffers a
+                # second of gaps and catches up when the loop waits)
                 group.start(name, argv, rt if name.startswith("controller") else 0)
         group.start("plant", cmds["plant"], rt)
         plant = group.procs["plant"]
@@ -263,12 +271,18 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     except KeyboardInterrupt:
         interrupted = True
         say("maglev run: interrupted, stopping nodes")
+    except RunError as exc:
+        run_error = exc
     finally:
         group.stop()
     wall_total = time.monotonic() - t_start
     summary = summarize(sc, params, out, prediction, wall_total, interrupted, plant_code)
     summary["realtime_priority"] = rt
+    if run_error is not None:
+        summary["error"] = str(run_error)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    if run_error is not None:
+        raise run_error
     if plant_code not in (0, None) and not interrupted:
         err = summary.get("error") or f"plant exited with status {plant_code}"
         raise RunError(f"{err}; see {out / 'plant.log'}")
@@ -289,6 +303,18 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
     if not hist.exists():
         summary["error"] = "the plant wrote no history"
         return summary
+    mon = out / "monitor_result.json"
+    if mon.exists():
+        try:
+            m = json.loads(mon.read_text())
+        except ValueError:
+            m = None
+        if m:
+            summary["monitor"] = m
+            summary["failure_mode"] = m.get("first_failure_mode")
+            summary["failure_speed_kmh"] = m.get("first_failure_speed_kmh")
+            summary["failure_time_s"] = m.get("first_failure_time_s")
+            summary["failure_source"] = m.get("first_failure_source")
     with np.load(hist) as h:
         t, gaps, speed = h["t"], h["gaps"], h["speed"]
         meta = json.loads(str(h["meta"]))

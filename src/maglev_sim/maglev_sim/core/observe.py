@@ -42,6 +42,8 @@ def _decimate(t, x, max_rate_hz):
     """Block means of ``step`` samples: a FIR low-pass that keeps exponentials exponential
     (z -> z^step) and stops faster content from aliasing into the fit."""
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    if not dt > 0:
+        raise ValueError("sample times must increase")
     step = max(1, int(round(1.0 / (max_rate_hz * dt))))
     n = (len(t) // step) * step
     if step == 1 or n == 0:
@@ -130,12 +132,15 @@ def classify(growth_rate: float, frequency_hz: float, growth_tol: float = GROWTH
 def judge(t, gaps, nominal_gap: float, names=None, stop_gap: float = 0.0,
           stop_tol: float = 2e-4, window_s: float | None = None, skip_s: float = 2.0,
           growth_tol: float = GROWTH_TOL,
-          static_frequency_hz: float = STATIC_FREQUENCY_HZ) -> Verdict:
+          static_frequency_hz: float = STATIC_FREQUENCY_HZ,
+          min_amplitude_m: float = 0.0) -> Verdict:
     """Verdict on a record of gaps (n samples x 16) sampled at times ``t`` (s).
 
     The dominant mode is fitted over the last ``window_s`` seconds (default:
     everything after the first ``skip_s`` seconds, where faster modes of the
-    initial disturbance have died out).
+    initial disturbance have died out). With ``min_amplitude_m`` a growing mode
+    counts only once the gap deviation at the end of the window exceeds it and
+    is larger than at the start of the window.
     """
     t = np.asarray(t, dtype=float)
     g = np.asarray(gaps, dtype=float)
@@ -155,5 +160,13 @@ def judge(t, gaps, nominal_gap: float, names=None, stop_gap: float = 0.0,
     if est is None:
         return Verdict(STABLE, None, None, window_s=(float(t[sel][0]), float(t[-1])))
     v = classify(est.growth_rate_per_s, est.frequency_hz, growth_tol, static_frequency_hz)
+    if v != STABLE and min_amplitude_m > 0:
+        w = g[sel] - nominal_gap
+        n8 = max(len(w) // 8, 1)
+        head, tail = float(np.max(np.abs(w[:n8]))), float(np.max(np.abs(w[-n8:])))
+        # a growing fit counts only if the trace really grew over the window and is no
+        # longer negligible (on a speed ramp a decaying transient can fit as growth)
+        if tail < min_amplitude_m or tail < 1.05 * head:
+            v = STABLE
     return Verdict(v, est.growth_rate_per_s, est.frequency_hz,
                    window_s=(float(t[sel][0]), float(t[-1])))

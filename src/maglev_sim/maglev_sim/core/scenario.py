@@ -121,6 +121,8 @@ class Scenario:
     disturbance_dz_m: float
     record: bool
     vehicle_file: str | None
+    monitor_enabled: bool = True
+    monitor_params: dict = field(default_factory=dict, compare=False)
     source: str = "<dict>"
     extra: dict = field(default_factory=dict, compare=False)
 
@@ -273,13 +275,20 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     if vehicle is not None and not isinstance(vehicle, str):
         raise _err(src, "vehicle", f"expected a file name, got {vehicle!r}")
     monitor = _section(data, "monitor", src)
+    _check_keys(monitor, {"enabled", "update_rate_hz", "warn_margin_kmh", "window_s"}, src, "monitor.")
+    mon_enabled = monitor.get("enabled", True)
+    if not isinstance(mon_enabled, bool):
+        raise _err(src, "monitor.enabled", f"expected true or false, got {mon_enabled!r}")
+    mon_params = {k: _num(monitor, k, src, "monitor.", positive=True)
+                  for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
     return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
                     stop_on_lock_s=stop_on_lock, startup_timeout_s=startup_timeout,
                     voltage_timeout_s=voltage_timeout, real_time_factor=rtf,
                     realtime_priority=rt_prio, disturbance_frame=frame, disturbance_dz_m=dz,
-                    record=record, vehicle_file=vehicle, source=src,
+                    record=record, vehicle_file=vehicle, monitor_enabled=mon_enabled,
+                    monitor_params=mon_params, source=src,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)})
 
 

@@ -1,0 +1,254 @@
+"""Online stability monitor (plain Python, no ROS).
+
+Knows the operating point (speed, aerodynamic load, the controllers' declared
+gains and control period), recomputes the closed-loop eigenvalues of the
+sampled-data loop when it changes (rate-limited), and tracks which failure
+mode holds, when and at what speed it first occurred, and the margin to the
+predicted critical speed. Independently it judges a sliding window of the
+measured gaps (:func:`maglev_sim.core.observe.judge`) and says when model and
+measurement disagree.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from maglev_sim.core import model
+from maglev_sim.core.model import AeroLoad, Gains
+from maglev_sim.core.observe import judge
+from maglev_sim.core.params import VehicleParams
+from maglev_sim.core.stability import (MAGNET_LOCK, STABLE, CriticalSpeedSolver,
+                                       eigen_analysis)
+
+OK, WARN, ERROR = "OK", "WARN", "ERROR"
+
+
+@dataclass
+class FirstFailure:
+    mode: str
+    sim_time_s: float
+    speed_kmh: float
+    source: str          # "model" or "measurement"
+
+
+@dataclass
+class MonitorState:
+    """What the monitor says now (all SI, speeds in km/h)."""
+
+    level: str = OK
+    message: str = "waiting for data"
+    failure_mode: str | None = None          # model-based, at the current operating point
+    largest_real_part: float | None = None   # sampled loop, continuous-equivalent, 1/s
+    critical_frequency_hz: float | None = None
+    continuous_largest_real_part: float | None = None
+    predicted_critical_speed_kmh: float | None = None
+    predicted_mode: str | None = None
+    margin_kmh: float | None = None
+    measured_verdict: str | None = None
+    measured_growth_rate_per_s: float | None = None
+    measured_frequency_hz: float | None = None
+    disagreement: str | None = None
+    first_failure: FirstFailure | None = None
+    eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+
+
+class StabilityMonitor:
+    """See module docstring.
+
+    Parameters
+    ----------
+    params : VehicleParams
+    control_rate_hz : the loop's control rate (None: continuous)
+    update_rate_hz : at most this many eigen updates per second of sim time
+    warn_margin_kmh : WARN when the margin to the predicted critical speed is below this
+    window_s : length of the measured-gap window
+    min_amplitude_m : a measured growing mode counts once the gap deviation exceeds this
+    """
+
+    def __init__(self, params: VehicleParams, control_rate_hz: float | None = 1000.0,
+                 update_rate_hz: float = 50.0, warn_margin_kmh: float = 20.0,
+                 window_s: float = 4.0, judge_period_s: float = 0.5,
+                 min_amplitude_m: float = 2.0e-5):
+        self.params = params
+        self.control_period = 1.0 / control_rate_hz if control_rate_hz else None
+        self.control_rate_hz = control_rate_hz
+        self.min_interval = 1.0 / update_rate_hz if update_rate_hz > 0 else 0.0
+        self.warn_margin = float(warn_margin_kmh)
+        self.window_s = float(window_s)
+        self.judge_period = float(judge_period_s)
+        self.min_amplitude = float(min_amplitude_m)
+        self.solver = CriticalSpeedSolver(params)
+        self.gains: Gains | None = None
+        self.load = AeroLoad(0.0, 0.0)
+        self.speed_mps = 0.0
+        self.state = MonitorState()
+        self._dirty = True
+        self._last_update_t = -math.inf
+        self._last_judge_t = -math.inf
+        self._buf_t = deque()
+        self._buf_g = deque()
+        self.n_updates = 0
+
+    # ---- inputs -----------------------------------------------------------
+    def set_gains(self, gains: Gains | None):
+        if gains != self.gains:
+            self.gains = gains
+            self._dirty = True
+            self._last_update_t = -math.inf      # a gain change is shown at once
+
+    def set_load(self, load: AeroLoad):
+        if load != self.load:
+            self.load = load
+            self._dirty = True
+
+    def set_speed(self, speed_mps: float):
+        self.speed_mps = float(speed_mps)
+
+    def add_gaps(self, t: float, gaps):
+        if self._buf_t and t <= self._buf_t[-1]:
+            if t < self._buf_t[-1] - 1.0:     # the clock went back: a new run
+                self._buf_t.clear()
+                self._buf_g.clear()
+            else:
+                return                        # a re-published step
+        self._buf_t.append(float(t))
+        self._buf_g.append(np.array(gaps, dtype=float))
+        while self._buf_t and self._buf_t[0] < t - self.window_s:
+            self._buf_t.popleft()
+            self._buf_g.popleft()
+
+    # ---- the model ----------------------------------------------------------
+    def _direction(self):
+        """(C_L, C_theta)-equivalent of the current load at the current speed, or None."""
+        q = model.dynamic_pressure(self.params, self.speed_mps)
+        if q <= 0:
+            return None
+        p = self.params
+        return self.load.lift / (q * p.A_v), self.load.moment / (q * p.A_v * p.L_ref)
+
+    def update_model(self, t: float) -> bool:
+        """Recompute if the operating point changed and the rate limit allows; True if done."""
+        if not self._dirty or t - self._last_update_t < self.min_interval:
+            return False
+        self._last_update_t = t
+        self._dirty = False
+        self.n_updates += 1
+        s = self.state
+        eq = model.equilibrium(self.params, self.load)
+        v_kmh = self.speed_mps * 3.6
+        if eq.locked:
+            s.failure_mode = MAGNET_LOCK
+            s.largest_real_part = s.critical_frequency_hz = None
+            s.eigenvalues = np.zeros(0, complex)
+            self._first(MAGNET_LOCK, t, v_kmh, "model")
+        elif self.gains is not None:
+            ea = eigen_analysis(self.params, eq, self.gains, self.control_period)
+            s.eigenvalues = ea.eigenvalues
+            c = ea.critical
+            s.largest_real_part = c.growth_rate
+            s.critical_frequency_hz = c.frequency_hz
+            s.failure_mode = ea.failure_mode if ea.failure_mode != STABLE else None
+            if s.failure_mode:
+                self._first(s.failure_mode, t, v_kmh, "model")
+        else:
+            s.failure_mode = None
+            s.eigenvalues = np.zeros(0, complex)
+            s.largest_real_part = s.critical_frequency_hz = None
+        d = self._direction()
+        if self.gains is not None and d is not None:
+            r = self.solver.critical_speed(d[0], d[1], self.gains, self.control_rate_hz)
+            s.predicted_critical_speed_kmh = r.critical_speed_kmh
+            s.predicted_mode = r.mode
+            s.margin_kmh = None if r.critical_speed_kmh is None else r.critical_speed_kmh - v_kmh
+        else:
+            s.predicted_critical_speed_kmh = s.predicted_mode = s.margin_kmh = None
+        self._summarize()
+        return True
+
+    def _first(self, mode, t, v_kmh, source):
+        if self.state.first_failure is None:
+            self.state.first_failure = FirstFailure(mode, float(t), float(v_kmh), source)
+
+    # ---- the measurement ----------------------------------------------------
+    def judge_measurement(self, t: float, stop_gap: float = 0.0) -> bool:
+        if t - self._last_judge_t < self.judge_period or len(self._buf_t) < 50:
+            return False
+        if self._buf_t[-1] - self._buf_t[0] < 0.95 * self.window_s:
+            return False          # judge full windows only: a short one is mostly transient
+        self._last_judge_t = t
+        tt = np.fromiter(self._buf_t, float, len(self._buf_t))
+        gg = np.array(self._buf_g)
+        v = judge(tt, gg, self.params.delta0, names=self.params.magnet_names(),
+                  stop_gap=stop_gap, skip_s=0.0, min_amplitude_m=self.min_amplitude)
+        s = self.state
+        s.measured_verdict = v.verdict
+        s.measured_growth_rate_per_s = v.growth_rate_per_s
+        s.measured_frequency_hz = v.frequency_hz
+        if v.verdict not in (STABLE, None):
+            self._first(v.verdict, t, self.speed_mps * 3.6, "measurement")
+        self._summarize()
+        return True
+
+    # ---- verdict --------------------------------------------------------------
+    def _summarize(self):
+        s = self.state
+        model_bad = s.failure_mode is not None
+        meas_bad = s.measured_verdict not in (None, STABLE)
+        s.disagreement = None
+        if self.gains is not None and s.measured_verdict is not None and model_bad != meas_bad:
+            s.disagreement = (f"model says {s.failure_mode or 'stable'}, "
+                              f"measurement says {s.measured_verdict}")
+        parts = []
+        if model_bad:
+            s.level = ERROR
+            parts.append(f"{s.failure_mode.replace('_', ' ')} (model)")
+        elif meas_bad:
+            s.level = ERROR
+            parts.append(f"{s.measured_verdict.replace('_', ' ')} (measured)")
+        elif s.margin_kmh is not None and s.margin_kmh < self.warn_margin:
+            s.level = WARN
+            parts.append(f"{s.margin_kmh:.1f} km/h below the predicted "
+                         f"{s.predicted_mode.replace('_', ' ')} at {s.predicted_critical_speed_kmh:.1f} km/h")
+        else:
+            s.level = OK
+            if s.predicted_critical_speed_kmh is not None:
+                parts.append(f"stable; {s.predicted_mode.replace('_', ' ')} predicted at "
+                             f"{s.predicted_critical_speed_kmh:.1f} km/h "
+                             f"(margin {s.margin_kmh:.1f} km/h)")
+            else:
+                parts.append("stable")
+        if self.gains is None:
+            parts.append("no controller declared its gains: judging from measurements only")
+            if s.level == OK:
+                s.level = WARN
+        if s.disagreement:
+            parts.append(s.disagreement)
+            if s.level == OK:
+                s.level = WARN
+        s.message = "; ".join(parts)
+
+    def values(self) -> dict:
+        s = self.state
+        f = s.first_failure
+        return {
+            "failure_mode": s.failure_mode or "none",
+            "largest_real_part_per_s": s.largest_real_part,
+            "critical_frequency_hz": s.critical_frequency_hz,
+            "predicted_critical_speed_kmh": s.predicted_critical_speed_kmh,
+            "predicted_mode": s.predicted_mode,
+            "margin_kmh": s.margin_kmh,
+            "speed_kmh": self.speed_mps * 3.6,
+            "measured_verdict": s.measured_verdict,
+            "measured_growth_rate_per_s": s.measured_growth_rate_per_s,
+            "measured_frequency_hz": s.measured_frequency_hz,
+            "first_failure_mode": None if f is None else f.mode,
+            "first_failure_speed_kmh": None if f is None else f.speed_kmh,
+            "first_failure_time_s": None if f is None else f.sim_time_s,
+            "first_failure_source": None if f is None else f.source,
+            "control_rate_hz": self.control_rate_hz,
+            "gains": None if self.gains is None else
+            {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki},
+        }
