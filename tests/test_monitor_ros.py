@@ -48,3 +48,75 @@ def test_monitor_flags_failure_on_ramp(maglev_exe, tmp_path, case, cl, cth, kp, 
         assert s["observed"]["verdict"] == "magnet_lock"
         assert s["observed"]["onset_speed_kmh"] > v_pred
         assert s["plant_status"] == "stopped: magnet lock"
+
+
+def test_runtime_gain_change_moves_prediction(install_dir):
+    """kp/kd set on a running controller: its latched declaration changes and the monitor's
+    predicted critical speed moves at once (1 kHz sampled: 468.3 -> 592.3 km/h, ERRATA)."""
+    import signal
+    import time
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    from maglev_sim.core import aero_load, load_vehicle_params
+
+    ctl = subprocess.Popen([str(install_dir / "maglev_controller" / "lib" / "maglev_controller" / "pd"),
+                            "--ros-args", "-r", "__node:=maglev_pd_frame1", "-p", "frame:=1"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    mon = subprocess.Popen([str(install_dir / "maglev_monitor" / "lib" / "maglev_monitor" / "monitor"),
+                            "--ros-args", "-p", "diagnostics_period_s:=0.1"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy.init()
+    node = rclpy.create_node("monitor_tester")
+    try:
+        p = load_vehicle_params()
+        latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pa = node.create_publisher(WrenchStamped, "/maglev/aero", latched)
+        ps = node.create_publisher(Float64, "/maglev/speed", latched)
+        load = aero_load(p, 400 / 3.6, 0.6, 0.0)
+        w = WrenchStamped()
+        w.wrench.force.z = load.lift
+        pa.publish(w)
+        ps.publish(Float64(data=400 / 3.6))
+        pred = []
+
+        def on_diag(arr):
+            for s in arr.status:
+                if s.name == "maglev stability monitor":
+                    vals = {kv.key: kv.value for kv in s.values}
+                    if vals.get("predicted_critical_speed_kmh") not in (None, "None"):
+                        pred.append(float(vals["predicted_critical_speed_kmh"]))
+
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+
+        def wait_for(cond, timeout=30.0):
+            t0 = time.time()
+            while time.time() - t0 < timeout and not cond():
+                rclpy.spin_once(node, timeout_sec=0.05)
+            return cond()
+
+        assert wait_for(lambda: pred and abs(pred[-1] - 468.3) < 0.5), pred[-3:]
+        cli = node.create_client(SetParameters, "/maglev_pd_frame1/set_parameters")
+        assert cli.wait_for_service(timeout_sec=20.0)
+        req = SetParameters.Request(parameters=[
+            Parameter(name="kp", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1400.0)),
+            Parameter(name="kd", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=160.0))])
+        fut = cli.call_async(req)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+        assert all(r.successful for r in fut.result().results)
+        t_set = time.time()
+        assert wait_for(lambda: pred and abs(pred[-1] - 592.3) < 0.5, timeout=10.0), pred[-3:]
+        assert time.time() - t_set < 3.0
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for proc in (ctl, mon):
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=10)
