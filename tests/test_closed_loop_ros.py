@@ -227,7 +227,7 @@ def test_ctrl_c_stops_everything(maglev_exe, tmp_path):
         while time.time() < deadline and not (log.exists() and "loop closed" in log.read_text()):
             time.sleep(0.2)
         time.sleep(1.5)
-        assert len(_node_processes(out)) == 6
+        assert len(_node_processes(out)) == 7   # aero, 4 controllers, monitor, plant
         p.send_signal(signal.SIGINT)
         stdout, stderr = p.communicate(timeout=60)
     finally:

@@ -114,3 +114,26 @@ def test_republished_samples_are_ignored(p):
     mon.add_gaps(0.0, np.full(16, p.delta0))
     mon.add_gaps(0.001, np.full(16, p.delta0))
     assert len(mon._buf_t) == 2
+
+
+def test_speed_arriving_after_the_load_still_gives_a_prediction(p):
+    """Inputs come on separate topics in any order: a later speed must trigger an update."""
+    mon = StabilityMonitor(p, 1000.0)
+    mon.set_gains(Gains(1800, 200))
+    mon.set_load(aero_load(p, 400 / 3.6, 0.6, 0.0))
+    mon.update_model(0.0)
+    assert mon.state.predicted_critical_speed_kmh is None      # no speed yet
+    mon.set_speed(400 / 3.6)
+    assert not mon.update_model(0.001)                          # within the 50 Hz limit
+    assert mon.update_model(0.02)
+    assert mon.state.predicted_critical_speed_kmh == pytest.approx(468.3, rel=1e-3)
+
+
+def test_time_going_back_does_not_block_updates(p):
+    mon = StabilityMonitor(p, 1000.0)
+    mon.set_gains(Gains(1800, 200))
+    mon.set_speed(400 / 3.6)
+    mon.set_load(aero_load(p, 400 / 3.6, 0.6, 0.0))
+    assert mon.update_model(5.0)                 # e.g. a wall-clock time base before sim time runs
+    mon.set_speed(401 / 3.6)
+    assert mon.update_model(0.0)                 # sim time starts at 0: not held back

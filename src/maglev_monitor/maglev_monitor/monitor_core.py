@@ -105,7 +105,10 @@ class StabilityMonitor:
             self._dirty = True
 
     def set_speed(self, speed_mps: float):
-        self.speed_mps = float(speed_mps)
+        """The speed sets the margin and (with the load) the load direction: recompute."""
+        if float(speed_mps) != self.speed_mps:
+            self.speed_mps = float(speed_mps)
+            self._dirty = True
 
     def add_gaps(self, t: float, gaps):
         if self._buf_t and t <= self._buf_t[-1]:
@@ -131,6 +134,8 @@ class StabilityMonitor:
 
     def update_model(self, t: float) -> bool:
         """Recompute if the operating point changed and the rate limit allows; True if done."""
+        if t < self._last_update_t:
+            self._last_update_t = -math.inf      # the time base changed (new run, or sim time started)
         if not self._dirty or t - self._last_update_t < self.min_interval:
             return False
         self._last_update_t = t

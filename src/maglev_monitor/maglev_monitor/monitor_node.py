@@ -80,6 +80,7 @@ class MonitorNode(Node):
         self.n_gaps = 0
         self._last_diag = -math.inf
         self._reported_first = False
+        self._t_start = time.monotonic()
 
     # ---- inputs -------------------------------------------------------------
     def _on_gains(self, j, m):
@@ -180,7 +181,12 @@ class MonitorNode(Node):
             ready = self.loop.wait(0.1)
             if ready:
                 self._drain(ready)
-            if self.core.update_model(self.sim_t):
+            # sim time comes with the gaps; while none arrive (no plant yet, or a log paused)
+            # the rate limit runs on the wall clock so input changes are still shown
+            t_model = self.sim_t
+            if self.last_gaps_wall is None or time.monotonic() - self.last_gaps_wall > self.stale_after:
+                t_model = self.sim_t + time.monotonic() - (self.last_gaps_wall or self._t_start)
+            if self.core.update_model(t_model):
                 self._publish_eigenvalues()
             self.core.judge_measurement(self.sim_t)
             f = self.core.state.first_failure
