@@ -64,6 +64,9 @@ def test_gain_change_moves_prediction_at_once(p):
     after = mon.state.predicted_critical_speed_kmh
     assert before == pytest.approx(468.3, rel=1e-3)
     assert after == pytest.approx(592.3, rel=1e-3)   # ERRATA sampled table, kp 1400 kd 160
+    # the continuous loop is reported beside the sampled one (Table 1: 621.4)
+    assert mon.state.continuous_critical_speed_kmh == pytest.approx(621.4, rel=1e-3)
+    assert mon.state.continuous_largest_real_part < 0
 
 
 def test_rate_limit(p):

@@ -44,6 +44,7 @@ class MonitorState:
     largest_real_part: float | None = None   # sampled loop, continuous-equivalent, 1/s
     critical_frequency_hz: float | None = None
     continuous_largest_real_part: float | None = None
+    continuous_critical_speed_kmh: float | None = None
     predicted_critical_speed_kmh: float | None = None
     predicted_mode: str | None = None
     margin_kmh: float | None = None
@@ -158,6 +159,11 @@ class StabilityMonitor:
             s.failure_mode = ea.failure_mode if ea.failure_mode != STABLE else None
             if s.failure_mode:
                 self._first(s.failure_mode, t, v_kmh, "model")
+            if self.control_period is not None:   # the continuous loop, reported beside
+                s.continuous_largest_real_part = eigen_analysis(
+                    self.params, eq, self.gains, None).largest_real_part
+            else:
+                s.continuous_largest_real_part = s.largest_real_part
         else:
             s.failure_mode = None
             s.eigenvalues = np.zeros(0, complex)
@@ -165,11 +171,14 @@ class StabilityMonitor:
         d = self._direction()
         if self.gains is not None and d is not None:
             r = self.solver.critical_speed(d[0], d[1], self.gains, self.control_rate_hz)
+            rc = self.solver.critical_speed(d[0], d[1], self.gains, None)
+            s.continuous_critical_speed_kmh = rc.critical_speed_kmh
             s.predicted_critical_speed_kmh = r.critical_speed_kmh
             s.predicted_mode = r.mode
             s.margin_kmh = None if r.critical_speed_kmh is None else r.critical_speed_kmh - v_kmh
         else:
             s.predicted_critical_speed_kmh = s.predicted_mode = s.margin_kmh = None
+            s.continuous_critical_speed_kmh = None
         self._summarize()
         return True
 
@@ -244,6 +253,8 @@ class StabilityMonitor:
             "critical_frequency_hz": s.critical_frequency_hz,
             "predicted_critical_speed_kmh": s.predicted_critical_speed_kmh,
             "predicted_mode": s.predicted_mode,
+            "continuous_largest_real_part_per_s": s.continuous_largest_real_part,
+            "continuous_critical_speed_kmh": s.continuous_critical_speed_kmh,
             "margin_kmh": s.margin_kmh,
             "speed_kmh": self.speed_mps * 3.6,
             "measured_verdict": s.measured_verdict,
