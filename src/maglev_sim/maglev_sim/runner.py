@@ -329,7 +329,9 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
         # constant speed: the whole record after the initial transient; a speed profile
         # changes the loop as it goes, so judge the end of the record
         window = None if sc.speed.profile == "constant" else min(6.0, 0.3 * float(t[-1] - t[0]))
-        v = judge(t, gaps, params.delta0, names=meta["names"], window_s=window)
+        # the monitor's rule: a growing fit counts once the trace has grown and exceeds 20 um
+        v = judge(t, gaps, params.delta0, names=meta["names"], window_s=window,
+                  min_amplitude_m=2.0e-5)
         obs = v.to_dict()
         if v.onset_time_s is not None:
             i = int(np.searchsorted(t, v.onset_time_s))
