@@ -268,6 +268,8 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
             if time.monotonic() - t_start > limit:
                 raise RunError(f"plant did not finish within {limit:.0f} s wall time")
         plant_code = plant.returncode
+        if "monitor" in group.procs:
+            time.sleep(1.5)     # let the monitor work through the gaps still queued for it
     except KeyboardInterrupt:
         interrupted = True
         say("maglev run: interrupted, stopping nodes")
