@@ -189,12 +189,12 @@ class WaitLoop:
             pass
 
 
-def take_all(subscription, msg_type):
-    """Every message waiting on a subscription (deserialized), oldest first."""
+def take_all(subscription, msg_type, raw: bool = False):
+    """Every message waiting on a subscription, oldest first (CDR bytes when ``raw``)."""
     take = subscription.handle.take_message
     out = []
     while True:
-        r = take(msg_type, False)
+        r = take(msg_type, raw)
         if r is None:
             return out
         out.append(r[0])
@@ -414,10 +414,4 @@ class ClockCodec:
 
 def take_raw(subscription, msg_type):
     """Every serialised message waiting on a raw subscription, oldest first."""
-    take = subscription.handle.take_message
-    out = []
-    while True:
-        r = take(msg_type, True)
-        if r is None:
-            return out
-        out.append(r[0])
+    return take_all(subscription, msg_type, raw=True)
