@@ -20,6 +20,8 @@ setup(
     entry_points={
         'console_scripts': [
             'monitor = maglev_monitor.monitor_node:main',
+            'recorder = maglev_monitor.recorder_node:main',
+            'replay = maglev_monitor.replay_node:main',
         ],
     },
 )

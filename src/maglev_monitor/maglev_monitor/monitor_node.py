@@ -34,7 +34,7 @@ from maglev_sim.core.params import ParameterError, load_vehicle_params
 
 from .monitor_core import ERROR, OK, WARN, StabilityMonitor
 
-EIGENVALUES_TOPIC = "/maglev/monitor/eigenvalues"
+EIGENVALUES_TOPIC = contract.MONITOR_EIGENVALUES
 STATUS_NAME = "maglev stability monitor"
 _LEVEL = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
@@ -66,8 +66,9 @@ class MonitorNode(Node):
         self.sub_diag = self.create_subscription(DiagnosticArray, "/diagnostics", lambda m: None,
                                                  ros_io.stream_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.stream_qos())
+        # latched history: a recorder or plot tool joining late still gets the track
         self.pub_eig = self.create_publisher(Float64MultiArray, contract.local(EIGENVALUES_TOPIC),
-                                             ros_io.stream_qos())
+                                             ros_io.state_qos())
         self.loop = ros_io.WaitLoop(self, [self.sub_gaps, self.sub_aero, self.sub_speed,
                                            self.sub_diag, *self.sub_gains.values()])
         self.c_gaps = ros_io.JointStateCodec(contract.magnet_names())

@@ -148,6 +148,16 @@ def _build_parser():
     p.add_argument("scenario", help="scenario YAML (see config/scenarios/)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (summary.json, logs)")
     p.add_argument("--json", action="store_true", help="print summary.json instead of a digest")
+
+    p = sub.add_parser("analyze", help="report and plots of a recorded MCAP log")
+    p.add_argument("log", help="the .mcap file or its bag directory")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (report.json, report.md, PNGs)")
+    p.add_argument("--params", metavar="YAML", help="vehicle parameter file (default: TR08 of the paper)")
+    p.add_argument("--window", type=_positive("--window"), metavar="S",
+                   help="judge the last S seconds (default: 30 %% of a speed ramp, at most 6 s)")
+    p.add_argument("--no-plots", action="store_true", help="write the report only")
+    p.add_argument("--quiet", action="store_true", help="no progress and no digest")
+    p.add_argument("--json", action="store_true", help="print report.json")
     return top
 
 
@@ -307,7 +317,30 @@ def cmd_run(args):
     return 130 if summary.get("interrupted") else 0
 
 
-COMMANDS = {"run": cmd_run, "critical": cmd_critical, "tables": cmd_tables, "sweep": cmd_sweep,
+def cmd_analyze(args):
+    from .mcap_log import LogError
+    from .report import _progress_printer, analyze_log_file
+    try:
+        rep, files = analyze_log_file(args.log, args.out, vehicle_file=args.params,
+                                      plots=not args.no_plots, window_s=args.window,
+                                      progress=None if args.quiet else _progress_printer())
+    except LogError as exc:
+        raise CliError(f"maglev analyze: {exc}") from None
+    if args.json:
+        print(rep.to_json())
+    elif not args.quiet:
+        def f(v, fmt="{:.1f}"):
+            return "-" if v is None else fmt.format(v)
+        print(f"{rep.log}: {rep.failure_mode.replace('_', ' ')}"
+              + ("" if rep.failure_mode == "stable" else
+                 f" from t = {f(rep.onset_time_s, '{:.2f}')} s at {f(rep.onset_speed_kmh)} km/h")
+              + f"; growth {f(rep.growth_rate_per_s, '{:+.4f}')} 1/s, {f(rep.frequency_hz, '{:.2f}')} Hz")
+        for name, path in files.items():
+            print(f"  {name}: {path}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "analyze": cmd_analyze, "critical": cmd_critical, "tables": cmd_tables, "sweep": cmd_sweep,
             "locus": cmd_locus, "response": cmd_response}
 
 

@@ -36,6 +36,10 @@ VOLTAGE_TEMPLATE = "/maglev/frame{j}/voltage"
 #: "control_rate_hz"}: how a controller declares its gains to the monitor
 GAINS_TEMPLATE = "/maglev/frame{j}/gains"
 
+DIAGNOSTICS = "/diagnostics"
+#: the stability monitor's eigenvalue track (std_msgs/Float64MultiArray, re/im interleaved)
+MONITOR_EIGENVALUES = "/maglev/monitor/eigenvalues"
+
 #: type names as ROS spells them (package/msg/Type)
 TYPES = {
     CLOCK: "rosgraph_msgs/msg/Clock",
@@ -43,6 +47,8 @@ TYPES = {
     CURRENTS: "sensor_msgs/msg/JointState",
     AERO: "geometry_msgs/msg/WrenchStamped",
     SPEED: "std_msgs/msg/Float64",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    MONITOR_EIGENVALUES: "std_msgs/msg/Float64MultiArray",
 }
 
 #: Queue depth (KEEP_LAST) of every topic: deep enough that a subscriber that falls
@@ -64,7 +70,15 @@ QOS_CLASS = {
     "/maglev/speed": "state",
     "/maglev/frame{j}/gains": "latched",
     "/diagnostics": "reliable",
+    "/maglev/monitor/eigenvalues": "state",
 }
+
+
+def qos_class(topic: str) -> str:
+    """QoS class of a contract topic (``/maglev/frame3/voltage`` -> ``sensor``), or None."""
+    import re
+    generic = re.sub(r"/frame\d+/", "/frame{j}/", topic)
+    return QOS_CLASS.get(generic)
 
 
 def local(topic: str) -> str:

@@ -15,7 +15,10 @@ Parameters (ROS): vehicle_file, model (nonlinear|linear), mode
 (lockstep|freerun), control_rate_hz, duration_s (0: until stopped),
 substeps, disturbance_frame, disturbance_dz_m, voltage_timeout_s,
 startup_timeout_s, stop_on_lock_s (<0: never), history_file (.npz written at
-exit: t, gaps, gap rates, currents, speed, run metadata), diagnostics_period_s.
+exit: t, gaps, gap rates, currents, speed, run metadata), diagnostics_period_s,
+real_time_factor, stall_republish_s, min_gap_subscribers (1) and
+min_stream_subscribers (0: on /clock and the currents), which start-up waits
+for (``maglev run`` counts the controllers, the monitor and the recorder).
 """
 from __future__ import annotations
 
@@ -102,6 +105,10 @@ class PlantNode(Node):
         self.diag_period = float(P("diagnostics_period_s", 1.0).value)
         self.rtf_target = float(P("real_time_factor", 1.0).value)
         self.stall_s = float(P("stall_republish_s", 0.05).value)
+        # start-up waits for this many subscribers of the gaps, and of /clock and the
+        # currents (a recorder: maglev run sets them so the log misses no step)
+        self.min_gap_subs = int(P("min_gap_subscribers", 1).value)
+        self.min_stream_subs = int(P("min_stream_subscribers", 0).value)
         self._validate()
         self.params = load_vehicle_params(self.vehicle_file or None)
         opts = {"substeps": self.substeps} if self.model_kind == "nonlinear" else {}
@@ -142,6 +149,7 @@ class PlantNode(Node):
         self.republished = set()   # stamps sent twice: a late second answer is not an error
         self.late_duplicates = 0
         self.republish_count = 0
+        self.n_published = 0       # steps published (each: /clock, gaps, currents once)
         self.step = 0
         self.lock_since = None
         self.locked_magnets = []
@@ -224,6 +232,7 @@ class PlantNode(Node):
         self.pub_clock.publish(self.c_clock.encode(t_ns))
         self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
         self._hist.append(t_ns * 1e-9, g, gr, cur, self.speed)
+        self.n_published += 1
         return g
 
     def _diagnostics(self, force=False):
@@ -266,15 +275,22 @@ class PlantNode(Node):
             # one controller process may serve several frames, so one subscriber of the
             # gaps is enough; a frame whose subscription matches late is covered by the
             # stall re-publish of the lock-step loop
-            if not missing and self.load is not None and n_gap_subs >= 1:
+            n_stream_subs = min(self.pub_clock.get_subscription_count(),
+                                self.pub_cur.get_subscription_count())
+            if (not missing and self.load is not None and n_gap_subs >= max(1, self.min_gap_subs)
+                    and n_stream_subs >= self.min_stream_subs):
                 break
             if time.monotonic() - t0 > self.startup_timeout:
                 what = []
                 if missing:
                     what.append("no voltage publisher on "
                                 + ", ".join(contract.voltage_topic(j) for j in missing))
-                if n_gap_subs < 1:
-                    what.append(f"no subscriber of {contract.GAPS}")
+                if n_gap_subs < max(1, self.min_gap_subs):
+                    what.append(f"{n_gap_subs} subscribers of {contract.GAPS}, "
+                                f"expected {max(1, self.min_gap_subs)}")
+                if n_stream_subs < self.min_stream_subs:
+                    what.append(f"{n_stream_subs} subscribers of {contract.CLOCK} and {contract.CURRENTS}, "
+                                f"expected {self.min_stream_subs}")
                 if self.load is None:
                     what.append(f"no message on {contract.AERO}")
                 raise PlantError(f"startup timed out after {self.startup_timeout:g} s: " + "; ".join(what))
@@ -430,6 +446,8 @@ class PlantNode(Node):
                 "mode": self.mode, "control_rate_hz": self.rate,
                 "rejected": self.rejects.as_dict(), "rejected_total": self.rejects.total,
                 "republished_steps": self.republish_count, "late_duplicates": self.late_duplicates,
+                "published": {contract.CLOCK: self.n_published, contract.CURRENTS: self.n_published,
+                              contract.GAPS: self.n_published + self.republish_count},
                 "republished_at_s": sorted(ns * 1e-9 for ns in self.republished)[:200],
                 "real_time_factor_target": self.rtf_target,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,

@@ -228,11 +228,7 @@ def diagnostic_level(name: str) -> int:
 # ---------------------------------------------------------------------------
 import struct as _struct  # noqa: E402
 
-_CDR_ORIGIN = 4   # alignment is relative to the end of the encapsulation header
-
-
-def _align(o, a):
-    return _CDR_ORIGIN + ((o - _CDR_ORIGIN + a - 1) // a) * a
+from . import cdr as _cdr  # noqa: E402
 
 
 class JointStateCodec:
@@ -278,51 +274,7 @@ class JointStateCodec:
         self._views = {f: np.frombuffer(self.template, dtype="<f8", count=self.n, offset=o)
                        for f, o in self._offsets.items()}
 
-    @staticmethod
-    def _walk(b):
-        """Offsets of everything in a serialised JointState, or None if malformed."""
-        try:
-            if b[0:2] not in (b"\x00\x01",):   # CDR little-endian
-                return None
-            o = 4
-            sec, nsec = _struct.unpack_from("<iI", b, o)
-            o += 8
-            (L,) = _struct.unpack_from("<I", b, o)
-            o += 4 + L
-            o = _align(o, 4)
-            names_start = o
-            (count,) = _struct.unpack_from("<I", b, o)
-            o += 4
-            names = []
-            spans = [(names_start, names_start + 4)]
-            for _ in range(count):
-                o = _align(o, 4)
-                (L,) = _struct.unpack_from("<I", b, o)
-                if L == 0 or o + 4 + L > len(b):
-                    return None
-                spans.append((o, o + 4 + L))      # length, characters, NUL; not the padding
-                o += 4
-                names.append(bytes(b[o:o + L - 1]))
-                o += L
-            names_end = o
-            fields = {}
-            counts = {}
-            for f in JointStateCodec.FIELDS:
-                o = _align(o, 4)
-                counts[f] = o
-                (cnt,) = _struct.unpack_from("<I", b, o)
-                o += 4
-                if cnt:
-                    o = _align(o, 8)
-                if o + 8 * cnt > len(b):
-                    return None
-                fields[f] = (cnt, o)
-                o += 8 * cnt
-            return {"stamp": (sec, nsec), "names": names, "name_spans": spans,
-                    "names_block": b"".join(bytes(b[i:j]) for i, j in spans), "fields": fields,
-                    "count_offsets": counts}
-        except (_struct.error, IndexError):
-            return None
+    _walk = staticmethod(_cdr.joint_state_layout)
 
     def encode(self, stamp_ns: int, **values) -> bytes:
         t = self.template

@@ -31,6 +31,7 @@ EXECUTABLES = {
     "pd": ("maglev_controller", "pd"),
     "pid": ("maglev_controller", "pid"),
     "monitor": ("maglev_monitor", "monitor"),
+    "recorder": ("maglev_monitor", "recorder"),
 }
 #: Fallback module entry points when no install space is found (development trees).
 MODULES = {
@@ -39,6 +40,7 @@ MODULES = {
     "pd": ("maglev_controller.controller_node", "main_pd"),
     "pid": ("maglev_controller.controller_node", "main_pid"),
     "monitor": ("maglev_monitor.monitor_node", "main"),
+    "recorder": ("maglev_monitor.recorder_node", "main"),
 }
 
 
@@ -118,9 +120,24 @@ def _ros_args(node_name: str, params: dict, out: Path) -> list:
     return ["--ros-args", "-r", f"__node:={node_name}", "--params-file", str(f)]
 
 
+#: where ``maglev run`` puts the log of a scenario with ``record: true`` (a bag directory)
+RECORDING_DIR = "recording"
+RECORDER_STATS = "recorder_stats.json"
+
+
+def recording_paths(out: Path) -> tuple:
+    """``(bag directory, mcap file)`` of the recording of a run in ``out``."""
+    bag = out / RECORDING_DIR
+    return bag, bag / f"{RECORDING_DIR}_0.mcap"
+
+
 def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
-    """The processes of a scenario: name -> argv."""
+    """The processes of a scenario: name -> argv (the recorder first, the plant last)."""
     cmds = {}
+    if sc.record:
+        cmds["recorder"] = executable("recorder") + _ros_args(
+            "maglev_recorder", {"output": str(recording_paths(out)[0]),
+                                "stats_file": str(out / RECORDER_STATS)}, out)
     sp = sc.speed
     aero = {"profile": sp.profile, "cl": float(sc.cl), "cth": float(sc.cth),
             "publish_rate_hz": float(sc.aero_rate_hz), "vehicle_file": vehicle_file}
@@ -150,6 +167,11 @@ def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
              "startup_timeout_s": float(sc.startup_timeout_s),
              "voltage_timeout_s": float(sc.voltage_timeout_s),
              "real_time_factor": float(sc.real_time_factor)}
+    if sc.record:
+        # the log must not miss a step: wait for the recorder's subscriptions too
+        n_ctrl = 4 if sc.controller_type != "external" else 1
+        plant["min_gap_subscribers"] = n_ctrl + int(sc.monitor_enabled) + 1
+        plant["min_stream_subscribers"] = 1
     if sc.monitor_enabled:
         mon = {"control_rate_hz": float(sc.control_rate_hz), "vehicle_file": vehicle_file,
                "result_file": str(out / "monitor_result.json"), **sc.monitor_params}
@@ -173,8 +195,17 @@ class ProcessGroup:
         self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, preexec_fn=_preexec(rt_priority))
 
-    def stop(self, grace_s: float = 5.0):
-        alive = {n: p for n, p in self.procs.items() if p.poll() is None}
+    def stop(self, grace_s: float = 5.0, last=()):
+        """SIGINT, then SIGTERM and SIGKILL to what is left; the processes named in
+        ``last`` (the recorder) only once the others have gone."""
+        first = [n for n in self.procs if n not in last]
+        self._stop(first, grace_s)
+        self._stop([n for n in self.procs if n in last], grace_s + 5.0)
+        for log in self._logs:
+            log.close()
+
+    def _stop(self, names, grace_s):
+        alive = {n: p for n, p in self.procs.items() if n in names and p.poll() is None}
         for p in alive.values():
             _signal(p, signal.SIGINT)
         deadline = time.monotonic() + grace_s
@@ -185,13 +216,11 @@ class ProcessGroup:
                 if p.poll() is None:
                     _signal(p, sig)
             deadline = time.monotonic() + 2.0
-        for p in self.procs.values():
+        for p in alive.values():
             try:
                 p.wait(timeout=2.0)
             except subprocess.TimeoutExpired:
                 pass
-        for log in self._logs:
-            log.close()
 
 
 def _signal(p, sig):
@@ -234,9 +263,13 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     prediction = predict(sc, params) if sc.controller_type != "external" else {
         "predicted_critical_speed_kmh": None, "predicted_mode": None,
         "predicted_continuous_critical_speed_kmh": None, "predicted_continuous_mode": None}
-    for stale in ("plant_history.npz", "monitor_result.json", "summary.json"):
+    for stale in ("plant_history.npz", "monitor_result.json", "summary.json", RECORDER_STATS):
         if (out / stale).exists():
             (out / stale).unlink()
+    bag_dir = recording_paths(out)[0]
+    if sc.record and bag_dir.exists():
+        import shutil
+        shutil.rmtree(bag_dir)
     env = ros_env()
     group = ProcessGroup(env, out)
     cmds = node_commands(sc, out, vehicle_file)
@@ -276,7 +309,7 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     except RunError as exc:
         run_error = exc
     finally:
-        group.stop()
+        group.stop(last=("recorder",))
     wall_total = time.monotonic() - t_start
     summary = summarize(sc, params, out, prediction, wall_total, interrupted, plant_code)
     summary["realtime_priority"] = rt
@@ -300,8 +333,10 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                "gains": {"kp": sc.kp, "kd": sc.kd, "ki": sc.ki}, "cl": sc.cl, "cth": sc.cth,
                "speed": sc.speed.to_dict(), **prediction,
                "observed": {"verdict": None, "growth_rate_per_s": None, "frequency_hz": None},
-               "failure_mode": None, "failure_speed_kmh": None, "mcap": None,
+               "failure_mode": None, "failure_speed_kmh": None, "mcap": None, "recorded": None,
                "interrupted": interrupted, "plant_exit_code": plant_code}
+    if sc.record:
+        summary.update(_recording_summary(out))
     if not hist.exists():
         summary["error"] = "the plant wrote no history"
         return summary
@@ -325,8 +360,11 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                                      if meta["wall_time_s"] else None),
                    plant_status=meta["status"], rejected_messages=meta["rejected"],
                    republished_steps=meta.get("republished_steps"),
+                   published=meta.get("published"),
                    real_time_factor_target=meta.get("real_time_factor_target"),
                    error=meta.get("error"))
+    if sc.record and summary.get("recorded") is not None:
+        summary["recording_complete"] = all(r >= p for r, p in recording_complete(summary).values())
     if len(t) > 1:
         # constant speed: the whole record after the initial transient; a speed profile
         # changes the loop as it goes, so judge the end of the record
@@ -342,6 +380,29 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
         obs["max_gap_deviation_m"] = float(np.max(np.abs(gaps - params.delta0)))
         summary["observed"] = obs
     return summary
+
+
+def _recording_summary(out: Path) -> dict:
+    """``mcap`` (path of the log), ``recorded`` (messages per topic) from the recorder."""
+    _, mcap_file = recording_paths(out)
+    res = {"mcap": str(mcap_file) if mcap_file.exists() else None}
+    stats = out / RECORDER_STATS
+    if stats.exists():
+        try:
+            st = json.loads(stats.read_text())
+        except ValueError:
+            st = {}
+        res["recorded"] = {k: v["count"] for k, v in st.get("topics", {}).items()}
+        res["recording_closed"] = bool(st.get("closed"))
+        res["recorded_messages"] = st.get("message_count")
+    return res
+
+
+def recording_complete(summary: dict) -> dict:
+    """Per plant stream, whether the log holds every message the plant published:
+    ``{topic: (recorded, published)}`` for /clock, gaps and currents."""
+    rec, pub = summary.get("recorded") or {}, summary.get("published") or {}
+    return {t: (rec.get(t, 0), n) for t, n in pub.items()}
 
 
 def format_summary(s: dict) -> str:
@@ -364,6 +425,9 @@ def format_summary(s: dict) -> str:
     rej = s.get("rejected_messages") or {}
     if rej:
         lines.append(f"  rejected messages: {json.dumps(rej)}")
+    if s.get("mcap"):
+        n = s.get("recorded_messages")
+        lines.append(f"  recorded: {s['mcap']} ({n} messages on {len(s.get('recorded') or {})} topics)")
     if s.get("error"):
         lines.append(f"  error: {s['error']}")
     return "\n".join(lines)

@@ -113,3 +113,104 @@ def plot_time_response(result, magnets=(5,), ax=None, title=None):
 def save(ax, path):
     ax.figure.savefig(path, dpi=150)
     _pyplot().close(ax.figure)
+
+
+# ---------------------------------------------------------------------------
+# recorded runs (maglev analyze)
+# ---------------------------------------------------------------------------
+def _minmax(t, y, bins=1500):
+    """Min/max decimation: keeps every peak of an oscillation, ~2*bins points."""
+    n = len(t)
+    if n <= 2 * bins:
+        return t, y
+    k = n // bins
+    m = k * bins
+    yt = y[:m].reshape(bins, k)
+    tt = t[:m].reshape(bins, k)
+    lo, hi = yt.argmin(axis=1), yt.argmax(axis=1)
+    first = np.minimum(lo, hi)
+    second = np.maximum(lo, hi)
+    r = np.arange(bins)
+    ts = np.column_stack([tt[r, first], tt[r, second]]).ravel()
+    ys = np.column_stack([yt[r, first], yt[r, second]]).ravel()
+    return np.concatenate([ts, t[m:]]), np.concatenate([ys, y[m:]])
+
+
+def plot_log_magnets(t, values, names, ylabel, title, scale=1.0, offset=None, onset_s=None):
+    """Time histories of all 16 magnets, like Figs. 3, 5, 6 and 10: one axes per
+    maglev frame (rows: frames 1-4), one line per magnet k = 1..4 with the
+    paper's magnet number n = 4(j-1)+k in the legend. Returns the figure."""
+    plt = _pyplot()
+    # a fixed layout: constrained_layout doubles the time to save
+    fig, axes = plt.subplots(4, 1, figsize=(11, 9.5), sharex=True)
+    fig.subplots_adjust(left=0.08, right=0.86, bottom=0.06, top=0.93, hspace=0.22)
+    v = np.asarray(values, float)
+    if offset is not None:
+        v = v - np.asarray(offset, float)
+    t = np.asarray(t, float)
+    colors = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+    for j, ax in enumerate(axes):
+        for k in range(4):
+            i = 4 * j + k
+            if i >= v.shape[1]:
+                continue
+            tt, yy = _minmax(t, v[:, i] * scale)
+            ax.plot(tt, yy, lw=0.7, color=colors[k], label=f"magnet {i + 1} ({names[i]})")
+        if onset_s is not None:
+            ax.axvline(onset_s, color="k", lw=0.8, ls="--")
+        ax.set_ylabel(f"frame {j + 1}\n{ylabel}", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False)
+    axes[-1].set_xlabel("sim time (s)")
+    fig.suptitle(title + ("" if onset_s is None else f"  (dashed: onset at {onset_s:.2f} s)"), fontsize=10)
+    return fig
+
+
+def plot_log_speed_aero(t_speed, speed_mps, t_aero, lift_n, moment_nm, title=""):
+    """Speed (km/h), lift (kN) and pitching moment (kN m) over sim time."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True, constrained_layout=True)
+    for ax, (tt, y, lab) in zip(axes, ((t_speed, np.asarray(speed_mps) * 3.6, "speed (km/h)"),
+                                       (t_aero, np.asarray(lift_n) * 1e-3, "lift F_Az (kN)"),
+                                       (t_aero, np.asarray(moment_nm) * 1e-3, "pitching moment (kN·m)"))):
+        if len(tt):
+            ax.step(tt, y, where="post", lw=1)
+        else:
+            ax.text(0.5, 0.5, "not in the log", ha="center", va="center", transform=ax.transAxes)
+        ax.set_ylabel(lab)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("sim time (s)")
+    fig.suptitle(title or "Speed and aerodynamic load", fontsize=10)
+    return fig
+
+
+def plot_log_eigenvalues(t_eig, eigenvalues, speed_kmh=None, title=""):
+    """The monitor's eigenvalue track: largest real part over time (left) and the
+    eigenvalues in the complex plane coloured by sim time (right)."""
+    plt = _pyplot()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    lead = np.array([np.max(e.real) if len(e) else np.nan for e in eigenvalues])
+    x = np.asarray(t_eig if speed_kmh is None else speed_kmh, float)
+    a1.plot(x, lead, ".-", ms=3, lw=0.8)
+    a1.axhline(0.0, color="k", lw=0.8)
+    a1.set_xlabel("sim time (s)" if speed_kmh is None else "speed (km/h)")
+    a1.set_ylabel("largest real part (1/s)")
+    a1.grid(True, alpha=0.3)
+    if eigenvalues:
+        re = np.concatenate([e.real for e in eigenvalues])
+        im = np.concatenate([e.imag for e in eigenvalues])
+        c = np.concatenate([np.full(len(e), tt) for e, tt in zip(eigenvalues, t_eig)])
+        near = re > -60.0     # the slow modes that decide stability
+        sc = a2.scatter(re[near], im[near] / (2 * np.pi), c=c[near], s=4, cmap="viridis")
+        fig.colorbar(sc, ax=a2, label="sim time (s)")
+    a2.axvline(0.0, color="k", lw=0.8)
+    a2.set_xlabel("real part (1/s)")
+    a2.set_ylabel("imaginary part / 2π (Hz)")
+    a2.grid(True, alpha=0.3)
+    fig.suptitle(title or "Closed-loop eigenvalues reported by the monitor", fontsize=10)
+    return fig
+
+
+def save_figure(fig, path, dpi=110):
+    fig.savefig(path, dpi=dpi)
+    _pyplot().close(fig)

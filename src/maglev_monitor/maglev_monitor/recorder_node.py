@@ -1,0 +1,325 @@
+"""``recorder``: records the system's topics into one rosbag2-compatible MCAP log.
+
+What is recorded: every topic whose fully qualified name matches one of the
+``include`` regular expressions and none of ``exclude`` (default: every
+``/maglev/...`` topic under any namespace, ``/diagnostics`` and ``/clock``).
+The topics of the contract are subscribed at start-up with their contract QoS
+(so nothing published after the recorder is up is missed); any other
+matching topic is found by graph discovery every ``discovery_period_s`` and
+subscribed with QoS adapted to its publishers, as rosbag2 does (RELIABLE only
+if every publisher offers it, TRANSIENT_LOCAL likewise).
+
+Messages are taken as the raw CDR bytes of the subscription and written with
+their receive time as log time and the publisher's source time as publish
+time (see :mod:`maglev_sim.mcap_log` for the file layout). BEST_EFFORT topics
+are read with a deep queue (``sensor_depth``, default 10000 = 10 s at 1 kHz),
+so a recorder that falls behind for a moment loses nothing.
+
+The open chunk is completed and handed to the OS every ``flush_period_s``
+(1 s) of wall time, or sooner when it holds ``chunk_size_bytes``: after a
+SIGKILL the file reads (without its summary) up to the last completed chunk,
+so at most the last ``flush_period_s`` of messages is lost. SIGINT and
+SIGTERM finalise the file (summary, statistics, rosbag2 metadata record,
+``metadata.yaml``).
+
+Parameters: output (bag directory, or a ``*.mcap`` path; default
+``maglev_<date-time>``), include, exclude, compression (zstd|lz4|none),
+chunk_size_bytes, flush_period_s, discovery_period_s, sensor_depth,
+stats_file (JSON with the per-topic counts, written at every flush and at
+exit), diagnostics_period_s.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import re
+import time
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from maglev_sim import contract, mcap_log, ros_io
+
+STATUS_NAME = "maglev recorder"
+DEFAULT_INCLUDE = [r"(/.+)?/maglev/.*", r"/diagnostics", r"/clock"]
+
+#: the QoS each contract class is recorded with: (reliability, durability, depth)
+_RECORD_QOS = {
+    "sensor": ("best_effort", "volatile", None),      # depth = sensor_depth
+    "state": ("reliable", "transient_local", contract.QOS_DEPTH),
+    "latched": ("reliable", "transient_local", 10),
+    "reliable": ("reliable", "volatile", 1000),
+}
+_RMW = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT,
+        "volatile": DurabilityPolicy.VOLATILE, "transient_local": DurabilityPolicy.TRANSIENT_LOCAL}
+
+
+class RecorderError(ValueError):
+    pass
+
+
+def _message_class(type_name: str):
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _offered_profile(qos) -> dict:
+    """An rclpy QoSProfile (as offered by a publisher) in rosbag2's YAML spelling."""
+    rel = "reliable" if qos.reliability == ReliabilityPolicy.RELIABLE else "best_effort"
+    dur = "transient_local" if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"
+    hist = "keep_all" if qos.history == HistoryPolicy.KEEP_ALL else "keep_last"
+    p = mcap_log.qos_profile(rel, dur, int(qos.depth or 0), hist)
+    for key in ("deadline", "lifespan", "liveliness_lease_duration"):
+        d = getattr(qos, key, None)
+        ns = getattr(d, "nanoseconds", None)
+        if ns is not None and 0 < ns < 9223372036854775807:
+            p[key] = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+    return p
+
+
+class _Topic:
+    __slots__ = ("name", "type", "msg_class", "sub", "qos_class", "request", "rec", "count")
+
+    def __init__(self, name, type_name, msg_class, qos_class, request):
+        self.name, self.type, self.msg_class = name, type_name, msg_class
+        self.qos_class, self.request = qos_class, request
+        self.sub = None
+        self.rec = None
+        self.count = 0
+
+
+class RecorderNode(Node):
+    def __init__(self):
+        super().__init__("maglev_recorder")
+        P = self.declare_parameter
+        out = P("output", "").value or mcap_log.default_output()
+        self.include = self._patterns("include", P("include", DEFAULT_INCLUDE).value)
+        self.exclude = self._patterns("exclude", P("exclude", Parameter.Type.STRING_ARRAY).value or [])
+        compression = P("compression", "zstd").value
+        chunk = int(P("chunk_size_bytes", 4 * 1024 * 1024).value)
+        self.flush_period = self._positive("flush_period_s", float(P("flush_period_s", 1.0).value))
+        self.discovery_period = self._positive("discovery_period_s",
+                                               float(P("discovery_period_s", 0.5).value))
+        self.sensor_depth = int(P("sensor_depth", 10000).value)
+        if self.sensor_depth < 1:
+            raise RecorderError(f"parameter sensor_depth: expected >= 1, got {self.sensor_depth}")
+        self.stats_file = P("stats_file", "").value
+        self.diag_period = self._positive("diagnostics_period_s", float(P("diagnostics_period_s", 1.0).value))
+        try:
+            self.writer = mcap_log.BagWriter(out, compression=compression, chunk_size=chunk)
+        except (mcap_log.LogError, OSError) as exc:
+            raise RecorderError(f"parameter output/compression/chunk_size_bytes: {exc}") from exc
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.stream_qos())
+        self.rejects = ros_io.Rejects(self.get_logger())
+        self.topics = {}          # fully qualified name -> _Topic
+        self._by_ptr = {}
+        self._loop = None
+        self._skipped = {}        # topics seen but not recordable: name -> reason
+        for topic, type_name in contract.all_topics().items():
+            name = self.resolve_topic_name(contract.local(topic))
+            if self._wanted(name):
+                cls = contract.qos_class(topic) or "reliable"
+                self._subscribe(name, type_name, self._contract_request(cls), cls)
+        self._rebuild_loop()
+        self.get_logger().info(f"recording to {self.writer.path} ({len(self.topics)} topics so far)")
+        self._next_flush = time.monotonic() + self.flush_period
+        self._next_discovery = time.monotonic()
+        self._last_diag = -math.inf
+        self.t_start = time.monotonic()
+
+    # ---- configuration ------------------------------------------------------
+    @staticmethod
+    def _patterns(key, values):
+        out = []
+        for v in values or []:
+            if not v:
+                continue
+            try:
+                out.append(re.compile(v))
+            except re.error as exc:
+                raise RecorderError(f"parameter {key}: bad regular expression {v!r}: {exc}") from exc
+        return out
+
+    @staticmethod
+    def _positive(key, v):
+        if not (math.isfinite(v) and v > 0):
+            raise RecorderError(f"parameter {key}: expected a positive number, got {v!r}")
+        return v
+
+    def _wanted(self, name: str) -> bool:
+        return (any(p.fullmatch(name) for p in self.include)
+                and not any(p.fullmatch(name) for p in self.exclude))
+
+    def _contract_request(self, cls: str) -> dict:
+        rel, dur, depth = _RECORD_QOS[cls]
+        return {"reliability": rel, "durability": dur, "depth": depth or self.sensor_depth}
+
+    # ---- subscriptions ------------------------------------------------------
+    def _subscribe(self, name, type_name, request, qos_class=None):
+        try:
+            msg_class = _message_class(type_name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            if name not in self._skipped:
+                self._skipped[name] = f"no Python type support for {type_name}: {exc}"
+                self.get_logger().warning(f"cannot record {name}: {self._skipped[name]}")
+            return
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(request["depth"]),
+                         reliability=_RMW[request["reliability"]],
+                         durability=_RMW[request["durability"]])
+        t = _Topic(name, type_name, msg_class, qos_class, request)
+        t.sub = self.create_subscription(msg_class, name, lambda m: None, qos, raw=True)
+        self.topics[name] = t
+        self._by_ptr[t.sub.handle.pointer] = t
+
+    def _rebuild_loop(self):
+        if self._loop is not None:
+            self._loop.destroy()
+        self._loop = ros_io.WaitLoop(self, [t.sub for t in self.topics.values()])
+
+    def _discover(self):
+        added = False
+        for name, types in self.get_topic_names_and_types():
+            if name in self.topics or name in self._skipped or not self._wanted(name):
+                continue
+            if len(types) != 1:
+                self._skipped[name] = f"more than one type on the topic: {types}"
+                self.get_logger().warning(f"cannot record {name}: {self._skipped[name]}")
+                continue
+            pubs = self.get_publishers_info_by_topic(name)
+            if not pubs:
+                continue
+            rel = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+            dur = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
+            request = {"reliability": "reliable" if rel else "best_effort",
+                       "durability": "transient_local" if dur else "volatile",
+                       "depth": 1000 if rel else self.sensor_depth}
+            self._subscribe(name, types[0], request)
+            added = added or name in self.topics
+        if added:
+            self._rebuild_loop()
+
+    def _register(self, t: _Topic):
+        """The channel of a topic, made at its first message with the publishers' offered QoS."""
+        profiles, type_hash = [], ""
+        try:
+            for p in self.get_publishers_info_by_topic(t.name):
+                profiles.append(_offered_profile(p.qos_profile))
+                type_hash = type_hash or str(getattr(p, "topic_type_hash", "") or "")
+        except Exception:  # noqa: BLE001 - graph queries may fail at shutdown
+            pass
+        if not profiles:   # the publisher is gone already: the contract's profile
+            r = t.request
+            profiles = [mcap_log.qos_profile(r["reliability"], r["durability"], r["depth"])]
+        t.rec = self.writer.add_topic(t.name, t.type, profiles, type_hash=type_hash)
+
+    # ---- the loop -------------------------------------------------------------
+    def _take(self, t: _Topic):
+        take = t.sub.handle.take_message
+        cls = t.msg_class
+        w = self.writer
+        n = 0
+        while True:
+            r = take(cls, True)
+            if r is None:
+                break
+            data, info = r
+            if t.rec is None:
+                self._register(t)
+            recv = info.get("received_timestamp") or time.time_ns()
+            w.write(t.rec, recv, data, info.get("source_timestamp") or recv,
+                    info.get("publication_sequence_number") or 0)
+            n += 1
+        t.count += n
+        return n
+
+    def spin(self):
+        while True:
+            now = time.monotonic()
+            timeout = max(0.0, min(self._next_flush, self._next_discovery, self._last_diag + self.diag_period)
+                          - now)
+            ready = self._loop.wait(min(timeout, 0.1))
+            for ptr in ready:
+                t = self._by_ptr.get(ptr)
+                if t is not None:
+                    self._take(t)
+            now = time.monotonic()
+            if now >= self._next_flush:
+                self._next_flush = now + self.flush_period
+                self.writer.flush()
+                self.write_stats()
+            if now >= self._next_discovery:
+                self._next_discovery = now + self.discovery_period
+                self._discover()
+            if now - self._last_diag >= self.diag_period:
+                self._last_diag = now
+                self._diagnostics()
+
+    # ---- reporting --------------------------------------------------------------
+    def counts(self) -> dict:
+        return {name: t.count for name, t in sorted(self.topics.items()) if t.count}
+
+    def stats(self) -> dict:
+        return {"output": str(self.writer.path), "bag": str(self.writer.bag_dir),
+                "message_count": sum(t.count for t in self.topics.values()),
+                "topics": {n: {"type": t.type, "count": t.count}
+                           for n, t in sorted(self.topics.items()) if t.count},
+                "subscribed": sorted(self.topics), "not_recorded": dict(self._skipped),
+                "closed": self.writer.closed, "wall_time_s": time.monotonic() - self.t_start}
+
+    def write_stats(self):
+        if not self.stats_file:
+            return
+        tmp = Path(self.stats_file).with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.stats(), indent=1))
+        tmp.replace(self.stats_file)
+
+    def _diagnostics(self):
+        st = self.stats()
+        level = DiagnosticStatus.WARN if self._skipped else DiagnosticStatus.OK
+        msg = (f"recording {len(st['topics'])} topics, {st['message_count']} messages to {st['output']}"
+               + (f"; not recorded: {', '.join(self._skipped)}" if self._skipped else ""))
+        vals = {"output": st["output"], "message_count": st["message_count"],
+                "rejected_total": self.rejects.total,
+                **{f"count {n}": v["count"] for n, v in st["topics"].items()}}
+        arr = DiagnosticArray()
+        ros_io.set_stamp(arr.header.stamp, time.time_ns())
+        arr.status = [ros_io.diagnostic_status(STATUS_NAME, "maglev_recorder", level, msg, vals)]
+        if self.context.ok():
+            self.pub_diag.publish(arr)
+
+    def close(self):
+        if self.writer.closed:
+            return
+        # whatever is still queued is taken before the file is finalised
+        try:
+            for t in self.topics.values():
+                self._take(t)
+        except Exception:  # noqa: BLE001 - the context may be gone already
+            pass
+        self.writer.close()
+        self.write_stats()
+        st = self.stats()
+        print(f"recorder: closed {st['output']}: {st['message_count']} messages on "
+                               f"{len(st['topics'])} topics", flush=True)
+
+    def destroy_node(self):
+        try:
+            self.close()
+        finally:
+            if self._loop is not None:
+                self._loop.destroy()
+            super().destroy_node()
+
+
+def main(args=None):
+    return ros_io.run_node("recorder", RecorderNode, RecorderNode.spin,
+                           (RecorderError, mcap_log.LogError), args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""``replay``: republishes a recorded MCAP log with its original timing.
+
+Messages go out as the recorded CDR bytes, in file order, each at
+``t0 + (log_time - first_log_time) / rate`` of wall time, on its recorded topic
+with the QoS its publishers offered (from the channel's
+``offered_qos_profiles``; TRANSIENT_LOCAL topics such as ``/maglev/aero`` and
+the gain declarations stay latched, so a node started during the replay
+still gets them). The log's ``/clock`` (the plant's sim time) is replayed
+with it, so nodes with ``use_sim_time`` follow the log; a log without
+``/clock`` gets one published at ``clock_rate_hz`` from the log time, like
+``ros2 bag play --clock``. Run ``monitor`` beside it to judge a log again.
+
+Parameters: input (log file or bag directory; required), rate (1.0; 2.0 =
+twice as fast), include / exclude (regular expressions on topic names;
+default: everything), start_delay_s (1.0: time for subscribers to match
+before the first message), clock_rate_hz (100; 0: never synthesise /clock),
+progress_period_s (2.0 wall: a progress line and /diagnostics).
+"""
+from __future__ import annotations
+
+import importlib
+import math
+import re
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from maglev_sim import contract, mcap_log, ros_io
+
+STATUS_NAME = "maglev replay"
+
+
+class ReplayError(ValueError):
+    pass
+
+
+def _qos_from_profiles(profiles) -> QoSProfile:
+    """The offer to make for a recorded topic: its first recorded offer (rosbag2 keeps
+    the offer when all publishers agreed), depth at least 100."""
+    p = profiles[0] if profiles else {}
+    rel = ReliabilityPolicy.BEST_EFFORT if p.get("reliability") == "best_effort" else ReliabilityPolicy.RELIABLE
+    dur = (DurabilityPolicy.TRANSIENT_LOCAL if p.get("durability") == "transient_local"
+           else DurabilityPolicy.VOLATILE)
+    depth = max(int(p.get("depth") or 0), contract.QOS_DEPTH)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel, durability=dur)
+
+
+class ReplayNode(Node):
+    def __init__(self):
+        super().__init__("maglev_replay")
+        P = self.declare_parameter
+        path = P("input", "").value
+        if not path:
+            raise ReplayError("parameter input: give the log to replay (a .mcap file or bag directory)")
+        self.rate = float(P("rate", 1.0).value)
+        if not (math.isfinite(self.rate) and self.rate > 0):
+            raise ReplayError(f"parameter rate: expected a positive factor, got {self.rate!r}")
+        self.include = [self._re("include", v) for v in (P("include", Parameter.Type.STRING_ARRAY).value or [])
+                        if v]
+        self.exclude = [self._re("exclude", v) for v in (P("exclude", Parameter.Type.STRING_ARRAY).value or [])
+                        if v]
+        self.start_delay = float(P("start_delay_s", 1.0).value)
+        self.clock_rate = float(P("clock_rate_hz", 100.0).value)
+        self.progress_period = float(P("progress_period_s", 2.0).value)
+        try:
+            self.reader = mcap_log.LogReader(path)
+        except mcap_log.LogError as exc:
+            raise ReplayError(f"parameter input: {exc}") from exc
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.stream_qos())
+        self.pubs = {}           # channel id -> publisher (None: not replayed)
+        self.counts = {}
+        self.sent = 0
+        self.clock_pub = None
+        self._clock_codec = None
+        self.done = False
+
+    @staticmethod
+    def _re(key, v):
+        try:
+            return re.compile(v)
+        except re.error as exc:
+            raise ReplayError(f"parameter {key}: bad regular expression {v!r}: {exc}") from exc
+
+    def _wanted(self, topic):
+        return ((not self.include or any(p.fullmatch(topic) for p in self.include))
+                and not any(p.fullmatch(topic) for p in self.exclude))
+
+    def _publisher(self, ch):
+        if ch.id in self.pubs:
+            return self.pubs[ch.id]
+        pub = None
+        if self._wanted(ch.topic) and ch.message_encoding == mcap_log.MESSAGE_ENCODING:
+            try:
+                pkg, kind, name = ch.type.split("/")
+                cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+                pub = self.create_publisher(cls, ch.topic, _qos_from_profiles(ch.qos_profiles))
+            except (ImportError, AttributeError, ValueError) as exc:
+                self.get_logger().warning(f"cannot replay {ch.topic} ({ch.type}): {exc}")
+        self.pubs[ch.id] = pub
+        return pub
+
+    def _prepare(self):
+        """Make every publisher before the first message so subscribers can match."""
+        summary = self.reader.summary()
+        self.total = sum(v["count"] for k, v in summary["topics"].items() if self._wanted(k))
+        self.span_ns = (summary["end_ns"] or 0) - (summary["start_ns"] or 0)
+        for ch in self.reader.channels.values():
+            self._publisher(ch)
+        has_clock = any(ch.topic == contract.CLOCK and self.pubs.get(ch.id) for ch in self.reader.channels.values())
+        if not has_clock and self.clock_rate > 0:
+            self.clock_pub = self.create_publisher(Clock, contract.CLOCK, ros_io.sensor_qos())
+            self._clock_codec = ros_io.ClockCodec()
+        topics = sorted(ch.topic for ch in self.reader.channels.values() if self.pubs.get(ch.id))
+        self.get_logger().info(f"replaying {self.total} messages on {len(topics)} topics from "
+                               f"{self.reader.path} at rate {self.rate:g}"
+                               + (" (log is truncated: up to its last complete chunk)"
+                                  if summary["truncated"] else ""))
+
+    def spin(self):
+        self._prepare()
+        time.sleep(max(0.0, self.start_delay))
+        wall0 = None
+        log0 = None
+        next_clock = None
+        next_progress = time.monotonic() + self.progress_period
+        for ch, log_t, _, data in self.reader.messages():
+            pub = self.pubs.get(ch.id) if ch.id in self.pubs else self._publisher(ch)
+            if pub is None:
+                continue
+            if wall0 is None:
+                wall0, log0 = time.monotonic(), log_t
+                next_clock = log_t
+            target = wall0 + (log_t - log0) * 1e-9 / self.rate
+            while True:
+                now = time.monotonic()
+                if self.clock_pub is not None and log_t >= next_clock:
+                    self.clock_pub.publish(self._clock_codec.encode(next_clock))
+                    next_clock += int(1e9 / self.clock_rate)
+                if target - now <= 5e-4:
+                    break
+                time.sleep(min(target - now, 0.05))
+                if not self.context.ok():
+                    raise SystemExit(0)
+            pub.publish(bytes(data))
+            self.sent += 1
+            self.counts[ch.topic] = self.counts.get(ch.topic, 0) + 1
+            if now >= next_progress:
+                next_progress = now + self.progress_period
+                self._report()
+        self.done = True
+        self._report()
+        # give reliable subscribers a moment to receive the last messages
+        time.sleep(0.5)
+
+    def _report(self):
+        frac = self.sent / self.total if self.total else 1.0
+        msg = (f"{'finished' if self.done else 'replaying'}: {self.sent} of {self.total} messages "
+               f"({100 * frac:.0f} %) from {self.reader.path.name}")
+        print(f"replay: {msg}", flush=True)
+        arr = DiagnosticArray()
+        ros_io.set_stamp(arr.header.stamp, time.time_ns())
+        vals = {"input": str(self.reader.path), "sent": self.sent, "total": self.total, "rate": self.rate,
+                **{f"count {k}": v for k, v in sorted(self.counts.items())}}
+        arr.status = [ros_io.diagnostic_status(STATUS_NAME, "maglev_replay", DiagnosticStatus.OK, msg, vals)]
+        if self.context.ok():
+            self.pub_diag.publish(arr)
+
+
+def main(args=None):
+    return ros_io.run_node("replay", ReplayNode, ReplayNode.spin, (ReplayError,), args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

@@ -1,0 +1,208 @@
+"""A recorded log as arrays: what ``maglev analyze`` works on. Plain Python.
+
+Gaps and currents are decoded in bulk: every message of a topic that has the
+layout of its first message (the normal case: the plant writes them from one
+template) is read with one strided NumPy view; any other message is parsed on
+its own. Sim time is the gaps' stamps; topics without a sim-time stamp
+(speed, the monitor's eigenvalues, diagnostics) are put on the sim-time axis
+through their receive time, interpolated against the gaps' receive times.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import cdr, contract, mcap_log
+
+#: status names of the nodes' /diagnostics entries
+MONITOR_STATUS = "maglev stability monitor"
+PLANT_STATUS = "maglev plant"
+
+
+@dataclass
+class LogData:
+    """The signals of one run, on the sim-time axis (s).
+
+    Attributes
+    ----------
+    t, gaps, gap_rates : gaps stamps (n,), gap delta (n, 16) in m, d delta/dt (n, 16) in m/s
+    t_currents, currents : (m,), coil currents (m, 16) in A
+    t_speed, speed_mps : vehicle speed samples
+    t_aero, lift_n, moment_nm : aerodynamic lift F_Az (N) and pitching moment (N m)
+    t_eig, eigenvalues : the monitor's eigenvalue track (list of complex arrays, 1/s)
+    gains : frame -> the controller's declaration (kp, kd, ki, law, control_rate_hz)
+    monitor : the monitor's /diagnostics entries, (t, level, message, values) each
+    plant : the plant's last /diagnostics values
+    counts : messages per topic in the log
+    """
+
+    path: str
+    names: list
+    t: np.ndarray
+    gaps: np.ndarray
+    gap_rates: np.ndarray
+    t_currents: np.ndarray
+    currents: np.ndarray
+    t_speed: np.ndarray
+    speed_mps: np.ndarray
+    t_aero: np.ndarray
+    lift_n: np.ndarray
+    moment_nm: np.ndarray
+    t_eig: np.ndarray
+    eigenvalues: list
+    gains: dict = field(default_factory=dict)
+    monitor: list = field(default_factory=list)
+    plant: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+    truncated: bool = False
+    duplicates_dropped: int = 0
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0
+
+    def speed_at(self, t_s) -> float | None:
+        """Speed (m/s) at sim time ``t_s`` (the last sample at or before it)."""
+        if not len(self.t_speed):
+            return None
+        i = int(np.searchsorted(self.t_speed, t_s, side="right")) - 1
+        return float(self.speed_mps[max(i, 0)])
+
+
+def _bulk_joint_state(datas, field_name, names):
+    """(stamps ns (k,), values (k, n)) of JointState payloads, bulk-decoded."""
+    n = len(names)
+    if not datas:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, n))
+    first = bytes(datas[0])
+    lay = cdr.joint_state_layout(first)
+    L = len(first)
+    stamps = np.empty(len(datas), dtype=np.int64)
+    vals = np.empty((len(datas), n))
+    same = np.array([len(d) == L for d in datas])
+    if lay is not None and lay["fields"][field_name][0] == n:
+        idx = np.flatnonzero(same)
+        rows = np.frombuffer(b"".join(bytes(datas[i]) for i in idx), dtype=np.uint8).reshape(len(idx), L)
+        # the names (and field counts) must be the template's for the strided read to hold
+        ok = np.ones(len(idx), dtype=bool)
+        for a, b in lay["name_spans"] + [(co, co + 4) for co in lay["count_offsets"].values()]:
+            ok &= np.all(rows[:, a:b] == rows[0, a:b], axis=1) if len(idx) else ok
+        good = idx[ok]
+        r = rows[ok]
+        sec = r[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
+        nsec = r[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
+        stamps[good] = sec * 1_000_000_000 + nsec
+        off = lay["fields"][field_name][1]
+        vals[good] = r[:, off:off + 8 * n].copy().view("<f8")
+        same[:] = False
+        same[good] = True
+    order = {nm: i for i, nm in enumerate(names)}
+    for i in np.flatnonzero(~same):       # messages of another layout: one by one
+        m = cdr.parse_joint_state(datas[i])
+        stamps[i] = m["stamp_ns"]
+        v = np.full(n, np.nan)
+        arr = m[field_name]
+        for nm, x in zip(m["name"], arr):
+            if nm in order:
+                v[order[nm]] = x
+        vals[i] = v
+    return stamps, vals
+
+
+def load_log(path, progress=None) -> LogData:
+    """Read a log (``.mcap`` file or bag directory) into :class:`LogData`.
+
+    ``progress(done_bytes, total_bytes)`` is called while reading.
+    """
+    reader = mcap_log.LogReader(path)
+    names = contract.magnet_names()
+    want = [contract.GAPS, contract.CURRENTS, contract.SPEED, contract.AERO, contract.MONITOR_EIGENVALUES,
+            contract.DIAGNOSTICS] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)]
+
+    def needed(ch):   # the voltages and /clock are counted, not decoded
+        return any(ch.topic == w or ch.topic.endswith(w) for w in want)
+
+    raw = {}                  # topic -> (log times, payloads, type)
+    for ch, log_t, _, data in reader.messages(needed, progress=progress):
+        lst = raw.get(ch.topic)
+        if lst is None:
+            lst = raw[ch.topic] = ([], [], ch.type)
+        lst[0].append(log_t)
+        lst[1].append(data)
+    counts = dict(reader.counts)
+
+    def topic(suffix, type_name):
+        """The topic ending in ``suffix`` (any namespace) of the given type."""
+        for k, v in raw.items():
+            if (k == suffix or k.endswith(suffix)) and v[2] == type_name:
+                return v
+        return ([], [], type_name)
+
+    gl, gd, _ = topic(contract.GAPS, "sensor_msgs/msg/JointState")
+    if not gd:
+        raise mcap_log.LogError(f"{reader.path}: no {contract.GAPS} messages in the log "
+                                f"(topics: {', '.join(sorted(raw)) or 'none'})")
+    st, gaps = _bulk_joint_state(gd, "position", names)
+    _, rates = _bulk_joint_state(gd, "velocity", names)
+    # the plant re-publishes a stalled step with the same stamp: keep the first of each
+    order = np.argsort(st, kind="stable")
+    st_sorted = st[order]
+    keep = order[np.concatenate([[True], np.diff(st_sorted) > 0])]
+    keep.sort()
+    dup = len(st) - len(keep)
+    t = st[keep] * 1e-9
+    g_log = np.asarray(gl, dtype=np.int64)[keep]
+    gaps, rates = gaps[keep], rates[keep]
+
+    def sim_time(log_times):
+        lt = np.asarray(log_times, dtype=np.int64)
+        if not len(lt):
+            return np.zeros(0)
+        if len(g_log) < 2:
+            return np.full(len(lt), t[0] if len(t) else 0.0)
+        return np.interp(lt.astype(float), g_log.astype(float), t)
+
+    cl, cd, _ = topic(contract.CURRENTS, "sensor_msgs/msg/JointState")
+    cs, cur = _bulk_joint_state(cd, "effort", names)
+    if len(cs):
+        o = np.argsort(cs, kind="stable")
+        u = o[np.concatenate([[True], np.diff(cs[o]) > 0])]
+        cs, cur = cs[u], cur[u]
+    sl, sd, _ = topic(contract.SPEED, "std_msgs/msg/Float64")
+    speed = np.array([cdr.parse_float64(d) for d in sd])
+    al, ad, _ = topic(contract.AERO, "geometry_msgs/msg/WrenchStamped")
+    wr = [cdr.parse_wrench_stamped(d) for d in ad]
+    el, ed, _ = topic(contract.MONITOR_EIGENVALUES, "std_msgs/msg/Float64MultiArray")
+    eig = []
+    for d in ed:
+        a = cdr.parse_float64_multiarray(d)["data"]
+        eig.append(a[0::2] + 1j * a[1::2])
+    gains = {}
+    for j in range(1, contract.N_FRAMES + 1):
+        _, gdat, _ = topic(contract.gains_topic(j), "std_msgs/msg/String")
+        if gdat:
+            try:
+                gains[j] = json.loads(cdr.parse_string(gdat[-1]))
+            except ValueError:
+                pass
+    monitor, plant = [], {}
+    dl, dd, _ = topic(contract.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray")
+    dts = sim_time(dl)
+    for tt, d in zip(dts, dd):
+        try:
+            arr = cdr.parse_diagnostic_array(d)
+        except cdr.CdrError:
+            continue
+        for s in arr["status"]:
+            if s["name"] == MONITOR_STATUS:
+                monitor.append((float(tt), s["level"], s["message"], s["values"]))
+            elif s["name"] == PLANT_STATUS:
+                plant = s["values"]
+    return LogData(path=str(reader.path), names=names, t=t, gaps=gaps, gap_rates=rates,
+                   t_currents=cs * 1e-9, currents=cur, t_speed=sim_time(sl), speed_mps=speed,
+                   t_aero=sim_time(al), lift_n=np.array([w["force"][2] for w in wr]),
+                   moment_nm=np.array([w["torque"][1] for w in wr]), t_eig=sim_time(el),
+                   eigenvalues=eig, gains=gains, monitor=monitor, plant=plant, counts=counts,
+                   truncated=reader.truncated, duplicates_dropped=int(dup))

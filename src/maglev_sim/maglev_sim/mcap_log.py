@@ -1,0 +1,546 @@
+"""MCAP logs the way rosbag2 (Jazzy, storage plugin ``mcap``) writes them, and a
+fast reader for them. Plain Python: no rclpy import.
+
+A log is a *bag directory* ``NAME/`` holding ``NAME_0.mcap`` and
+``metadata.yaml`` (what ``ros2 bag record -s mcap -o NAME`` makes; ``ros2 bag
+info|play`` take the directory or the file). The MCAP file is complete on its
+own:
+
+* header profile ``ros2``;
+* one schema per message type, encoding ``ros2msg``, data = the full ``.msg``
+  definition with every dependency appended after a line of 80 ``=`` and
+  ``MSG: pkg/msg/Type`` (rosbag2's "complete message definition");
+* one channel per topic, message encoding ``cdr``, metadata
+  ``offered_qos_profiles`` (YAML list, rosbag2 metadata version 9 spelling)
+  and ``topic_type_hash`` when known;
+* messages as the raw serialized bytes from the subscription, log time =
+  receive time, publish time = the publisher's source timestamp;
+* chunked and compressed (zstd by default), message indexes, a ``rosbag2``
+  metadata record (``serialized_metadata``: the bag metadata YAML) and the
+  summary with statistics at the end.
+
+Channel and schema records are written in a chunk of their own that is
+flushed at once, and :meth:`BagWriter.flush` completes the open chunk, so a
+writer killed without warning leaves every flushed chunk readable
+(:func:`iter_messages` reads such a file without its summary).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import re
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+PROFILE = "ros2"
+SCHEMA_ENCODING = "ros2msg"
+MESSAGE_ENCODING = "cdr"
+METADATA_NAME = "rosbag2"
+METADATA_KEY = "serialized_metadata"
+#: rosbag2 metadata version of ROS 2 Jazzy
+ROSBAG2_VERSION = 9
+ROS_DISTRO = "jazzy"
+SEPARATOR = "=" * 80
+#: RMW_DURATION_INFINITE as rosbag2 writes it
+DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}
+DURATION_UNSPECIFIED = {"sec": 0, "nsec": 0}
+COMPRESSIONS = ("zstd", "lz4", "none")
+MAGIC = b"\x89MCAP0\r\n"
+
+_BUILTIN = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+            "int32", "uint32", "int64", "uint64", "string", "wstring"}
+
+
+class LogError(RuntimeError):
+    """A log that cannot be written or read; the message names the file."""
+
+
+# ---------------------------------------------------------------------------
+# message definitions
+# ---------------------------------------------------------------------------
+def _share_dirs():
+    seen = []
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            seen.append(Path(prefix) / "share")
+    venv = os.environ.get("VIRTUAL_ENV")
+    if venv:
+        seen.append(Path(venv) / "share")
+    import sys
+    seen.append(Path(sys.prefix) / "share")
+    return seen
+
+
+def _msg_file(type_name: str) -> Path:
+    pkg, kind, name = _split_type(type_name)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        p = Path(get_package_share_directory(pkg)) / kind / f"{name}.{kind}"
+        if p.is_file():
+            return p
+    except Exception:  # noqa: BLE001 - no ament index: search the prefixes
+        pass
+    for share in _share_dirs():
+        p = share / pkg / kind / f"{name}.{kind}"
+        if p.is_file():
+            return p
+    raise LogError(f"no definition file {pkg}/{kind}/{name}.{kind} for message type {type_name!r} "
+                   "in AMENT_PREFIX_PATH")
+
+
+def _split_type(type_name: str):
+    parts = type_name.split("/")
+    if len(parts) == 3:
+        return parts[0], parts[1], parts[2]
+    if len(parts) == 2:
+        return parts[0], "msg", parts[1]
+    raise LogError(f"not a ROS type name (package/msg/Type): {type_name!r}")
+
+
+def _dependencies(text: str, package: str) -> list:
+    deps = set()
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        tokens = line.split()
+        if len(tokens) < 2 or "=" in tokens[1] or (len(tokens) > 2 and tokens[2].startswith("=")):
+            continue  # a constant
+        base = re.sub(r"\[.*\]$", "", tokens[0])
+        base = re.sub(r"<=\d+$", "", base)
+        if base in _BUILTIN:
+            continue
+        if "/" in base:
+            p, n = base.split("/", 1) if base.count("/") == 1 else (base.split("/")[0], base.split("/")[-1])
+        else:
+            p, n = package, base
+        deps.add(f"{p}/msg/{n}")
+    return sorted(deps)
+
+
+def message_definition(type_name: str) -> str:
+    """The complete ``ros2msg`` definition of ``pkg/msg/Type``: its ``.msg`` text, then
+    each dependency (depth first, each once) after a separator line and ``MSG: pkg/msg/Type``,
+    as rosbag2's message definition cache builds it."""
+    seen = set()
+
+    def text_with_deps(tn):
+        pkg, _, _ = _split_type(tn)
+        text = _msg_file(tn).read_text()
+        out = text
+        for dep in _dependencies(text, pkg):
+            if dep not in seen:
+                seen.add(dep)
+                out += f"\n{SEPARATOR}\nMSG: {dep}\n" + text_with_deps(dep)
+        return out
+
+    pkg, kind, name = _split_type(type_name)
+    return text_with_deps(f"{pkg}/{kind}/{name}")
+
+
+# ---------------------------------------------------------------------------
+# QoS profiles
+# ---------------------------------------------------------------------------
+def qos_profile(reliability: str = "reliable", durability: str = "volatile", depth: int = 10,
+                history: str = "keep_last") -> dict:
+    """One offered QoS profile in rosbag2's (metadata version 9) spelling."""
+    for key, v, ok in (("reliability", reliability, ("reliable", "best_effort")),
+                       ("durability", durability, ("volatile", "transient_local")),
+                       ("history", history, ("keep_last", "keep_all"))):
+        if v not in ok:
+            raise ValueError(f"QoS {key}: expected one of {', '.join(ok)}, got {v!r}")
+    return {"history": history, "depth": int(depth), "reliability": reliability,
+            "durability": durability, "deadline": dict(DURATION_INFINITE),
+            "lifespan": dict(DURATION_INFINITE), "liveliness": "automatic",
+            "liveliness_lease_duration": dict(DURATION_INFINITE),
+            "avoid_ros_namespace_conventions": False}
+
+
+def dump_qos_profiles(profiles) -> str:
+    return yaml.safe_dump(list(profiles), sort_keys=False, default_flow_style=False)
+
+
+def load_qos_profiles(text: str) -> list:
+    if not text:
+        return []
+    data = yaml.safe_load(text)
+    return list(data) if isinstance(data, list) else []
+
+
+# ---------------------------------------------------------------------------
+# writing
+# ---------------------------------------------------------------------------
+@dataclass
+class TopicRecord:
+    """What the writer knows of one recorded topic."""
+
+    name: str
+    type: str
+    channel_id: int
+    qos_profiles: list = field(default_factory=list)
+    type_hash: str = ""
+    count: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+
+
+def bag_paths(output) -> tuple:
+    """``(bag directory, mcap file)`` for an output path: ``run1`` -> ``run1/run1_0.mcap``;
+    a path ending in ``.mcap`` is taken as the file, its directory as the bag."""
+    p = Path(output)
+    if p.suffix == ".mcap":
+        return p.parent, p
+    return p, p / f"{p.name}_0.mcap"
+
+
+class BagWriter:
+    """Writes one rosbag2-compatible MCAP log (see the module docstring).
+
+    Parameters
+    ----------
+    output : bag directory (created; must not hold a log already) or ``*.mcap`` path
+    compression : ``zstd`` (default), ``lz4`` or ``none``
+    chunk_size : bytes of uncompressed messages per chunk
+    """
+
+    def __init__(self, output, compression: str = "zstd", chunk_size: int = 4 * 1024 * 1024,
+                 overwrite: bool = False):
+        from mcap.writer import CompressionType, Writer
+        if compression not in COMPRESSIONS:
+            raise LogError(f"compression: expected one of {', '.join(COMPRESSIONS)}, got {compression!r}")
+        if int(chunk_size) < 1024:
+            raise LogError(f"chunk_size: expected at least 1024 bytes, got {chunk_size!r}")
+        self.bag_dir, self.path = bag_paths(output)
+        self._dir_output = Path(output).suffix != ".mcap"
+        if self.path.exists() and not overwrite:
+            raise LogError(f"{self.path} exists already; choose another output or remove it")
+        self.bag_dir.mkdir(parents=True, exist_ok=True)
+        self.compression = compression
+        self._file = open(self.path, "wb")
+        ctype = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                 "none": CompressionType.NONE}[compression]
+        self._w = Writer(self._file, chunk_size=int(chunk_size), compression=ctype)
+        self._w.start(profile=PROFILE, library=f"maglev recorder (mcap python), rosbag2 v{ROSBAG2_VERSION}")
+        self._file.flush()
+        self._schemas = {}
+        self.topics = {}          # name -> TopicRecord
+        self._by_channel = {}
+        self.start_wall_ns = time.time_ns()
+        self.closed = False
+
+    def add_topic(self, name: str, type_name: str, qos_profiles=(), type_hash: str = "",
+                  definition: str | None = None) -> TopicRecord:
+        """Register a topic (once); returns its record (``channel_id`` for :meth:`write`)."""
+        if name in self.topics:
+            return self.topics[name]
+        sid = self._schemas.get(type_name)
+        if sid is None:
+            text = definition if definition is not None else message_definition(type_name)
+            sid = self._w.register_schema(name=type_name, encoding=SCHEMA_ENCODING,
+                                          data=text.encode())
+            self._schemas[type_name] = sid
+        meta = {"offered_qos_profiles": dump_qos_profiles(qos_profiles)}
+        if type_hash:
+            meta["topic_type_hash"] = type_hash
+        cid = self._w.register_channel(topic=name, message_encoding=MESSAGE_ENCODING,
+                                       schema_id=sid, metadata=meta)
+        rec = TopicRecord(name, type_name, cid, list(qos_profiles), type_hash)
+        self.topics[name] = rec
+        self._by_channel[cid] = rec
+        # the channel must reach the disk before its first message (readable after a kill)
+        self.flush()
+        return rec
+
+    def write(self, rec: TopicRecord, log_time_ns: int, data, publish_time_ns: int | None = None,
+              sequence: int = 0):
+        """Append one serialized message to ``rec``'s channel."""
+        self._w.add_message(rec.channel_id, log_time_ns, data,
+                            log_time_ns if publish_time_ns is None else publish_time_ns,
+                            sequence & 0xFFFFFFFF)
+        rec.count += 1
+        if rec.first_ns is None:
+            rec.first_ns = log_time_ns
+        rec.last_ns = log_time_ns
+
+    def flush(self):
+        """Complete the open chunk and hand everything to the OS."""
+        self._w.flush()
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics.values())
+
+    def counts(self) -> dict:
+        return {t.name: t.count for t in self.topics.values()}
+
+    def metadata(self) -> dict:
+        """The rosbag2 bag metadata (``rosbag2_bagfile_information``)."""
+        firsts = [t.first_ns for t in self.topics.values() if t.first_ns is not None]
+        lasts = [t.last_ns for t in self.topics.values() if t.last_ns is not None]
+        start = min(firsts) if firsts else self.start_wall_ns
+        duration = (max(lasts) - start) if lasts else 0
+        n = self.message_count
+        return {
+            "version": ROSBAG2_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": int(duration)},
+            "starting_time": {"nanoseconds_since_epoch": int(start)},
+            "message_count": n,
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": t.name, "type": t.type, "serialization_format": MESSAGE_ENCODING,
+                                    "offered_qos_profiles": t.qos_profiles,
+                                    "type_description_hash": t.type_hash},
+                 "message_count": t.count}
+                for t in self.topics.values()],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [self.path.name],
+            "files": [{"path": self.path.name, "starting_time": {"nanoseconds_since_epoch": int(start)},
+                       "duration": {"nanoseconds": int(duration)}, "message_count": n}],
+            "custom_data": {"writer": "maglev recorder", "mcap_compression": self.compression},
+            "ros_distro": ROS_DISTRO,
+        }
+
+    def close(self):
+        """Write the rosbag2 metadata record, the summary and ``metadata.yaml``."""
+        if self.closed:
+            return
+        self.closed = True
+        meta = self.metadata()
+        self._w.add_metadata(METADATA_NAME, {METADATA_KEY: yaml.safe_dump(meta, sort_keys=False)})
+        self._w.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        if self._dir_output:
+            (self.bag_dir / "metadata.yaml").write_text(
+                yaml.safe_dump({"rosbag2_bagfile_information": meta}, sort_keys=False))
+
+
+# ---------------------------------------------------------------------------
+# reading
+# ---------------------------------------------------------------------------
+@dataclass
+class ChannelInfo:
+    id: int
+    topic: str
+    type: str
+    message_encoding: str
+    qos_profiles: list
+    definition: str
+    metadata: dict
+
+
+def resolve_log_path(path) -> Path:
+    """The MCAP file of ``path`` (a ``.mcap`` file, or a bag directory holding one)."""
+    p = Path(path)
+    if p.is_dir():
+        files = sorted(p.glob("*.mcap"))
+        if not files:
+            raise LogError(f"{p}: bag directory holds no .mcap file")
+        if len(files) > 1:
+            raise LogError(f"{p}: more than one .mcap file ({', '.join(f.name for f in files)}); "
+                           "give the file")
+        return files[0]
+    if not p.is_file():
+        raise LogError(f"{p}: no such log file or bag directory")
+    return p
+
+
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END, _OP_FOOTER = (
+    0x03, 0x04, 0x05, 0x06, 0x0C, 0x0F, 0x02)
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+
+
+def _read_str(b, o):
+    (n,) = struct.unpack_from("<I", b, o)
+    return bytes(b[o + 4:o + 4 + n]).decode(), o + 4 + n
+
+
+def _parse_schema(b):
+    (sid,) = struct.unpack_from("<H", b, 0)
+    name, o = _read_str(b, 2)
+    enc, o = _read_str(b, o)
+    (n,) = struct.unpack_from("<I", b, o)
+    return sid, name, enc, bytes(b[o + 4:o + 4 + n]).decode("utf-8", "replace")
+
+
+def _parse_channel(b):
+    cid, sid = struct.unpack_from("<HH", b, 0)
+    topic, o = _read_str(b, 4)
+    enc, o = _read_str(b, o)
+    (n,) = struct.unpack_from("<I", b, o)
+    o += 4
+    end = o + n
+    meta = {}
+    while o < end:
+        k, o = _read_str(b, o)
+        v, o = _read_str(b, o)
+        meta[k] = v
+    return cid, sid, topic, enc, meta
+
+
+def _decompress(kind, data, size):
+    if kind == "":
+        return data
+    if kind == "zstd":
+        import zstandard
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if kind == "lz4":
+        import lz4.frame
+        return lz4.frame.decompress(data)
+    raise LogError(f"unsupported chunk compression {kind!r}")
+
+
+class LogReader:
+    """Reads a log written by :class:`BagWriter` or rosbag2 (MCAP, ``ros2`` profile).
+
+    It scans the data section record by record, so a file cut short (no
+    summary: the recorder was killed) reads up to its last complete chunk;
+    ``truncated`` then says so. ``messages(topics)`` yields
+    ``(channel, log_time_ns, publish_time_ns, data)`` in file order (the
+    recorder writes in receive order).
+    """
+
+    def __init__(self, path):
+        self.path = resolve_log_path(path)
+        self.size = self.path.stat().st_size
+        self.schemas = {}
+        self.channels = {}
+        self.metadata = {}
+        self.truncated = False
+        self.counts = {}
+        with open(self.path, "rb") as f:
+            head = f.read(8)
+        if head != MAGIC:
+            raise LogError(f"{self.path}: not an MCAP file (bad magic)")
+
+    # -- record scanning ---------------------------------------------------
+    def _records(self, progress=None):
+        """Top-level (opcode, body) pairs; chunks are opened, their records yielded."""
+        with open(self.path, "rb") as f:
+            data = f.read()
+        b = memoryview(data)
+        o = 8
+        n = len(b)
+        done_report = 0
+        while o + 9 <= n:
+            op, length = _REC.unpack_from(b, o)
+            body_start = o + 9
+            if body_start + length > n:
+                self.truncated = True
+                return
+            body = b[body_start:body_start + length]
+            o = body_start + length
+            if progress is not None and o - done_report > (1 << 22):
+                done_report = o
+                progress(o, n)
+            if op == _OP_CHUNK:
+                _, _, usize, _ = struct.unpack_from("<QQQI", body, 0)
+                kind, p = _read_str(body, 28)
+                (clen,) = struct.unpack_from("<Q", body, p)
+                try:
+                    chunk = memoryview(_decompress(kind, bytes(body[p + 8:p + 8 + clen]), usize))
+                except Exception as exc:  # noqa: BLE001 - a damaged chunk ends the readable part
+                    self.truncated = True
+                    raise LogError(f"{self.path}: chunk at byte {body_start - 9} does not decompress: {exc}")
+                q = 0
+                m = len(chunk)
+                while q + 9 <= m:
+                    op2, l2 = _REC.unpack_from(chunk, q)
+                    yield op2, chunk[q + 9:q + 9 + l2]
+                    q += 9 + l2
+            elif op == _OP_DATA_END:
+                if progress is not None:
+                    progress(n, n)
+                return
+            else:
+                yield op, body
+        self.truncated = True
+
+    def _note(self, op, body):
+        if op == _OP_SCHEMA:
+            sid, name, enc, text = _parse_schema(body)
+            self.schemas[sid] = (name, enc, text)
+        elif op == _OP_CHANNEL:
+            cid, sid, topic, enc, meta = _parse_channel(body)
+            name, _, text = self.schemas.get(sid, ("", "", ""))
+            self.channels[cid] = ChannelInfo(cid, topic, name, enc,
+                                             load_qos_profiles(meta.get("offered_qos_profiles", "")),
+                                             text, meta)
+        elif op == _OP_METADATA:
+            name, o = _read_str(body, 0)
+            (n,) = struct.unpack_from("<I", body, o)
+            o += 4
+            end = o + n
+            d = {}
+            while o < end:
+                k, o = _read_str(body, o)
+                v, o = _read_str(body, o)
+                d[k] = v
+            self.metadata[name] = d
+
+    def messages(self, topics=None, progress=None):
+        """Yield ``(channel, log_time_ns, publish_time_ns, data)`` of the chosen topics.
+
+        ``topics``: None (all), a collection of topic names, or a predicate on the
+        :class:`ChannelInfo`. Every message scanned is counted in ``self.counts``
+        (per topic), chosen or not.
+        """
+        if topics is None:
+            pick = None
+        elif callable(topics):
+            pick = topics
+        else:
+            names = set(topics)
+            pick = lambda ch: ch.topic in names  # noqa: E731
+        wanted = {}           # channel id -> ChannelInfo or False
+        per_id = {}
+        unpack = _MSG.unpack_from
+        try:
+            for op, body in self._records(progress):
+                if op == _OP_MESSAGE:
+                    cid, _, log_t, pub_t = unpack(body, 0)
+                    per_id[cid] = per_id.get(cid, 0) + 1
+                    ch = wanted.get(cid)
+                    if ch is None:
+                        c = self.channels.get(cid)
+                        ch = wanted[cid] = c if c is not None and (pick is None or pick(c)) else False
+                    if ch:
+                        yield ch, log_t, pub_t, body[22:]
+                else:
+                    self._note(op, body)
+                    if op == _OP_CHANNEL:
+                        wanted.pop(struct.unpack_from("<H", body, 0)[0], None)
+        finally:
+            self.counts = {}
+            for cid, n in per_id.items():
+                t = self.channels[cid].topic if cid in self.channels else f"<channel {cid}>"
+                self.counts[t] = self.counts.get(t, 0) + n
+
+    def summary(self) -> dict:
+        """Per-topic counts and times from a full scan (works on truncated files)."""
+        counts = {}
+        first = last = None
+        for ch, t, _, _ in self.messages():
+            c = counts.setdefault(ch.topic, [0, ch.type])
+            c[0] += 1
+            first = t if first is None else min(first, t)
+            last = t if last is None else max(last, t)
+        return {"topics": {k: {"type": v[1], "count": v[0]} for k, v in counts.items()},
+                "start_ns": first, "end_ns": last, "truncated": self.truncated}
+
+    def bag_metadata(self) -> dict | None:
+        """The ``rosbag2`` metadata record, parsed (after a full scan), or None."""
+        m = self.metadata.get(METADATA_NAME, {}).get(METADATA_KEY)
+        return yaml.safe_load(m) if m else None
+
+
+def default_output(prefix: str = "maglev") -> str:
+    """``maglev_YYYY_MM_DD-HH_MM_SS``, like rosbag2's default bag name."""
+    return f"{prefix}_{_dt.datetime.now().strftime('%Y_%m_%d-%H_%M_%S')}"

@@ -1,0 +1,78 @@
+"""``maglev analyze FILE.mcap --out DIR``: read a log, judge it, write the report.
+
+Writes ``DIR/report.json``, ``DIR/report.md`` and the plots ``gaps.png``,
+``currents.png`` (4 x 4 time histories, one per magnet, like Figs. 3, 5, 6
+and 10), ``speed_aero.png`` and, when the monitor's eigenvalues were
+recorded, ``eigenvalues.png``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from .core import plotting
+from .core.analysis import analyze
+from .core.params import load_vehicle_params
+from .log_data import load_log
+
+
+def _progress_printer(stream=sys.stderr, min_interval_s=0.5):
+    """A progress callback that prints ``reading NAME: 42 %`` at most every 0.5 s."""
+    last = [0.0]
+
+    def show(done, total):
+        now = time.monotonic()
+        if done < total and now - last[0] < min_interval_s:
+            return
+        last[0] = now
+        stream.write(f"\rreading log: {100 * done / max(total, 1):3.0f} %")
+        if done >= total:
+            stream.write("\n")
+        stream.flush()
+    return show
+
+
+def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None, window_s=None):
+    """Analyse one log; returns ``(report, {name: path of each file written})``."""
+    params = load_vehicle_params(vehicle_file)
+    data = load_log(path, progress=progress)
+    rep = analyze(data, params.delta0, window_s=window_s)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    if plots:
+        files.update(write_plots(data, rep, out, params.delta0))
+    (out / "report.json").write_text(rep.to_json())
+    (out / "report.md").write_text(rep.to_markdown([Path(p).name for p in files.values()]))
+    files["json"] = str(out / "report.json")
+    files["markdown"] = str(out / "report.md")
+    return rep, files
+
+
+def write_plots(data, rep, out: Path, nominal_gap_m: float) -> dict:
+    """The PNG plots of a log; returns {name: path}."""
+    files = {}
+    mode = rep.failure_mode.replace("_", " ")
+    head = f"{Path(data.path).name}: {mode}"
+    fig = plotting.plot_log_magnets(data.t, data.gaps, data.names, "gap δ − δ₀ (mm)",
+                                    f"{head} — gap fluctuation per magnet", scale=1e3,
+                                    offset=nominal_gap_m, onset_s=rep.onset_time_s)
+    plotting.save_figure(fig, out / "gaps.png")
+    files["gaps"] = str(out / "gaps.png")
+    if len(data.t_currents):
+        fig = plotting.plot_log_magnets(data.t_currents, data.currents, data.names, "coil current (A)",
+                                        f"{head} — coil current per magnet", onset_s=rep.onset_time_s)
+        plotting.save_figure(fig, out / "currents.png")
+        files["currents"] = str(out / "currents.png")
+    fig = plotting.plot_log_speed_aero(data.t_speed, data.speed_mps, data.t_aero, data.lift_n,
+                                       data.moment_nm, f"{head} — speed and aerodynamic load")
+    plotting.save_figure(fig, out / "speed_aero.png")
+    files["speed_aero"] = str(out / "speed_aero.png")
+    if data.eigenvalues:
+        fig = plotting.plot_log_eigenvalues(data.t_eig, data.eigenvalues,
+                                            title=f"{head} — eigenvalues reported by the monitor")
+        plotting.save_figure(fig, out / "eigenvalues.png")
+        files["eigenvalues"] = str(out / "eigenvalues.png")
+    return files
+
