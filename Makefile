@@ -52,7 +52,8 @@ DEMO_OUT ?= out/demo
 
 demo: setup
 	@$(ACTIVATE) && cd $(ROOT) && maglev tables && echo && \
-	maglev run $(DEMO_SCENARIO) --out $(DEMO_OUT)
+	maglev run $(DEMO_SCENARIO) --out $(DEMO_OUT) && echo && \
+	maglev analyze $(DEMO_OUT)/recording --out $(DEMO_OUT)/report
 
 bench: setup
 	@$(ACTIVATE) && cd $(ROOT) && \

@@ -10,4 +10,4 @@ speed: {profile: ramp, from_kmh: 380.0, to_kmh: 520.0, rate_kmh_per_s: 6.0}
 aero: {cl: 0.6, cth: 0.0}
 controller: {type: pd, kp: 1800.0, kd: 200.0}
 disturbance: {frame: 1, dz_m: 1.0e-4}
-record: false
+record: true

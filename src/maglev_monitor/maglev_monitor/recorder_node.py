@@ -25,8 +25,8 @@ SIGTERM finalise the file (summary, statistics, rosbag2 metadata record,
 Parameters: output (bag directory, or a ``*.mcap`` path; default
 ``maglev_<date-time>``), include, exclude, compression (zstd|lz4|none),
 chunk_size_bytes, flush_period_s, discovery_period_s, sensor_depth,
-stats_file (JSON with the per-topic counts, written at every flush and at
-exit), diagnostics_period_s.
+stats_file (JSON with the per-topic counts and matched publishers, written
+every discovery period and at exit), diagnostics_period_s.
 """
 from __future__ import annotations
 
@@ -254,6 +254,7 @@ class RecorderNode(Node):
             if now >= self._next_discovery:
                 self._next_discovery = now + self.discovery_period
                 self._discover()
+                self.write_stats()
             if now - self._last_diag >= self.diag_period:
                 self._last_diag = now
                 self._diagnostics()
@@ -268,7 +269,18 @@ class RecorderNode(Node):
                 "topics": {n: {"type": t.type, "count": t.count}
                            for n, t in sorted(self.topics.items()) if t.count},
                 "subscribed": sorted(self.topics), "not_recorded": dict(self._skipped),
+                "publishers": self._publisher_counts(),
                 "closed": self.writer.closed, "wall_time_s": time.monotonic() - self.t_start}
+
+    def _publisher_counts(self) -> dict:
+        """Matched publishers per subscribed topic (``maglev run`` waits on these)."""
+        out = {}
+        for n, t in self.topics.items():
+            try:
+                out[n] = t.sub.get_publisher_count()
+            except Exception:  # noqa: BLE001 - after shutdown
+                out[n] = None
+        return out
 
     def write_stats(self):
         if not self.stats_file:

@@ -257,6 +257,10 @@ class JointStateCodec:
         layout = self._walk(bytes(self.template))
         if layout is None:
             raise RuntimeError("unexpected CDR layout for sensor_msgs/JointState")
+        # serialize_message() returns a few bytes past the message; publish(msg) sends the exact
+        # length, and strict readers (rosbags) refuse more than 3 bytes of trailing padding
+        cnt, off = layout["fields"]["effort"]
+        del self.template[off + 8 * cnt:]
         # CDR padding between strings is not initialised by every serializer: compare
         # only the spans that carry the names (length, characters, NUL)
         self._names_block = layout["names_block"]
@@ -351,7 +355,7 @@ class ClockCodec:
     def __init__(self):
         from rclpy.serialization import serialize_message
         from rosgraph_msgs.msg import Clock
-        self.template = bytearray(serialize_message(Clock()))
+        self.template = bytearray(serialize_message(Clock()))[:12]   # header + sec + nanosec
 
     def encode(self, stamp_ns: int) -> bytes:
         _struct.pack_into("<iI", self.template, 4, int(stamp_ns // 1_000_000_000),

@@ -131,13 +131,20 @@ def recording_paths(out: Path) -> tuple:
     return bag, bag / f"{RECORDING_DIR}_0.mcap"
 
 
-def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
-    """The processes of a scenario: name -> argv (the recorder first, the plant last)."""
-    cmds = {}
+def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
+                    bag: str | None = None) -> dict:
+    """The nodes of a scenario: name -> (executable key, node name, ROS parameters), the
+    recorder first and the plant last. Shared by ``maglev run`` and the launch file.
+
+    ``out``: where the plant's history, the monitor's result and the recorder's stats go
+    (None: not written). ``bag``: the recorder's output (default ``out/recording``).
+    """
+    nodes = {}
+    files = (lambda name: str(out / name)) if out is not None else (lambda name: "")
     if sc.record:
-        cmds["recorder"] = executable("recorder") + _ros_args(
-            "maglev_recorder", {"output": str(recording_paths(out)[0]),
-                                "stats_file": str(out / RECORDER_STATS)}, out)
+        rec = {"output": bag or (str(recording_paths(out)[0]) if out is not None else ""),
+               "stats_file": files(RECORDER_STATS)}
+        nodes["recorder"] = ("recorder", "maglev_recorder", {k: v for k, v in rec.items() if v})
     sp = sc.speed
     aero = {"profile": sp.profile, "cl": float(sc.cl), "cth": float(sc.cth),
             "publish_rate_hz": float(sc.aero_rate_hz), "vehicle_file": vehicle_file}
@@ -149,21 +156,20 @@ def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
     else:
         aero["table_t_s"] = [p[0] for p in sp.points]
         aero["table_kmh"] = [p[1] for p in sp.points]
-    cmds["aero"] = executable("aero") + _ros_args("maglev_aero", aero, out)
+    nodes["aero"] = ("aero", "maglev_aero", aero)
     if sc.controller_type != "external":
         for j in range(1, 5):
             p = {"frame": j, "kp": float(sc.kp), "kd": float(sc.kd), "vehicle_file": vehicle_file,
                  "control_rate_hz": float(sc.control_rate_hz)}
             if sc.controller_type == "pid":
                 p["ki"] = float(sc.ki)
-            cmds[f"controller{j}"] = (executable(sc.controller_type)
-                                      + _ros_args(f"maglev_{sc.controller_type}_frame{j}", p, out))
+            nodes[f"controller{j}"] = (sc.controller_type, f"maglev_{sc.controller_type}_frame{j}", p)
     plant = {"model": sc.plant_model, "mode": sc.plant_mode,
              "control_rate_hz": float(sc.control_rate_hz), "duration_s": float(sc.duration_s),
              "substeps": int(sc.substeps), "disturbance_frame": int(sc.disturbance_frame),
              "disturbance_dz_m": float(sc.disturbance_dz_m),
              "stop_on_lock_s": -1.0 if sc.stop_on_lock_s is None else float(sc.stop_on_lock_s),
-             "history_file": str(out / "plant_history.npz"), "vehicle_file": vehicle_file,
+             "history_file": files("plant_history.npz"), "vehicle_file": vehicle_file,
              "startup_timeout_s": float(sc.startup_timeout_s),
              "voltage_timeout_s": float(sc.voltage_timeout_s),
              "real_time_factor": float(sc.real_time_factor)}
@@ -174,10 +180,27 @@ def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
         plant["min_stream_subscribers"] = 1
     if sc.monitor_enabled:
         mon = {"control_rate_hz": float(sc.control_rate_hz), "vehicle_file": vehicle_file,
-               "result_file": str(out / "monitor_result.json"), **sc.monitor_params}
-        cmds["monitor"] = executable("monitor") + _ros_args("maglev_monitor", mon, out)
-    cmds["plant"] = executable("plant") + _ros_args("maglev_plant", plant, out)
-    return cmds
+               "result_file": files("monitor_result.json"), **sc.monitor_params}
+        nodes["monitor"] = ("monitor", "maglev_monitor", mon)
+    nodes["plant"] = ("plant", "maglev_plant", plant)
+    return nodes
+
+
+def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
+    """The processes of a scenario: name -> argv (the recorder first, the plant last)."""
+    return {name: executable(key) + _ros_args(node_name, params, out)
+            for name, (key, node_name, params) in node_parameters(sc, vehicle_file, out).items()}
+
+
+def resolve_vehicle_file(sc: Scenario, scenario_path) -> str:
+    """The scenario's vehicle file as an absolute path ("" = the default)."""
+    if not sc.vehicle_file:
+        return ""
+    vf = Path(sc.vehicle_file)
+    if not vf.is_absolute():
+        cand = Path(scenario_path).parent / vf
+        vf = cand if cand.is_file() else default_config_dir() / vf
+    return str(vf.resolve())
 
 
 class ProcessGroup:
@@ -252,13 +275,7 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     sc = load_scenario(scenario_path)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    vehicle_file = ""
-    if sc.vehicle_file:
-        vf = Path(sc.vehicle_file)
-        if not vf.is_absolute():
-            cand = Path(scenario_path).parent / vf
-            vf = cand if cand.is_file() else default_config_dir() / vf
-        vehicle_file = str(vf.resolve())
+    vehicle_file = resolve_vehicle_file(sc, scenario_path)
     params = load_vehicle_params(vehicle_file or None)
     prediction = predict(sc, params) if sc.controller_type != "external" else {
         "predicted_critical_speed_kmh": None, "predicted_mode": None,
@@ -286,10 +303,14 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     try:
         for name, argv in cmds.items():
             if name != "plant":
-                # the lock-step loop (plant and controllers) runs SCHED_FIFO when permitted;
-                # aero and the monitor are not on its critical path (the monitor buffers a
-                # second of gaps and catches up when the loop waits)
-                group.start(name, argv, rt if name.startswith("controller") else 0)
+                # the lock-step loop (plant and controllers) and aero, whose load the plant
+                # applies, run SCHED_FIFO when permitted: a starved aero node let the load lag
+                # the speed by seconds on a loaded host. The monitor and the recorder are off
+                # that path and buffer (1 s and 10 s of 1 kHz messages); they catch up when
+                # the loop waits, and the recorder drains its queue before it closes the file
+                group.start(name, argv, rt if name.startswith("controller") or name == "aero" else 0)
+        if "recorder" in cmds:
+            _wait_for_recorder(out, [t for t in cmds if t.startswith("controller")], group, sc)
         group.start("plant", cmds["plant"], rt)
         plant = group.procs["plant"]
         limit = 120.0 + 20.0 * sc.duration_s
@@ -396,6 +417,35 @@ def _recording_summary(out: Path) -> dict:
         res["recording_closed"] = bool(st.get("closed"))
         res["recorded_messages"] = st.get("message_count")
     return res
+
+
+def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
+    """Before the plant starts: wait until the recorder has matched the publishers that are
+    up already (aero, speed, each controller's voltage and gains), so the log misses no step
+    (the plant itself waits for the recorder's subscriptions of /clock, gaps, currents)."""
+    from . import contract
+    need = [contract.AERO, contract.SPEED]
+    for name in controllers:
+        j = int(name[len("controller"):])
+        need += [contract.voltage_topic(j), contract.gains_topic(j)]
+    stats = out / RECORDER_STATS
+    deadline = time.monotonic() + (timeout_s or sc.startup_timeout_s)
+    missing = need
+    while time.monotonic() < deadline:
+        rec = group.procs.get("recorder")
+        if rec is not None and rec.poll() is not None:
+            raise RunError(f"recorder exited with status {rec.returncode}; see {out / 'recorder.log'}")
+        try:
+            pubs = json.loads(stats.read_text()).get("publishers", {})
+        except (OSError, ValueError):
+            pubs = {}
+        missing = [t for t in need if not (pubs.get(t) or 0) >= 1]
+        if not missing:
+            time.sleep(0.3)    # the publishers' side of the match completes just after
+            return
+        time.sleep(0.05)
+    raise RunError(f"the recorder did not match publishers of {', '.join(missing)} within "
+                   f"{timeout_s or sc.startup_timeout_s:g} s; see {out / 'recorder.log'}")
 
 
 def recording_complete(summary: dict) -> dict:

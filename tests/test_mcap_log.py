@@ -1,0 +1,214 @@
+"""MCAP logs without ROS nodes: the rosbag2 layout of the writer, the tolerant reader,
+the CDR codecs, and `maglev analyze` on a log made from the model.
+
+Independent readers: rosbags (typestore ROS2_JAZZY) and the mcap package's own reader.
+"""
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from maglev_sim import cdr, contract, mcap_log
+from maglev_sim.core.model import Gains
+from maglev_sim.core.params import load_vehicle_params
+from maglev_sim.core.stability import operating_point
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    """20 s at 1.03 v*_T of the dynamic case (C_L 0.6, kp 1800, kd 200, 1 kHz: ERRATA 468.3 km/h)."""
+    from maglev_sim.synthetic_log import write_synthetic_log
+    out = tmp_path_factory.mktemp("syn") / "dyn"
+    info = write_synthetic_log(out, duration_s=20.0, speed_kmh=1.03 * 468.3)
+    return out, info
+
+
+def _rosbags_reader(path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    return AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+
+
+def test_message_definition_is_complete_ros2msg():
+    text = mcap_log.message_definition("sensor_msgs/msg/JointState")
+    assert text.startswith(Path(mcap_log._msg_file("sensor_msgs/msg/JointState")).read_text())
+    assert f"\n{'=' * 80}\nMSG: std_msgs/msg/Header\n" in text
+    assert f"\n{'=' * 80}\nMSG: builtin_interfaces/msg/Time\n" in text
+    # an independent parser builds the type from our text alone
+    from rosbags.typesys import get_types_from_msg
+    types = get_types_from_msg(text, "sensor_msgs/msg/JointState")
+    assert {"sensor_msgs/msg/JointState", "std_msgs/msg/Header", "builtin_interfaces/msg/Time"} <= set(types)
+    diag = mcap_log.message_definition("diagnostic_msgs/msg/DiagnosticArray")
+    assert diag.count("\nMSG: ") == 4     # Header, Time, DiagnosticStatus, KeyValue: each once
+
+
+def test_unknown_type_names_the_type():
+    with pytest.raises(mcap_log.LogError, match="nosuch_msgs/msg/Foo"):
+        mcap_log.message_definition("nosuch_msgs/msg/Foo")
+
+
+def test_writer_layout_matches_rosbag2(synthetic):
+    out, info = synthetic
+    from mcap.reader import make_reader
+    mfile = Path(info["path"])
+    assert mfile == out / "dyn_0.mcap"
+    with open(mfile, "rb") as f:
+        r = make_reader(f)
+        assert r.get_header().profile == "ros2"
+        s = r.get_summary()
+        assert s.statistics.message_count == sum(info["counts"].values())
+        assert s.statistics.chunk_count > 1
+        assert {c.compression for c in s.chunk_indexes} == {"zstd"}
+        assert all(sc.encoding == "ros2msg" for sc in s.schemas.values())
+        by_topic = {c.topic: c for c in s.channels.values()}
+        assert all(c.message_encoding == "cdr" for c in by_topic.values())
+        qos = yaml.safe_load(by_topic["/maglev/gaps"].metadata["offered_qos_profiles"])
+        assert qos[0]["reliability"] == "best_effort" and qos[0]["history"] == "keep_last"
+        qos = yaml.safe_load(by_topic["/maglev/aero"].metadata["offered_qos_profiles"])
+        assert qos[0]["durability"] == "transient_local"
+        meta = {m.name: m.metadata for m in r.iter_metadata()}
+        bag = yaml.safe_load(meta["rosbag2"]["serialized_metadata"])
+        assert bag["version"] == 9 and bag["storage_identifier"] == "mcap" and bag["ros_distro"] == "jazzy"
+        counts = {t["topic_metadata"]["name"]: t["message_count"] for t in bag["topics_with_message_count"]}
+        assert counts == info["counts"]
+    disk = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert disk["relative_file_paths"] == ["dyn_0.mcap"]
+
+
+def test_rosbags_reads_file_and_directory(synthetic):
+    out, info = synthetic
+    p = load_vehicle_params()
+    for path in (out, Path(info["path"])):
+        with _rosbags_reader(path) as r:
+            conns = {c.topic: c for c in r.connections}
+            assert {t: c.msgcount for t, c in conns.items()} == info["counts"]
+            first = next(r.messages(connections=[conns["/maglev/gaps"]]))
+            m = r.deserialize(first[2], conns["/maglev/gaps"].msgtype)
+            assert list(m.name) == contract.magnet_names()
+            assert m.header.stamp.sec == 0 and m.header.stamp.nanosec == 0
+            # t = 0: delta_0 everywhere except frame 1's magnets, moved by z_b1 = 0.1 mm
+            assert m.position[4:] == pytest.approx([p.delta0] * 12, abs=1e-12)
+            assert np.all(np.asarray(m.position[:4]) > p.delta0)
+            qos = conns["/maglev/speed"].ext.offered_qos_profiles
+            assert qos[0].durability.name.lower() == "transient_local"
+
+
+def test_reader_after_kill_reads_up_to_last_flushed_chunk(tmp_path):
+    """A writer that never closes (SIGKILL): everything flushed is readable, the rest not."""
+    w = mcap_log.BagWriter(tmp_path / "k")
+    rec = w.add_topic("/maglev/speed", "std_msgs/msg/Float64", [mcap_log.qos_profile()])
+    for i in range(500):
+        w.write(rec, 1000 + i, cdr.encode_float64(float(i)))
+    w.flush()
+    for i in range(500, 520):        # in the open chunk: lost with the process
+        w.write(rec, 1000 + i, cdr.encode_float64(float(i)))
+    snapshot = tmp_path / "killed.mcap"
+    shutil.copy(w.path, snapshot)    # the file as a kill would leave it
+    r = mcap_log.LogReader(snapshot)
+    vals = [cdr.parse_float64(d) for _, _, _, d in r.messages()]
+    assert vals == [float(i) for i in range(500)]
+    assert r.truncated
+    w.close()
+    r2 = mcap_log.LogReader(w.path)
+    assert len(list(r2.messages())) == 520 and not r2.truncated
+
+
+def test_writer_refuses_to_overwrite_and_bad_options(tmp_path):
+    mcap_log.BagWriter(tmp_path / "a").close()
+    with pytest.raises(mcap_log.LogError, match="exists already"):
+        mcap_log.BagWriter(tmp_path / "a")
+    with pytest.raises(mcap_log.LogError, match="compression"):
+        mcap_log.BagWriter(tmp_path / "b", compression="gzip")
+    with pytest.raises(mcap_log.LogError, match="not an MCAP file"):
+        (tmp_path / "x.mcap").write_bytes(b"hello world, not a log")
+        mcap_log.LogReader(tmp_path / "x.mcap")
+
+
+def test_cdr_codecs_agree_with_rclpy_and_rosbags():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    names = contract.frame_magnet_names(2)
+    ours = cdr.encode_joint_state(3_000_000_005, names, effort=[1.0, -2.0, 3.5, 4.25])
+    m = deserialize_message(ours, JointState)
+    assert list(m.name) == names and list(m.effort) == [1.0, -2.0, 3.5, 4.25] and m.header.stamp.nanosec == 5
+    msg = JointState(name=names, position=[0.01] * 4, velocity=[0.2] * 4)
+    msg.header.stamp.sec = 7
+    back = cdr.parse_joint_state(serialize_message(msg))
+    assert back["stamp_ns"] == 7_000_000_000 and back["name"] == names
+    assert list(back["position"]) == [0.01] * 4 and list(back["velocity"]) == [0.2] * 4 and not len(back["effort"])
+    d = DiagnosticArray(status=[DiagnosticStatus(level=b"\x01", name="n", message="msg", hardware_id="hw",
+                                                 values=[KeyValue(key="a", value="1"), KeyValue(key="b", value="")])])
+    pd = cdr.parse_diagnostic_array(serialize_message(d))["status"][0]
+    assert pd == {"level": 1, "name": "n", "message": "msg", "hardware_id": "hw", "values": {"a": "1", "b": ""}}
+    w = WrenchStamped()
+    w.wrench.force.z, w.wrench.torque.y = 12.5, -3.0
+    assert cdr.parse_wrench_stamped(serialize_message(w))["force"][2] == 12.5
+    a = Float64MultiArray(data=[1.0, 2.0, 3.0])
+    assert list(cdr.parse_float64_multiarray(serialize_message(a))["data"]) == [1.0, 2.0, 3.0]
+    eig = cdr.encode_float64_multiarray([0.5, -1.5], [("eigenvalue", 1, 2)])
+    assert list(deserialize_message(eig, Float64MultiArray).data) == [0.5, -1.5]
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    dd = ts.deserialize_cdr(cdr.encode_diagnostic_array(0, [{"level": 2, "name": "x", "values": {"k": "v"}}]),
+                            "diagnostic_msgs/msg/DiagnosticArray")
+    assert dd.status[0].name == "x" and dd.status[0].values[0].value == "v"
+    with pytest.raises(cdr.CdrError):
+        cdr.parse_joint_state(b"\x00\x01\x00\x00\x01")
+
+
+def test_analysis_of_model_log_matches_sampled_eigenvalue(synthetic, tmp_path):
+    """A 1.03 v*_T log of the dynamic case: the report finds dynamic instability with the
+    growth and frequency of the sampled loop's critical eigenvalue (ERRATA 1 kHz case)."""
+    from maglev_sim.report import analyze_log_file
+    out, info = synthetic
+    p = load_vehicle_params()
+    v = 1.03 * 468.3
+    lam = np.asarray(operating_point(p, v, 0.6, 0.0, Gains(1800, 200), 1000.0).eigenvalues)
+    crit = lam[np.argmax(lam.real)]
+    rep, files = analyze_log_file(out, tmp_path / "rep")
+    assert rep.failure_mode == "dynamic_instability"
+    assert rep.growth_rate_per_s == pytest.approx(crit.real, rel=0.05)
+    assert rep.frequency_hz == pytest.approx(abs(crit.imag) / (2 * np.pi), rel=0.01)
+    assert rep.onset_speed_kmh == pytest.approx(v, abs=0.05)
+    assert rep.onset_time_s is not None and rep.onset_time_s < 10.0
+    assert rep.monitor_prediction["predicted_critical_speed_kmh"] == pytest.approx(468.3, abs=0.1)
+    assert rep.monitor_first_failure["mode"] == "dynamic_instability"
+    assert rep.counts == info["counts"] and rep.samples == info["counts"]["/maglev/gaps"]
+    assert rep.gains[1]["kp"] == 1800.0 and rep.gains[4]["law"] == "pd"
+    for name in ("gaps", "currents", "speed_aero", "eigenvalues"):
+        assert Path(files[name]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    doc = json.loads(Path(files["json"]).read_text())
+    assert doc["failure_mode"] == "dynamic_instability"
+    md = Path(files["markdown"]).read_text()
+    assert "**Outcome: dynamic instability**" in md and "gaps.png" in md
+
+
+def test_analysis_of_stable_log(tmp_path):
+    from maglev_sim.core.analysis import analyze
+    from maglev_sim.log_data import load_log
+    from maglev_sim.synthetic_log import write_synthetic_log
+    write_synthetic_log(tmp_path / "st", duration_s=8.0, speed_kmh=0.97 * 468.3)
+    rep = analyze(load_log(tmp_path / "st"), load_vehicle_params().delta0)
+    assert rep.failure_mode == "stable" and rep.onset_time_s is None
+    assert rep.growth_rate_per_s < 0
+
+
+def test_cli_analyze(synthetic, tmp_path, install_dir):
+    exe = str(install_dir / "maglev_sim" / "lib" / "maglev_sim" / "maglev")
+    out, _ = synthetic
+    p = subprocess.run([exe, "analyze", str(out), "--out", str(tmp_path / "r"), "--no-plots"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "dynamic instability" in p.stdout and "reading log" in p.stderr   # progress
+    assert not (tmp_path / "r" / "gaps.png").exists()
+    bad = tmp_path / "nothing.mcap"
+    p = subprocess.run([exe, "analyze", str(bad), "--out", str(tmp_path / "r2")], capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2 and str(bad) in p.stderr and "Traceback" not in p.stderr

@@ -1,0 +1,209 @@
+"""The recorder and replay nodes in the running system.
+
+A default-style run with ``record: true`` is recorded without loss and read back by two
+independent readers (rosbags, mcap); the recorder finalises on SIGINT/SIGTERM and leaves
+a readable file after SIGKILL; replay drives a fresh monitor from the log.
+"""
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from maglev_sim import cdr, contract, mcap_log
+
+pytestmark = pytest.mark.ros
+
+
+def _exe(install_dir, pkg, name):
+    return str(install_dir / pkg / "lib" / pkg / name)
+
+
+@pytest.fixture(scope="module")
+def recorded_run(install_dir, tmp_path_factory):
+    """A 3 s run at 400 km/h (stable; C_L 0.6, PD 1800/200, 1 kHz) with record: true."""
+    tmp = tmp_path_factory.mktemp("rec")
+    sc = {"duration_s": 3.0, "record": True, "plant": {"model": "nonlinear"},
+          "speed": {"profile": "constant", "kmh": 400}, "aero": {"cl": 0.6, "cth": 0.0},
+          "controller": {"type": "pd", "kp": 1800, "kd": 200}}
+    f = tmp / "rec.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    p = subprocess.run([_exe(install_dir, "maglev_sim", "maglev"), "run", str(f), "--out", str(tmp / "out"),
+                        "--json"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return tmp / "out", json.loads(p.stdout)
+
+
+def test_run_records_every_message(recorded_run):
+    out, s = recorded_run
+    assert s["mcap"] == str(out / "recording" / "recording_0.mcap") and Path(s["mcap"]).is_file()
+    assert s["recording_closed"] and s["recording_complete"]
+    rec, pub = s["recorded"], s["published"]
+    for t in (contract.CLOCK, contract.GAPS, contract.CURRENTS):
+        assert rec[t] == pub[t], t          # every message the plant published
+    # each frame answered every step (a re-published step may be answered twice)
+    for j in range(1, 5):
+        assert rec[contract.voltage_topic(j)] >= s["steps"], j
+        assert rec[contract.gains_topic(j)] == 1
+    assert rec[contract.AERO] > 0 and rec[contract.SPEED] > 0
+    assert rec[contract.MONITOR_EIGENVALUES] >= 1 and rec[contract.DIAGNOSTICS] > 0
+
+
+def test_recorded_file_reads_with_rosbags_and_mcap(recorded_run):
+    out, s = recorded_run
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    with open(s["mcap"], "rb") as f:
+        r = make_reader(f)
+        assert r.get_header().profile == "ros2"
+        summ = r.get_summary()
+        chans = {c.topic: c for c in summ.channels.values()}
+        stats = {chans_t: summ.statistics.channel_message_counts[c.id] for chans_t, c in chans.items()}
+        assert stats == s["recorded"]
+        assert all(summ.schemas[c.schema_id].encoding == "ros2msg" for c in chans.values())
+        assert "MSG: std_msgs/msg/Header" in summ.schemas[chans["/maglev/gaps"].schema_id].data.decode()
+        q = yaml.safe_load(chans["/maglev/gaps"].metadata["offered_qos_profiles"])
+        assert q and q[0]["reliability"] == "best_effort"        # what the plant offered
+        assert chans["/maglev/gaps"].metadata["topic_type_hash"].startswith("RIHS01_")
+        assert yaml.safe_load(chans["/maglev/aero"].metadata["offered_qos_profiles"])[0]["durability"] == \
+            "transient_local"
+        assert "rosbag2" in {m.name for m in r.iter_metadata()}
+    hist = np.load(out / "plant_history.npz")
+    with AnyReader([out / "recording"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as ar:
+        conns = {c.topic: c for c in ar.connections}
+        assert conns["/maglev/gaps"].msgcount == s["recorded"]["/maglev/gaps"]
+        gaps = {}
+        for c, _, raw in ar.messages(connections=[conns["/maglev/gaps"]]):
+            m = ar.deserialize(raw, c.msgtype)
+            gaps.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, np.asarray(m.position))
+        # decoded content = what the plant integrated, step by step
+        t = np.round(hist["t"] * 1e9).astype(np.int64)
+        assert sorted(gaps) == list(t)
+        np.testing.assert_array_equal(np.array([gaps[k] for k in t]), hist["gaps"])
+        c = conns["/maglev/frame2/gains"]
+        d = json.loads(ar.deserialize(next(ar.messages(connections=[c]))[2], c.msgtype).data)
+        assert (d["kp"], d["kd"]) == (1800.0, 200.0)
+
+
+def test_analyze_recorded_run(recorded_run, tmp_path):
+    from maglev_sim.report import analyze_log_file
+    out, s = recorded_run
+    rep, files = analyze_log_file(s["mcap"], tmp_path)
+    assert rep.failure_mode == s["observed"]["verdict"] == "stable"
+    assert rep.growth_rate_per_s == pytest.approx(s["observed"]["growth_rate_per_s"], rel=1e-6)
+    assert rep.samples == s["steps"] + 1 and rep.counts == s["recorded"]
+    assert rep.final_speed_kmh == pytest.approx(400.0)
+    assert rep.monitor_prediction["predicted_critical_speed_kmh"] == pytest.approx(468.3, abs=0.1)
+    assert "eigenvalues" in files
+
+
+def _speed_publisher(n, rate_hz, topic="maglev/speed"):
+    """A process publishing std_msgs/Float64 0..n-1 at rate_hz (RELIABLE, transient local)."""
+    code = f"""
+import time, rclpy
+from std_msgs.msg import Float64
+from maglev_sim import ros_io
+rclpy.init(); node = rclpy.create_node("speed_pub")
+pub = node.create_publisher(Float64, "{topic}", ros_io.state_qos(depth=1000))
+t0 = time.monotonic()
+while pub.get_subscription_count() < 1 and time.monotonic() - t0 < 20: time.sleep(0.02)
+time.sleep(0.3)
+for i in range({n}):
+    pub.publish(Float64(data=float(i))); print(i, time.monotonic(), flush=True); time.sleep({1.0 / rate_hz})
+time.sleep(1.0)
+"""
+    import sys
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+def _recorder(install_dir, out, *params):
+    args = [_exe(install_dir, "maglev_monitor", "recorder"), "--ros-args", "-p", f"output:={out}"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_recorder_finalises_on_signal(install_dir, tmp_path, sig):
+    rec = _recorder(install_dir, tmp_path / "bag", r"exclude:=['/maglev/frame.*']")
+    pub = _speed_publisher(100, 200.0)
+    pub.wait(timeout=60)
+    time.sleep(0.3)
+    rec.send_signal(sig)
+    log = rec.communicate(timeout=30)[0]
+    assert rec.returncode == 0, log
+    from rosbags.highlevel import AnyReader
+    with AnyReader([tmp_path / "bag"]) as ar:       # needs the summary and metadata.yaml
+        counts = {c.topic: c.msgcount for c in ar.connections}
+    assert counts.get("/maglev/speed") == 100
+    stats = [t for t in counts if t.startswith("/maglev/frame")]
+    assert not stats          # excluded
+
+
+def test_recorder_after_sigkill_keeps_flushed_chunks(install_dir, tmp_path):
+    """SIGKILL: the file reads without its summary up to the last completed chunk, which is
+    at most flush_period_s old (here 0.5 s)."""
+    rec = _recorder(install_dir, tmp_path / "bag", "flush_period_s:=0.5")
+    pub = _speed_publisher(400, 100.0)
+    sent = []
+    t_kill = None
+    for line in pub.stdout:
+        i, t = line.split()
+        sent.append((int(i), float(t)))
+        if int(i) == 300:
+            time.sleep(0.05)
+            t_kill = time.monotonic()
+            rec.send_signal(signal.SIGKILL)
+            break
+    rec.wait(timeout=10)
+    pub.kill()
+    pub.wait()
+    r = mcap_log.LogReader(tmp_path / "bag")
+    vals = [int(cdr.parse_float64(d)) for _, _, _, d in r.messages(["/maglev/speed"])]
+    assert r.truncated
+    assert vals == list(range(len(vals)))          # a prefix, in order, nothing corrupt
+    older = [i for i, t in sent if t < t_kill - 0.5 - 0.25]   # bound + scheduling slack
+    assert len(vals) >= len(older) > 100
+
+
+def test_recorder_bad_parameter_is_named(install_dir, tmp_path):
+    p = subprocess.run([_exe(install_dir, "maglev_monitor", "recorder"), "--ros-args", "-p",
+                        f"output:={tmp_path / 'b'}", "-p", "include:=['(unclosed']"],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2 and "include" in p.stderr and "(unclosed" in p.stderr
+
+
+def test_replay_drives_a_fresh_monitor(recorded_run, install_dir, tmp_path):
+    """Replaying the log (the monitor's inputs only: the old monitor's outputs left out) lets a
+    new monitor judge it again: it gets the gaps, the aero load and the gains from the log."""
+    out, s = recorded_run
+    result = tmp_path / "monitor.json"
+    mon = subprocess.Popen([_exe(install_dir, "maglev_monitor", "monitor"), "--ros-args", "-p",
+                            f"result_file:={result}"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    time.sleep(1.0)
+    rp = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={s['mcap']}",
+                         "-p", "rate:=1.0", "-p", r"include:=['/clock', '/maglev/(gaps|aero|speed|frame./gains)']"],
+                        capture_output=True, text=True, timeout=120)
+    assert rp.returncode == 0, rp.stderr
+    assert "finished" in rp.stdout
+    time.sleep(0.5)
+    mon.send_signal(signal.SIGINT)
+    mon.wait(timeout=20)
+    m = json.loads(result.read_text())
+    assert m["gaps_received"] > 0.95 * s["recorded"]["/maglev/gaps"]
+    assert m["gains"] == {"kp": 1800.0, "kd": 200.0, "ki": 0.0}
+    assert m["predicted_critical_speed_kmh"] == pytest.approx(468.3, abs=0.1)
+    assert m["first_failure_mode"] is None and m["failure_mode"] == "none"   # 400 km/h < 468.3
+
+
+def test_replay_missing_input_is_named(install_dir, tmp_path):
+    missing = tmp_path / "none.mcap"
+    p = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={missing}"],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2 and str(missing) in p.stderr
