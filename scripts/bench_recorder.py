@@ -142,7 +142,8 @@ def bench_recorder(factor, seconds, tmp):
     for topic, n in sorted(res["published"].items()):
         r = recorded.get(topic, 0)
         lost_total += max(0, n - r)
-        print(f"  {topic:32s} published {n:7d}  recorded {r:7d}  lost {max(0, n - r):5d}")
+        extra = "  (+ the recorder's own status)" if topic == "/diagnostics" and r > n else ""
+        print(f"  {topic:32s} published {n:7d}  recorded {r:7d}  lost {max(0, n - r):5d}{extra}")
     print(f"  total: published {total_pub}, recorded {sum(recorded.values())}, lost {lost_total} "
           f"({100.0 * lost_total / max(total_pub, 1):.3f} %); recorder CPU {100 * (cpu1 - cpu0) / (t1 - t0):.0f} % "
           f"of one core; file {reader.size / 1e6:.1f} MB, exit {rec.returncode}"

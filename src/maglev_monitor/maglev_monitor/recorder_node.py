@@ -25,6 +25,7 @@ SIGTERM finalise the file (summary, statistics, rosbag2 metadata record,
 Parameters: output (bag directory, or a ``*.mcap`` path; default
 ``maglev_<date-time>``), include, exclude, compression (zstd|lz4|none),
 chunk_size_bytes, flush_period_s, discovery_period_s, sensor_depth,
+batch_period_s (0.01: messages are taken in batches, one wake-up per period),
 stats_file (JSON with the per-topic counts and matched publishers, written
 every discovery period and at exit), diagnostics_period_s.
 """
@@ -104,6 +105,11 @@ class RecorderNode(Node):
         self.flush_period = self._positive("flush_period_s", float(P("flush_period_s", 1.0).value))
         self.discovery_period = self._positive("discovery_period_s",
                                                float(P("discovery_period_s", 0.5).value))
+        # take in batches: one wake-up per batch_period_s instead of one per message burst
+        # (the wait set costs more than the takes at 1 kHz); the queues hold 10 s
+        self.batch_period = float(P("batch_period_s", 0.01).value)
+        if not (math.isfinite(self.batch_period) and 0 <= self.batch_period <= 1.0):
+            raise RecorderError(f"parameter batch_period_s: expected 0..1 s, got {self.batch_period!r}")
         self.sensor_depth = int(P("sensor_depth", 10000).value)
         if self.sensor_depth < 1:
             raise RecorderError(f"parameter sensor_depth: expected >= 1, got {self.sensor_depth}")
@@ -258,6 +264,8 @@ class RecorderNode(Node):
             if now - self._last_diag >= self.diag_period:
                 self._last_diag = now
                 self._diagnostics()
+            if ready and self.batch_period:
+                time.sleep(self.batch_period)
 
     # ---- reporting --------------------------------------------------------------
     def counts(self) -> dict:

@@ -303,12 +303,18 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     try:
         for name, argv in cmds.items():
             if name != "plant":
-                # the lock-step loop (plant and controllers) and aero, whose load the plant
-                # applies, run SCHED_FIFO when permitted: a starved aero node let the load lag
-                # the speed by seconds on a loaded host. The monitor and the recorder are off
-                # that path and buffer (1 s and 10 s of 1 kHz messages); they catch up when
-                # the loop waits, and the recorder drains its queue before it closes the file
-                group.start(name, argv, rt if name.startswith("controller") or name == "aero" else 0)
+                # SCHED_FIFO when permitted: the lock-step loop (plant and controllers); aero,
+                # whose load the plant applies (starved, it let the load lag the speed by
+                # seconds on a loaded host); and, one priority lower, the recorder, whose DDS
+                # receive threads must drain the transport while the loop runs (at normal
+                # priority it lost 16-27 % of a 24 s run; at the loop's priority it slowed the
+                # loop to a real-time factor of 0.83-0.91).
+                # The monitor stays at normal priority: it buffers a second of gaps and catches
+                # up when the loop waits
+                prio = rt if name.startswith("controller") or name == "aero" else 0
+                if name == "recorder" and rt > 1:
+                    prio = rt - 1      # below the loop: it runs in the loop's idle time
+                group.start(name, argv, prio)
         if "recorder" in cmds:
             _wait_for_recorder(out, [t for t in cmds if t.startswith("controller")], group, sc)
         group.start("plant", cmds["plant"], rt)
