@@ -64,9 +64,12 @@ services:
   # startup_timeout_s for the controllers' first voltages.
   plant:
     <<: *maglev
+    # min_*_subscribers: start only once the four controllers, the monitor and the recorder
+    # subscribe to the gaps and the recorder to /clock and the currents (no step unrecorded)
     command: [ros2, run, maglev_sim, plant, --ros-args,
               -r, "__node:=maglev_plant",
-              --params-file, /ws/config/maglev_params.yaml]
+              --params-file, /ws/config/maglev_params.yaml,
+              -p, "min_gap_subscribers:=6", -p, "min_stream_subscribers:=1"]
     depends_on: [aero, controller1, controller2, controller3, controller4, monitor, recorder]
 
   aero:

@@ -13,7 +13,7 @@ with it, so nodes with ``use_sim_time`` follow the log; a log without
 Parameters: input (log file or bag directory; required), rate (1.0; 2.0 =
 twice as fast), include / exclude (regular expressions on topic names;
 default: everything), start_delay_s (1.0: time for subscribers to match
-before the first message), clock_rate_hz (100; 0: never synthesise /clock),
+before the first message; then until the matched subscriptions stop changing), clock_rate_hz (100; 0: never synthesise /clock),
 progress_period_s (2.0 wall: a progress line and /diagnostics).
 """
 from __future__ import annotations
@@ -120,9 +120,28 @@ class ReplayNode(Node):
                                + (" (log is truncated: up to its last complete chunk)"
                                   if summary["truncated"] else ""))
 
+    def _wait_for_matching(self, settle_s=0.5, max_extra_s=5.0):
+        """Sleep ``start_delay_s``, then until the number of matched subscriptions has not
+        changed for ``settle_s`` (discovery done), at most ``max_extra_s`` longer."""
+        time.sleep(max(0.0, self.start_delay))
+        pubs = [p for p in self.pubs.values() if p is not None]
+
+        def matched():
+            return sum(p.get_subscription_count() for p in pubs)
+        last, since = matched(), time.monotonic()
+        deadline = since + max_extra_s
+        while time.monotonic() < deadline:
+            time.sleep(0.05)
+            n = matched()
+            if n != last:
+                last, since = n, time.monotonic()
+            elif time.monotonic() - since >= settle_s:
+                break
+        self.get_logger().info(f"{last} subscriptions matched; starting")
+
     def spin(self):
         self._prepare()
-        time.sleep(max(0.0, self.start_delay))
+        self._wait_for_matching()
         wall0 = None
         log0 = None
         next_clock = None
@@ -171,7 +190,7 @@ class ReplayNode(Node):
 
 
 def main(args=None):
-    return ros_io.run_node("replay", ReplayNode, ReplayNode.spin, (ReplayError,), args)
+    return ros_io.run_node("replay", ReplayNode, ReplayNode.spin, (ReplayError, mcap_log.LogError), args)
 
 
 if __name__ == "__main__":

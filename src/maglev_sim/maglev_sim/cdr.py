@@ -273,22 +273,22 @@ def encode_joint_state(stamp_ns, names, position=(), velocity=(), effort=(), fra
     return bytes(w)
 
 
-def encode_clock(ns) -> bytes:
+def _single(field: str, value) -> bytes:
     w = Builder()
-    w.stamp(ns)
+    getattr(w, field)(value)
     return bytes(w)
+
+
+def encode_clock(ns) -> bytes:
+    return _single("stamp", ns)
 
 
 def encode_float64(v) -> bytes:
-    w = Builder()
-    w.f64(v)
-    return bytes(w)
+    return _single("f64", v)
 
 
 def encode_string(s) -> bytes:
-    w = Builder()
-    w.string(s)
-    return bytes(w)
+    return _single("string", s)
 
 
 def encode_wrench_stamped(stamp_ns, force, torque, frame_id="") -> bytes:

@@ -370,18 +370,23 @@ def _parse_schema(b):
     return sid, name, enc, bytes(b[o + 4:o + 4 + n]).decode("utf-8", "replace")
 
 
+def _read_map(b, o):
+    """An MCAP ``Map<string, string>`` at ``o``: (dict, offset after it)."""
+    (n,) = struct.unpack_from("<I", b, o)
+    o += 4
+    end = o + n
+    d = {}
+    while o < end:
+        k, o = _read_str(b, o)
+        d[k], o = _read_str(b, o)
+    return d, o
+
+
 def _parse_channel(b):
     cid, sid = struct.unpack_from("<HH", b, 0)
     topic, o = _read_str(b, 4)
     enc, o = _read_str(b, o)
-    (n,) = struct.unpack_from("<I", b, o)
-    o += 4
-    end = o + n
-    meta = {}
-    while o < end:
-        k, o = _read_str(b, o)
-        v, o = _read_str(b, o)
-        meta[k] = v
+    meta, _ = _read_map(b, o)
     return cid, sid, topic, enc, meta
 
 
@@ -475,15 +480,7 @@ class LogReader:
                                              text, meta)
         elif op == _OP_METADATA:
             name, o = _read_str(body, 0)
-            (n,) = struct.unpack_from("<I", body, o)
-            o += 4
-            end = o + n
-            d = {}
-            while o < end:
-                k, o = _read_str(body, o)
-                v, o = _read_str(body, o)
-                d[k] = v
-            self.metadata[name] = d
+            self.metadata[name], _ = _read_map(body, o)
 
     def messages(self, topics=None, progress=None):
         """Yield ``(channel, log_time_ns, publish_time_ns, data)`` of the chosen topics.
