@@ -3,9 +3,10 @@
 Gaps and currents are decoded in bulk: every message of a topic that has the
 layout of its first message (the normal case: the plant writes them from one
 template) is read with one strided NumPy view; any other message is parsed on
-its own. Sim time is the gaps' stamps; topics without a sim-time stamp
-(speed, the monitor's eigenvalues, diagnostics) are put on the sim-time axis
-through their receive time, interpolated against the gaps' receive times.
+its own. Sim time is the gaps' stamps (and the aero load's, the monitor status's);
+topics without a sim-time stamp (the monitor's eigenvalues; the speed when it
+cannot be paired with the aero load) are put on the sim-time axis through
+their receive time, interpolated against the gaps' receive times.
 """
 from __future__ import annotations
 
@@ -197,12 +198,18 @@ def load_log(path, progress=None) -> LogData:
             continue
         for s in arr["status"]:
             if s["name"] == MONITOR_STATUS:
-                monitor.append((float(tt), s["level"], s["message"], s["values"]))
+                # the monitor stamps its status with its sim time
+                monitor.append((arr["stamp_ns"] * 1e-9, s["level"], s["message"], s["values"]))
             elif s["name"] == PLANT_STATUS:
                 plant = s["values"]
+    # aero stamps its load with the sim time it is for, and publishes the speed with it
+    t_aero = np.array([w["stamp_ns"] for w in wr], dtype=float) * 1e-9
+    t_speed = t_aero if len(sd) == len(ad) else sim_time(sl)
+    o = np.argsort(t_speed, kind="stable")          # speed_at() searches it
+    t_speed, speed = t_speed[o], speed[o]
     return LogData(path=str(reader.path), names=names, t=t, gaps=gaps, gap_rates=rates,
-                   t_currents=cs * 1e-9, currents=cur, t_speed=sim_time(sl), speed_mps=speed,
-                   t_aero=sim_time(al), lift_n=np.array([w["force"][2] for w in wr]),
+                   t_currents=cs * 1e-9, currents=cur, t_speed=t_speed, speed_mps=speed,
+                   t_aero=t_aero, lift_n=np.array([w["force"][2] for w in wr]),
                    moment_nm=np.array([w["torque"][1] for w in wr]), t_eig=sim_time(el),
                    eigenvalues=eig, gains=gains, monitor=monitor, plant=plant, counts=counts,
                    truncated=reader.truncated, duplicates_dropped=int(dup))
