@@ -1,6 +1,6 @@
 # ROS 2 parameters for `ros2 launch maglev_sim maglev.launch.py` (the same
 # system that `maglev run` starts). Node names are those the launch file gives.
-maglev_plant:
+/**/maglev_plant:
   ros__parameters:
     model: nonlinear          # nonlinear | linear (Eq. 15)
     mode: lockstep            # lockstep | freerun
@@ -13,7 +13,7 @@ maglev_plant:
     startup_timeout_s: 60.0
     stop_on_lock_s: -1.0      # < 0: keep running when a magnet locks
     history_file: ""
-maglev_aero:
+/**/maglev_aero:
   ros__parameters:
     profile: ramp             # constant | ramp | table
     kmh: 400.0

@@ -31,10 +31,10 @@
 # stop signal goes to the whole process group (ros2 run and the node), the nodes shut down as
 # on Ctrl-C and the recorder closes its bag; after stop_grace_period Docker kills them.
 #
-# Data: the recorder writes the bag directory /data/${MAGLEV_BAG:-maglev} (metadata.yaml and the
-# MCAP file inside it) on the bind mount ${MAGLEV_DATA_DIR:-../out/docker} (relative to this
-# file: <repo>/out/docker, git-ignored; created by Docker, owned by root). Choose a new
-# MAGLEV_BAG per run.
+# Data: the recorder writes a new bag directory /data/maglev_<date-time> per run, or
+# /data/$MAGLEV_BAG when set (it refuses one that exists), with metadata.yaml and the MCAP file
+# inside, on the bind mount ${MAGLEV_DATA_DIR:-../out/docker} (relative to this file:
+# <repo>/out/docker, git-ignored; created by Docker, owned by root).
 
 name: maglev
 
@@ -113,6 +113,6 @@ services:
     <<: *maglev
     command: [ros2, run, maglev_monitor, recorder, --ros-args,
               -r, "__node:=maglev_recorder",
-              -p, "output:=/data/${MAGLEV_BAG:-maglev}"]
+              -p, "output:=/data/${MAGLEV_BAG:-}"]
     volumes:
       - ${MAGLEV_DATA_DIR:-../out/docker}:/data

@@ -335,7 +335,8 @@ def _node_pattern(key: str) -> re.Pattern:
 
 
 def _is_wildcard(key: str) -> bool:
-    return '*' in key
+    """A section for any node (``/**``); ``/**/maglev_plant`` names one node in any namespace."""
+    return '*' in key.rstrip('/').rsplit('/', 1)[-1]
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -702,6 +703,11 @@ def test_compose_recorder_writes_to_a_volume(compose):
             assert len(parts) >= 2, f'volume {v!r} has no target'
             targets.append(parts[1])
     out = PurePosixPath(output)
-    assert any(PurePosixPath(t) in out.parents for t in targets), (
-        f'recorder output {output} is not under a mounted volume ({targets})')
-    assert out.name, 'the bag directory needs a name of its own'
+    if output.endswith('/'):
+        # "DIR/": the recorder makes a new bag maglev_<date-time> inside DIR
+        assert any(PurePosixPath(t) == out or PurePosixPath(t) in out.parents for t in targets), (
+            f'recorder output {output} is not a mounted volume or under one ({targets})')
+    else:
+        assert any(PurePosixPath(t) in out.parents for t in targets), (
+            f'recorder output {output} is not under a mounted volume ({targets})')
+        assert out.name, 'the bag directory needs a name of its own'

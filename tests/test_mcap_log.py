@@ -212,3 +212,127 @@ def test_cli_analyze(synthetic, tmp_path, install_dir):
     p = subprocess.run([exe, "analyze", str(bad), "--out", str(tmp_path / "r2")], capture_output=True,
                        text=True, timeout=60)
     assert p.returncode == 2 and str(bad) in p.stderr and "Traceback" not in p.stderr
+
+
+def _rewrite(src_dir, dst, keep=lambda topic, i, data: data, rename=lambda topic: topic):
+    """Copy a log message by message through BagWriter, editing or dropping messages."""
+    r = mcap_log.LogReader(src_dir)
+    w = mcap_log.BagWriter(dst)
+    recs, idx = {}, {}
+    for ch, t, pt, data in r.messages():
+        name = rename(ch.topic)
+        if name not in recs:
+            recs[name] = w.add_topic(name, ch.type, ch.qos_profiles, definition=ch.definition)
+        i = idx[ch.topic] = idx.get(ch.topic, -1) + 1
+        out = keep(ch.topic, i, bytes(data))
+        if out is not None:
+            w.write(recs[name], t, out, pt)
+    w.close()
+    return w.path
+
+
+def test_lossy_log_still_judged(synthetic, tmp_path):
+    """15 % of the gap samples missing: interpolated, counted, same verdict and growth."""
+    from maglev_sim.core.analysis import analyze
+    from maglev_sim.log_data import load_log
+    out, _ = synthetic
+    rng = np.random.default_rng(1)
+    drop = set(rng.choice(20001, size=3000, replace=False).tolist()) - {0}
+    path = _rewrite(out, tmp_path / "lossy",
+                    keep=lambda tp, i, d: None if tp == "/maglev/gaps" and i in drop else d)
+    rep = analyze(load_log(path), load_vehicle_params().delta0)
+    assert rep.missing_samples == len(drop)
+    assert rep.failure_mode == "dynamic_instability"
+    full = analyze(load_log(out), load_vehicle_params().delta0)
+    assert rep.growth_rate_per_s == pytest.approx(full.growth_rate_per_s, rel=0.02)
+    assert any("missing" in n for n in rep.notes)
+
+
+def test_two_vehicles_need_a_namespace(synthetic, tmp_path):
+    from maglev_sim.log_data import load_log
+    out, _ = synthetic
+    a = _rewrite(out, tmp_path / "veh1", rename=lambda tp: "/veh1" + tp if tp.startswith("/maglev/") else tp)
+    # a second vehicle: the same log under /veh2 with every gap 1 mm larger
+    w = mcap_log.BagWriter(tmp_path / "two")
+    recs = {}
+    for src, ns, shift in ((a, "", 0.0), (a, "/veh2x", 1e-3)):
+        for ch, t, pt, data in mcap_log.LogReader(src).messages():
+            name = ch.topic.replace("/veh1", "/veh2") if ns else ch.topic
+            if name not in recs:
+                recs[name] = w.add_topic(name, ch.type, ch.qos_profiles, definition=ch.definition)
+            d = bytes(data)
+            if shift and name.endswith("/maglev/gaps"):
+                m = cdr.parse_joint_state(d)
+                d = cdr.encode_joint_state(m["stamp_ns"], m["name"], m["position"] + shift, m["velocity"])
+            w.write(recs[name], t, d, pt)
+    w.close()
+    with pytest.raises(mcap_log.LogError, match="2 vehicles.*namespace"):
+        load_log(w.path)
+    d1, d2 = load_log(w.path, namespace="veh1"), load_log(w.path, namespace="/veh2")
+    assert d1.namespace == "/veh1" and d2.namespace == "/veh2"
+    np.testing.assert_allclose(d2.gaps - d1.gaps, 1e-3, atol=1e-12)
+    with pytest.raises(mcap_log.LogError, match="no /veh3/maglev/gaps"):
+        load_log(w.path, namespace="veh3")
+
+
+def test_gap_messages_of_another_layout_are_placed_by_name(synthetic, tmp_path):
+    """Names in reverse order, and messages with 8 names: values go where their names say,
+    NaN where a name is missing; never uninitialised memory."""
+    from maglev_sim.log_data import load_log
+    out, _ = synthetic
+
+    def edit(tp, i, d):
+        if tp != "/maglev/gaps" or i == 0 or i % 2:
+            return d
+        m = cdr.parse_joint_state(d)
+        if i % 4 == 0:
+            return cdr.encode_joint_state(m["stamp_ns"], m["name"][::-1], m["position"][::-1],
+                                          m["velocity"][::-1])
+        return cdr.encode_joint_state(m["stamp_ns"], m["name"][:8], m["position"][:8], m["velocity"][:8])
+    ref = load_log(out)
+    d = load_log(_rewrite(out, tmp_path / "mixed", keep=edit))
+    assert len(d.t) == len(ref.t) and np.array_equal(d.t, ref.t)
+    whole = np.isfinite(d.gaps).all(axis=1)
+    np.testing.assert_array_equal(d.gaps[whole], ref.gaps[whole])
+    half = ~whole
+    assert half.sum() == len(range(2, len(ref.t), 4))
+    np.testing.assert_array_equal(d.gaps[half][:, :8], ref.gaps[half][:, :8])
+    assert np.isnan(d.gaps[half][:, 8:]).all()
+
+
+def test_damaged_log_reads_up_to_the_damage(synthetic, tmp_path):
+    """A flipped byte in a chunk (CRC), and a zero-filled end (power cut): the chunks before
+    read, the damage is named, nothing raises."""
+    from maglev_sim.log_data import load_log
+    out, info = synthetic
+    src = Path(info["path"]).read_bytes()
+    from mcap.reader import make_reader
+    with open(info["path"], "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    mid = chunks[len(chunks) // 2]
+    bad = bytearray(src)
+    bad[mid.chunk_start_offset + mid.chunk_length - 50] ^= 0xFF
+    (tmp_path / "crc.mcap").write_bytes(bytes(bad))
+    r = mcap_log.LogReader(tmp_path / "crc.mcap")
+    n = sum(1 for _ in r.messages(["/maglev/gaps"]))
+    assert r.damaged and "CRC" in r.damaged
+    assert 0 < n < info["counts"]["/maglev/gaps"]
+    cut = src[:chunks[-3].chunk_start_offset] + bytes(100_000)
+    (tmp_path / "zeros.mcap").write_bytes(cut)
+    d = load_log(tmp_path / "zeros.mcap")
+    assert d.truncated and d.damaged and "opcode" in d.damaged
+    assert 0 < len(d.t) < info["counts"]["/maglev/gaps"]
+
+
+def test_ramp_onset_speed_from_measurement(tmp_path):
+    """A 440 -> 488 km/h ramp through the 1 kHz dynamic boundary (ERRATA: 468.3 km/h for
+    C_L 0.6, kp 1800, kd 200): the onset read from the gaps alone, where the growth of the
+    3 Hz mode crosses zero, lies within 1.5 % of it."""
+    from maglev_sim.core.analysis import analyze
+    from maglev_sim.log_data import load_log
+    from maglev_sim.synthetic_log import write_synthetic_log
+    write_synthetic_log(tmp_path / "ramp", duration_s=16.0, speed_kmh=440.0, ramp_kmh_per_s=3.0)
+    rep = analyze(load_log(tmp_path / "ramp"), load_vehicle_params().delta0)
+    assert rep.failure_mode == "dynamic_instability"
+    assert rep.onset_speed_kmh == pytest.approx(468.3, rel=0.015)
+    assert rep.monitor_first_failure["speed_kmh"] == pytest.approx(468.3, abs=0.1)

@@ -22,8 +22,8 @@ so at most the last ``flush_period_s`` of messages is lost. SIGINT and
 SIGTERM finalise the file (summary, statistics, rosbag2 metadata record,
 ``metadata.yaml``).
 
-Parameters: output (bag directory, or a ``*.mcap`` path; default
-``maglev_<date-time>``), include, exclude, compression (zstd|lz4|none),
+Parameters: output (bag directory, or a ``*.mcap`` path; "" or a path ending
+in ``/``: a new bag ``maglev_<date-time>`` there), include, exclude, compression (zstd|lz4|none),
 chunk_size_bytes, flush_period_s, discovery_period_s, sensor_depth,
 batch_period_s (0.01: messages are taken in batches, one wake-up per period),
 stats_file (JSON with the per-topic counts and matched publishers, written
@@ -97,7 +97,9 @@ class RecorderNode(Node):
     def __init__(self):
         super().__init__("maglev_recorder")
         P = self.declare_parameter
-        out = P("output", "").value or mcap_log.default_output()
+        out = P("output", "").value
+        if not out or out.endswith("/"):      # "" or "DIR/": a new bag named by the date-time
+            out = str(Path(out or ".") / mcap_log.default_output())
         self.include = self._patterns("include", P("include", DEFAULT_INCLUDE).value)
         self.exclude = self._patterns("exclude", P("exclude", Parameter.Type.STRING_ARRAY).value or [])
         compression = P("compression", "zstd").value
@@ -223,35 +225,61 @@ class RecorderNode(Node):
         t.rec = self.writer.add_topic(t.name, t.type, profiles, type_hash=type_hash)
 
     # ---- the loop -------------------------------------------------------------
-    def _take(self, t: _Topic):
+    def _take(self, t: _Topic, batch: list) -> int:
+        """Append every message waiting on ``t`` to ``batch`` as (receive time, topic, data,
+        source time, sequence)."""
         take = t.sub.handle.take_message
         cls = t.msg_class
-        w = self.writer
         n = 0
         while True:
             r = take(cls, True)
             if r is None:
                 break
             data, info = r
-            if t.rec is None:
-                self._register(t)
             recv = info.get("received_timestamp") or time.time_ns()
-            w.write(t.rec, recv, data, info.get("source_timestamp") or recv,
-                    info.get("publication_sequence_number") or 0)
+            batch.append((recv, n, t, data, info.get("source_timestamp") or recv,
+                          info.get("publication_sequence_number") or 0))
             n += 1
         t.count += n
         return n
 
+    def _write(self, batch: list):
+        """Write a batch in receive order (the file is then in time order but for messages
+        received while the previous batch was being taken)."""
+        batch.sort(key=lambda m: (m[0], m[1]))
+        w = self.writer
+        for recv, _, t, data, src, seq in batch:
+            if t.rec is None:
+                try:
+                    self._register(t)
+                except mcap_log.LogError as exc:
+                    self._drop(t, str(exc))
+            if t.rec is not None:
+                w.write(t.rec, recv, data, src, seq)
+
+    def _drop(self, t: _Topic, why: str):
+        """Stop recording a topic that cannot be written (no message definition)."""
+        if t.name in self.topics:
+            self._skipped[t.name] = why
+            self.get_logger().warning(f"cannot record {t.name}: {why}")
+            del self.topics[t.name]
+            self._by_ptr.pop(t.sub.handle.pointer, None)
+            self.destroy_subscription(t.sub)
+            self._rebuild_loop()
+
     def spin(self):
-        while True:
+        while not ros_io.stop_requested():
             now = time.monotonic()
             timeout = max(0.0, min(self._next_flush, self._next_discovery, self._last_diag + self.diag_period)
                           - now)
             ready = self._loop.wait(min(timeout, 0.1))
-            for ptr in ready:
-                t = self._by_ptr.get(ptr)
-                if t is not None:
-                    self._take(t)
+            if ready:
+                batch = []
+                for ptr in ready:
+                    t = self._by_ptr.get(ptr)
+                    if t is not None:
+                        self._take(t, batch)
+                self._write(batch)
             now = time.monotonic()
             if now >= self._next_flush:
                 self._next_flush = now + self.flush_period
@@ -315,16 +343,18 @@ class RecorderNode(Node):
         if self.writer.closed:
             return
         # whatever is still queued is taken before the file is finalised
-        try:
-            for t in self.topics.values():
-                self._take(t)
-        except Exception:  # noqa: BLE001 - the context may be gone already
-            pass
+        batch = []
+        for t in list(self.topics.values()):
+            try:
+                self._take(t, batch)
+            except Exception:  # noqa: BLE001 - one topic failing must not cost the others
+                pass
+        self._write(batch)
         self.writer.close()
         self.write_stats()
         st = self.stats()
         print(f"recorder: closed {st['output']}: {st['message_count']} messages on "
-                               f"{len(st['topics'])} topics", flush=True)
+              f"{len(st['topics'])} topics", flush=True)
 
     def destroy_node(self):
         try:
@@ -336,8 +366,10 @@ class RecorderNode(Node):
 
 
 def main(args=None):
+    # SIGINT/SIGTERM only set a flag: the loop ends between batches and the file is closed
+    # with everything taken (never interrupted in the middle of a chunk)
     return ros_io.run_node("recorder", RecorderNode, RecorderNode.spin,
-                           (RecorderError, mcap_log.LogError), args)
+                           (RecorderError, mcap_log.LogError), args, own_signals=True)
 
 
 if __name__ == "__main__":

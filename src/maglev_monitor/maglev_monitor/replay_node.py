@@ -1,6 +1,6 @@
 """``replay``: republishes a recorded MCAP log with its original timing.
 
-Messages go out as the recorded CDR bytes, in file order, each at
+Messages go out as the recorded CDR bytes in log-time order, each at
 ``t0 + (log_time - first_log_time) / rate`` of wall time, on its recorded topic
 with the QoS its publishers offered (from the channel's
 ``offered_qos_profiles``; TRANSIENT_LOCAL topics such as ``/maglev/aero`` and
@@ -142,11 +142,11 @@ class ReplayNode(Node):
     def spin(self):
         self._prepare()
         self._wait_for_matching()
-        wall0 = None
-        log0 = None
+        wall0 = log0 = None
+        tick_ns = int(1e9 / self.clock_rate) if self.clock_pub is not None else None
         next_clock = None
         next_progress = time.monotonic() + self.progress_period
-        for ch, log_t, _, data in self.reader.messages():
+        for ch, log_t, _, data in self.reader.messages_in_time_order():
             pub = self.pubs.get(ch.id) if ch.id in self.pubs else self._publisher(ch)
             if pub is None:
                 continue
@@ -156,12 +156,18 @@ class ReplayNode(Node):
             target = wall0 + (log_t - log0) * 1e-9 / self.rate
             while True:
                 now = time.monotonic()
-                if self.clock_pub is not None and log_t >= next_clock:
-                    self.clock_pub.publish(self._clock_codec.encode(next_clock))
-                    next_clock += int(1e9 / self.clock_rate)
+                if tick_ns is not None:
+                    # the synthesised clock: every tick up to the log time reached now
+                    reached = log0 + int((now - wall0) * self.rate * 1e9)
+                    while next_clock <= min(reached, log_t):
+                        self.clock_pub.publish(self._clock_codec.encode(next_clock))
+                        next_clock += tick_ns
                 if target - now <= 5e-4:
                     break
-                time.sleep(min(target - now, 0.05))
+                wake = target
+                if tick_ns is not None:
+                    wake = min(wake, wall0 + (next_clock - log0) * 1e-9 / self.rate)
+                time.sleep(min(max(wake - now, 1e-4), 0.05))
                 if not self.context.ok():
                     raise SystemExit(0)
             pub.publish(bytes(data))
@@ -172,6 +178,8 @@ class ReplayNode(Node):
                 self._report()
         self.done = True
         self._report()
+        if self.reader.damaged:
+            self.get_logger().warning(f"part of the log could not be read: {self.reader.damaged}")
         # give reliable subscribers a moment to receive the last messages
         time.sleep(0.5)
 

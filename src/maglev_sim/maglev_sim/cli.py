@@ -155,6 +155,7 @@ def _build_parser():
     p.add_argument("--params", metavar="YAML", help="vehicle parameter file (default: TR08 of the paper)")
     p.add_argument("--window", type=_positive("--window"), metavar="S",
                    help="judge the last S seconds (default: 30 %% of a speed ramp, at most 6 s)")
+    p.add_argument("--namespace", metavar="NS", help="which vehicle, when the log holds several")
     p.add_argument("--no-plots", action="store_true", help="write the report only")
     p.add_argument("--quiet", action="store_true", help="no progress and no digest")
     p.add_argument("--json", action="store_true", help="print report.json")
@@ -323,6 +324,7 @@ def cmd_analyze(args):
     try:
         rep, files = analyze_log_file(args.log, args.out, vehicle_file=args.params,
                                       plots=not args.no_plots, window_s=args.window,
+                                      namespace=args.namespace,
                                       progress=None if args.quiet else _progress_printer())
     except LogError as exc:
         raise CliError(f"maglev analyze: {exc}") from None

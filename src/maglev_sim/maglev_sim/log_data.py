@@ -59,6 +59,9 @@ class LogData:
     counts: dict = field(default_factory=dict)
     truncated: bool = False
     duplicates_dropped: int = 0
+    bad_messages: int = 0          # messages that did not parse as their type (left out)
+    namespace: str = ""            # the vehicle's namespace ("" = /maglev/...)
+    damaged: str | None = None     # why the reader stopped early, if it did
 
     @property
     def duration_s(self) -> float:
@@ -73,23 +76,32 @@ class LogData:
 
 
 def _bulk_joint_state(datas, field_name, names):
-    """(stamps ns (k,), values (k, n)) of JointState payloads, bulk-decoded."""
+    """(stamps ns (k,), values (k, n), bad) of JointState payloads, bulk-decoded.
+
+    Messages with the layout of the contract's (the first message's length, the
+    contract's names in its order, ``n`` values in the field) are read with one
+    strided view; any other is parsed on its own and its values placed by name
+    (NaN where a name is missing). ``bad`` counts messages that do not parse
+    (their stamp is -1, their values NaN).
+    """
     n = len(names)
-    if not datas:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, n))
+    k = len(datas)
+    stamps = np.full(k, -1, dtype=np.int64)
+    vals = np.full((k, n), np.nan)
+    if not k:
+        return stamps, vals, 0
     first = bytes(datas[0])
     lay = cdr.joint_state_layout(first)
     L = len(first)
-    stamps = np.empty(len(datas), dtype=np.int64)
-    vals = np.empty((len(datas), n))
-    same = np.array([len(d) == L for d in datas])
-    if lay is not None and lay["fields"][field_name][0] == n:
-        idx = np.flatnonzero(same)
+    fast = np.zeros(k, dtype=bool)
+    if (lay is not None and lay["fields"][field_name][0] == n
+            and [x.decode("utf-8", "replace") for x in lay["names"]] == list(names)):
+        idx = np.flatnonzero(np.fromiter((len(d) == L for d in datas), dtype=bool, count=k))
         rows = np.frombuffer(b"".join(bytes(datas[i]) for i in idx), dtype=np.uint8).reshape(len(idx), L)
         # the names (and field counts) must be the template's for the strided read to hold
         ok = np.ones(len(idx), dtype=bool)
         for a, b in lay["name_spans"] + [(co, co + 4) for co in lay["count_offsets"].values()]:
-            ok &= np.all(rows[:, a:b] == rows[0, a:b], axis=1) if len(idx) else ok
+            ok &= np.all(rows[:, a:b] == rows[0, a:b], axis=1)
         good = idx[ok]
         r = rows[ok]
         sec = r[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
@@ -97,28 +109,38 @@ def _bulk_joint_state(datas, field_name, names):
         stamps[good] = sec * 1_000_000_000 + nsec
         off = lay["fields"][field_name][1]
         vals[good] = r[:, off:off + 8 * n].copy().view("<f8")
-        same[:] = False
-        same[good] = True
+        fast[good] = True
     order = {nm: i for i, nm in enumerate(names)}
-    for i in np.flatnonzero(~same):       # messages of another layout: one by one
-        m = cdr.parse_joint_state(datas[i])
+    bad = 0
+    for i in np.flatnonzero(~fast):       # messages of another layout: one by one
+        try:
+            m = cdr.parse_joint_state(datas[i])
+        except cdr.CdrError:
+            bad += 1
+            continue
         stamps[i] = m["stamp_ns"]
-        v = np.full(n, np.nan)
         arr = m[field_name]
         for nm, x in zip(m["name"], arr):
             if nm in order:
-                v[order[nm]] = x
-        vals[i] = v
-    return stamps, vals
+                vals[i, order[nm]] = x
+    return stamps, vals, bad
 
 
-def load_log(path, progress=None) -> LogData:
+def _namespaces(topics) -> list:
+    """The namespaces ('' for none) that hold a ``/maglev/gaps`` topic."""
+    return sorted(t[:-len(contract.GAPS)] for t in topics if t.endswith(contract.GAPS))
+
+
+def load_log(path, progress=None, namespace=None) -> LogData:
     """Read a log (``.mcap`` file or bag directory) into :class:`LogData`.
 
-    ``progress(done_bytes, total_bytes)`` is called while reading.
+    ``namespace``: which vehicle, when the log holds several (``/veh1/maglev/...``);
+    by default the only one there is. ``progress(done_bytes, total_bytes)`` is called
+    while reading.
     """
     reader = mcap_log.LogReader(path)
     names = contract.magnet_names()
+    ns = None if namespace is None else ("/" + namespace.strip("/") if namespace.strip("/") else "")
     want = [contract.GAPS, contract.CURRENTS, contract.SPEED, contract.AERO, contract.MONITOR_EIGENVALUES,
             contract.DIAGNOSTICS] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)]
 
@@ -131,22 +153,36 @@ def load_log(path, progress=None) -> LogData:
         if lst is None:
             lst = raw[ch.topic] = ([], [], ch.type)
         lst[0].append(log_t)
-        lst[1].append(data)
+        lst[1].append(bytes(data))     # a copy: the decompressed chunk can go
     counts = dict(reader.counts)
+    found = _namespaces(raw)
+    if ns is None:
+        if len(found) > 1:
+            raise mcap_log.LogError(
+                f"{reader.path}: the log holds {len(found)} vehicles (namespaces "
+                f"{', '.join(repr(x or '/') for x in found)}); choose one with --namespace")
+        ns = found[0] if found else ""
+    elif ns not in found:
+        raise mcap_log.LogError(f"{reader.path}: no {ns}{contract.GAPS} in the log "
+                                f"(vehicles: {', '.join(repr(x or '/') for x in found) or 'none'})")
 
-    def topic(suffix, type_name):
-        """The topic ending in ``suffix`` (any namespace) of the given type."""
-        for k, v in raw.items():
-            if (k == suffix or k.endswith(suffix)) and v[2] == type_name:
-                return v
+    def topic(name, type_name):
+        """The vehicle's topic (``/diagnostics`` and ``/clock`` stay global)."""
+        full = name if name == contract.DIAGNOSTICS else ns + name
+        v = raw.get(full)
+        if v is not None and v[2] == type_name:
+            return v
         return ([], [], type_name)
 
     gl, gd, _ = topic(contract.GAPS, "sensor_msgs/msg/JointState")
     if not gd:
         raise mcap_log.LogError(f"{reader.path}: no {contract.GAPS} messages in the log "
                                 f"(topics: {', '.join(sorted(raw)) or 'none'})")
-    st, gaps = _bulk_joint_state(gd, "position", names)
-    _, rates = _bulk_joint_state(gd, "velocity", names)
+    st, gaps, bad = _bulk_joint_state(gd, "position", names)
+    _, rates, _ = _bulk_joint_state(gd, "velocity", names)
+    if bad:       # unparseable samples have no stamp: leave them out
+        ok = st >= 0
+        st, gaps, rates, gl = st[ok], gaps[ok], rates[ok], [x for x, o in zip(gl, ok) if o]
     # the plant re-publishes a stalled step with the same stamp: keep the first of each
     order = np.argsort(st, kind="stable")
     st_sorted = st[order]
@@ -166,28 +202,42 @@ def load_log(path, progress=None) -> LogData:
         return np.interp(lt.astype(float), g_log.astype(float), t)
 
     cl, cd, _ = topic(contract.CURRENTS, "sensor_msgs/msg/JointState")
-    cs, cur = _bulk_joint_state(cd, "effort", names)
+    cs, cur, bad_c = _bulk_joint_state(cd, "effort", names)
+    bad += bad_c
+    cs, cur = cs[cs >= 0], cur[cs >= 0]
     if len(cs):
         o = np.argsort(cs, kind="stable")
         u = o[np.concatenate([[True], np.diff(cs[o]) > 0])]
         cs, cur = cs[u], cur[u]
+    bad_count = [bad]
+
+    def parsed(log_times, datas, parse):
+        """(log times, values) of the messages that parse; the others are counted."""
+        lt, out = [], []
+        for t_, d in zip(log_times, datas):
+            try:
+                out.append(parse(d))
+                lt.append(t_)
+            except (cdr.CdrError, ValueError):
+                bad_count[0] += 1
+        return lt, out
+
     sl, sd, _ = topic(contract.SPEED, "std_msgs/msg/Float64")
-    speed = np.array([cdr.parse_float64(d) for d in sd])
+    sl, speed = parsed(sl, sd, cdr.parse_float64)
+    speed = np.array(speed, dtype=float)
     al, ad, _ = topic(contract.AERO, "geometry_msgs/msg/WrenchStamped")
-    wr = [cdr.parse_wrench_stamped(d) for d in ad]
+    al, wr = parsed(al, ad, cdr.parse_wrench_stamped)
     el, ed, _ = topic(contract.MONITOR_EIGENVALUES, "std_msgs/msg/Float64MultiArray")
-    eig = []
-    for d in ed:
-        a = cdr.parse_float64_multiarray(d)["data"]
-        eig.append(a[0::2] + 1j * a[1::2])
+    el, arrays = parsed(el, ed, lambda d: cdr.parse_float64_multiarray(d)["data"])
+    eig = [a[0::2] + 1j * a[1::2] for a in arrays]
     gains = {}
     for j in range(1, contract.N_FRAMES + 1):
         _, gdat, _ = topic(contract.gains_topic(j), "std_msgs/msg/String")
         if gdat:
             try:
                 gains[j] = json.loads(cdr.parse_string(gdat[-1]))
-            except ValueError:
-                pass
+            except ValueError:           # CdrError is one too
+                bad_count[0] += 1
     monitor, plant = [], {}
     dl, dd, _ = topic(contract.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray")
     dts = sim_time(dl)
@@ -195,6 +245,7 @@ def load_log(path, progress=None) -> LogData:
         try:
             arr = cdr.parse_diagnostic_array(d)
         except cdr.CdrError:
+            bad_count[0] += 1
             continue
         for s in arr["status"]:
             if s["name"] == MONITOR_STATUS:
@@ -204,7 +255,7 @@ def load_log(path, progress=None) -> LogData:
                 plant = s["values"]
     # aero stamps its load with the sim time it is for, and publishes the speed with it
     t_aero = np.array([w["stamp_ns"] for w in wr], dtype=float) * 1e-9
-    t_speed = t_aero if len(sd) == len(ad) else sim_time(sl)
+    t_speed = t_aero if len(speed) == len(wr) else sim_time(sl)
     o = np.argsort(t_speed, kind="stable")          # speed_at() searches it
     t_speed, speed = t_speed[o], speed[o]
     return LogData(path=str(reader.path), names=names, t=t, gaps=gaps, gap_rates=rates,
@@ -212,4 +263,5 @@ def load_log(path, progress=None) -> LogData:
                    t_aero=t_aero, lift_n=np.array([w["force"][2] for w in wr]),
                    moment_nm=np.array([w["torque"][1] for w in wr]), t_eig=sim_time(el),
                    eigenvalues=eig, gains=gains, monitor=monitor, plant=plant, counts=counts,
-                   truncated=reader.truncated, duplicates_dropped=int(dup))
+                   truncated=reader.truncated, duplicates_dropped=int(dup), bad_messages=bad_count[0],
+                   namespace=ns, damaged=reader.damaged)

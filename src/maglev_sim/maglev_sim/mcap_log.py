@@ -407,9 +407,11 @@ class LogReader:
 
     It scans the data section record by record, so a file cut short (no
     summary: the recorder was killed) reads up to its last complete chunk;
-    ``truncated`` then says so. ``messages(topics)`` yields
-    ``(channel, log_time_ns, publish_time_ns, data)`` in file order (the
-    recorder writes in receive order).
+    ``truncated`` then says so, and ``damaged`` names a part that could not be
+    read (bad CRC, garbage at the end). ``messages(topics)`` yields
+    ``(channel, log_time_ns, publish_time_ns, data)`` in file order, which is
+    receive order only roughly (the recorder takes in batches); sort by log
+    time where order matters.
     """
 
     def __init__(self, path):
@@ -419,6 +421,8 @@ class LogReader:
         self.channels = {}
         self.metadata = {}
         self.truncated = False
+        self.damaged = None       # why part of the file was skipped, if it was
+        self.bad_records = 0      # message records too short to hold a message
         self.counts = {}
         with open(self.path, "rb") as f:
             head = f.read(8)
@@ -427,38 +431,62 @@ class LogReader:
 
     # -- record scanning ---------------------------------------------------
     def _records(self, progress=None):
-        """Top-level (opcode, body) pairs; chunks are opened, their records yielded."""
+        """Top-level (opcode, body) pairs; chunks are opened (CRC checked), their records yielded.
+
+        A file cut short ends the scan (``truncated``); a damaged part (bad CRC, a chunk that
+        does not decompress, a record running past its end, an unknown opcode) is skipped or
+        ends the scan, and ``damaged`` says where and why: what was read before stays good.
+        """
+        import mmap
         with open(self.path, "rb") as f:
-            data = f.read()
-        b = memoryview(data)
+            if self.size <= 8:
+                self.truncated = True
+                return
+            data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
+            yield from self._scan(memoryview(data), progress)
+        except (struct.error, UnicodeDecodeError, IndexError) as exc:
+            raise LogError(f"{self.path}: malformed record ({exc})") from None
+
+    def _damage(self, why):
+        if self.damaged is None:
+            self.damaged = why
+
+    def _scan(self, b, progress):
         o = 8
         n = len(b)
         done_report = 0
         while o + 9 <= n:
             op, length = _REC.unpack_from(b, o)
             body_start = o + 9
+            if op == 0 or op > 0x0F:
+                self.truncated = True
+                self._damage(f"unknown record opcode {op:#x} at byte {o} (the end of the file is damaged)")
+                return
             if body_start + length > n:
                 self.truncated = True
                 return
             body = b[body_start:body_start + length]
+            at = o
             o = body_start + length
             if progress is not None and o - done_report > (1 << 22):
                 done_report = o
                 progress(o, n)
             if op == _OP_CHUNK:
-                _, _, usize, _ = struct.unpack_from("<QQQI", body, 0)
-                kind, p = _read_str(body, 28)
-                (clen,) = struct.unpack_from("<Q", body, p)
-                try:
-                    chunk = memoryview(_decompress(kind, bytes(body[p + 8:p + 8 + clen]), usize))
-                except Exception as exc:  # noqa: BLE001 - a damaged chunk ends the readable part
-                    self.truncated = True
-                    raise LogError(f"{self.path}: chunk at byte {body_start - 9} does not decompress: {exc}")
+                chunk = self._open_chunk(body, at)
+                if chunk is None:
+                    continue
                 q = 0
                 m = len(chunk)
                 while q + 9 <= m:
                     op2, l2 = _REC.unpack_from(chunk, q)
-                    yield op2, chunk[q + 9:q + 9 + l2]
+                    if q + 9 + l2 > m:
+                        self._damage(f"chunk at byte {at}: a record runs past the chunk's end")
+                        break
+                    if op2 == _OP_MESSAGE and l2 < _MSG.size:
+                        self.bad_records += 1
+                    else:
+                        yield op2, chunk[q + 9:q + 9 + l2]
                     q += 9 + l2
             elif op == _OP_DATA_END:
                 if progress is not None:
@@ -467,6 +495,24 @@ class LogReader:
             else:
                 yield op, body
         self.truncated = True
+
+    def _open_chunk(self, body, at):
+        """The decompressed records of a chunk, or None (damaged: noted, skipped)."""
+        import zlib
+        _, _, usize, crc = struct.unpack_from("<QQQI", body, 0)
+        kind, p = _read_str(body, 28)
+        (clen,) = struct.unpack_from("<Q", body, p)
+        try:
+            chunk = _decompress(kind, bytes(body[p + 8:p + 8 + clen]), usize)
+        except LogError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors of a damaged chunk
+            self._damage(f"chunk at byte {at} does not decompress ({exc}); skipped")
+            return None
+        if len(chunk) != usize or (crc and zlib.crc32(chunk) != crc):
+            self._damage(f"chunk at byte {at}: size or CRC does not match; skipped")
+            return None
+        return memoryview(chunk)
 
     def _note(self, op, body):
         if op == _OP_SCHEMA:
@@ -519,6 +565,35 @@ class LogReader:
             for cid, n in per_id.items():
                 t = self.channels[cid].topic if cid in self.channels else f"<channel {cid}>"
                 self.counts[t] = self.counts.get(t, 0) + n
+
+    def messages_in_time_order(self, topics=None, window_ns: int = 2_000_000_000, progress=None):
+        """Like :meth:`messages`, sorted by log time through a reorder buffer of
+        ``window_ns`` of log time (the file is in time order but for batches; a message
+        more out of order than the window comes as soon as it is read, and is counted in
+        ``self.reordered_late``)."""
+        import heapq
+        heap = []
+        seq = 0
+        newest = None
+        self.reordered_late = 0
+        last_out = None
+        for item in self.messages(topics, progress):
+            t = item[1]
+            newest = t if newest is None else max(newest, t)
+            heapq.heappush(heap, (t, seq, item))
+            seq += 1
+            while heap and heap[0][0] < newest - window_ns:
+                out = heapq.heappop(heap)[2]
+                if last_out is not None and out[1] < last_out:
+                    self.reordered_late += 1
+                last_out = out[1] if last_out is None else max(last_out, out[1])
+                yield out
+        while heap:
+            out = heapq.heappop(heap)[2]
+            if last_out is not None and out[1] < last_out:
+                self.reordered_late += 1
+            last_out = out[1] if last_out is None else max(last_out, out[1])
+            yield out
 
     def summary(self) -> dict:
         """Per-topic counts and times from a full scan (works on truncated files)."""

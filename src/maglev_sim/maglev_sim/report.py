@@ -33,10 +33,11 @@ def _progress_printer(stream=sys.stderr, min_interval_s=0.5):
     return show
 
 
-def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None, window_s=None):
+def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None, window_s=None,
+                     namespace=None):
     """Analyse one log; returns ``(report, {name: path of each file written})``."""
     params = load_vehicle_params(vehicle_file)
-    data = load_log(path, progress=progress)
+    data = load_log(path, progress=progress, namespace=namespace)
     rep = analyze(data, params.delta0, window_s=window_s)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -15,17 +15,39 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from . import contract
 
 
-def run_node(name, make_node, spin, config_errors=(ValueError,), args=None) -> int:
+_STOP = {"requested": False}
+
+
+def stop_requested() -> bool:
+    """With ``run_node(own_signals=True)``: whether SIGINT or SIGTERM has arrived."""
+    return _STOP["requested"]
+
+
+def run_node(name, make_node, spin, config_errors=(ValueError,), args=None, own_signals=False) -> int:
     """The ``main()`` of a node executable: init, build, spin, clean shutdown.
 
-    A configuration error (``config_errors``) prints one line naming it and returns 2;
-    SIGINT/SIGTERM (also when it interrupts a publish) end the node quietly with 0.
+    A configuration error (``config_errors``, or a parameter of the wrong type) prints one
+    line naming it and returns 2; SIGINT/SIGTERM (also when it interrupts a publish) end the
+    node quietly with 0. ``own_signals``: rclpy installs no signal handlers; SIGINT and
+    SIGTERM only set :func:`stop_requested`, which ``spin`` must poll (the context stays
+    valid for the shutdown work of ``destroy_node``).
     """
+    import signal
     import sys
 
     import rclpy
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterException
     default_env()
-    rclpy.init(args=args)
+    if own_signals:
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+
+        def _request_stop(signum, frame):
+            _STOP["requested"] = True
+        signal.signal(signal.SIGINT, _request_stop)
+        signal.signal(signal.SIGTERM, _request_stop)
+    else:
+        rclpy.init(args=args)
     node = None
     code = 0
     try:
@@ -33,6 +55,9 @@ def run_node(name, make_node, spin, config_errors=(ValueError,), args=None) -> i
         spin(node)
     except config_errors as exc:
         print(f"{name}: {exc}", file=sys.stderr)
+        code = 2
+    except (InvalidParameterTypeException, ParameterException) as exc:
+        print(f"{name}: parameter: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, SystemExit):
         pass

@@ -391,7 +391,8 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    real_time_factor_target=meta.get("real_time_factor_target"),
                    error=meta.get("error"))
     if sc.record and summary.get("recorded") is not None:
-        summary["recording_complete"] = all(r >= p for r, p in recording_complete(summary).values())
+        summary["recording_complete"] = bool(summary.get("recording_closed")) and all(
+            r >= p for r, p in recording_complete(summary).values())
     if len(t) > 1:
         # constant speed: the whole record after the initial transient; a speed profile
         # changes the loop as it goes, so judge the end of the record
@@ -434,6 +435,8 @@ def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
     for name in controllers:
         j = int(name[len("controller"):])
         need += [contract.voltage_topic(j), contract.gains_topic(j)]
+    if not controllers:      # external controllers: their voltages at least (gains are optional)
+        need += [contract.voltage_topic(j) for j in range(1, contract.N_FRAMES + 1)]
     stats = out / RECORDER_STATS
     deadline = time.monotonic() + (timeout_s or sc.startup_timeout_s)
     missing = need
@@ -455,9 +458,14 @@ def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
 
 
 def recording_complete(summary: dict) -> dict:
-    """Per plant stream, whether the log holds every message the plant published:
-    ``{topic: (recorded, published)}`` for /clock, gaps and currents."""
-    rec, pub = summary.get("recorded") or {}, summary.get("published") or {}
+    """``{topic: (recorded, at least expected)}``: /clock, gaps and currents as the plant
+    published them, and each frame's voltages once per step (a re-published step may be
+    answered twice)."""
+    from . import contract
+    rec, pub = summary.get("recorded") or {}, dict(summary.get("published") or {})
+    steps = pub.get(contract.CLOCK, 0)
+    for j in range(1, contract.N_FRAMES + 1):
+        pub[contract.voltage_topic(j)] = steps
     return {t: (rec.get(t, 0), n) for t, n in pub.items()}
 
 

@@ -1,8 +1,9 @@
 """Logs made without ROS: a linear closed-loop run written as the recorder would.
 
 For tests and benchmarks (no data files are shipped): the sampled loop of
-Eq. (15) at one constant speed, after the paper's z_b1 = 0.1 mm disturbance
-(:func:`maglev_sim.core.response.linear_response`), on every topic of the
+Eq. (15) after the paper's z_b1 = 0.1 mm disturbance, at one constant speed
+(:func:`maglev_sim.core.response.linear_response`) or on a speed ramp (the
+loop relinearised every 0.1 s at the current speed), on every topic of the
 contract at the control rate, with aero load and speed at 100 Hz, gain
 declarations, and the monitor's diagnostics and eigenvalues as the model
 gives them. Gaps are delta_0 + s, currents I_0 + i. The voltages are the
@@ -26,23 +27,56 @@ _QOS = {"sensor": ("best_effort", "volatile", 100), "state": ("reliable", "trans
         "latched": ("reliable", "transient_local", 1), "reliable": ("reliable", "volatile", 100)}
 
 
+def _simulate(params, speed_kmh, ramp_kmh_per_s, cl, cth, gains, control_rate_hz, duration_s,
+              relin_s=0.1):
+    """(t, gap fluctuation, currents I0 + i, speed km/h per step, eigen track [(t, lam)])."""
+    from .core.response import closed_loop_transition, initial_state
+    if not ramp_kmh_per_s:
+        res = linear_response(params, speed_kmh, cl, cth, gains, duration_s, dt=1.0 / control_rate_hz,
+                              control_rate_hz=control_rate_hz)
+        eq = model.equilibrium(params, model.aero_load(params, speed_kmh * model.KMH, cl, cth))
+        lam = np.asarray(operating_point(params, speed_kmh, cl, cth, gains, control_rate_hz).eigenvalues)
+        return (res.t, res.gap, eq.current.ravel()[None, :] + res.current,
+                np.full(len(res.t), float(speed_kmh)), [(0.0, lam)])
+    T = 1.0 / control_rate_hz
+    steps = int(round(duration_s / T))
+    per = max(1, int(round(relin_s / T)))
+    Cs = None
+    gap = np.empty((steps + 1, 16))
+    cur = np.empty((steps + 1, 16))
+    kmh = speed_kmh + ramp_kmh_per_s * np.arange(steps + 1) * T
+    track = []
+    x = None
+    for k in range(steps + 1):
+        if k % per == 0:
+            F, eq, _ = closed_loop_transition(params, kmh[k], cl, cth, gains, control_rate_hz)
+            if x is None:
+                x = initial_state(params, F.shape[0], z_b1=1e-4)
+                Cs, _ = model.gap_output_matrix(params, F.shape[0])
+            i0 = eq.current.ravel()
+            track.append((k * T, np.asarray(operating_point(params, kmh[k], cl, cth, gains,
+                                                            control_rate_hz).eigenvalues)))
+        gap[k] = Cs @ x
+        cur[k] = i0 + x[20:36]
+        x = F @ x
+    return np.arange(steps + 1) * T, gap, cur, kmh, track
+
+
 def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482.3, cl: float = 0.6,
                         cth: float = 0.0, gains: Gains = Gains(1800.0, 200.0),
                         control_rate_hz: float = 1000.0, compression: str = "zstd",
                         start_wall_ns: int = 1_700_000_000_000_000_000, with_monitor: bool = True,
-                        params=None) -> dict:
-    """Write the log; returns {"path", "counts", "prediction"}."""
+                        params=None, ramp_kmh_per_s: float = 0.0) -> dict:
+    """Write the log; returns {"path", "counts", "prediction"}. With ``ramp_kmh_per_s`` the
+    speed rises from ``speed_kmh`` at that rate."""
     params = params or load_vehicle_params(None)
     T = 1.0 / control_rate_hz
-    res = linear_response(params, speed_kmh, cl, cth, gains, duration_s, dt=T,
-                          control_rate_hz=control_rate_hz)
-    eq = model.equilibrium(params, model.aero_load(params, speed_kmh * model.KMH, cl, cth))
+    t_s, gap, cur, kmh, track = _simulate(params, speed_kmh, ramp_kmh_per_s, cl, cth, gains,
+                                          control_rate_hz, duration_s)
     names = contract.magnet_names()
-    gaps = params.delta0 + res.gap
-    rates = np.gradient(res.gap, T, axis=0)
-    cur = eq.current.ravel()[None, :] + res.current
+    gaps = params.delta0 + gap
+    rates = np.gradient(gap, T, axis=0)
     volts = params.R * cur
-    load = eq.load
     w = mcap_log.BagWriter(output, compression=compression)
 
     def topic(name):
@@ -58,29 +92,15 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
     for j in range(1, 5):
         w.write(topic(contract.gains_topic(j)), start_wall_ns, cdr.encode_string(json.dumps({"frame": j, **decl})))
     pred = CriticalSpeedSolver(params).critical_speed(cl, cth, gains, control_rate_hz)
-    mon = {}
-    if with_monitor:
-        t_eig = topic(contract.MONITOR_EIGENVALUES)
-        ea = operating_point(params, speed_kmh, cl, cth, gains, control_rate_hz)
-        lam = np.asarray(ea.eigenvalues)
-        eig_bytes = cdr.encode_float64_multiarray(np.column_stack([lam.real, lam.imag]).ravel(),
-                                                  [("eigenvalue", len(lam), 2 * len(lam)), ("re,im", 2, 2)])
-        w.write(t_eig, start_wall_ns, eig_bytes)
-        unstable = pred.critical_speed_kmh is not None and speed_kmh >= pred.critical_speed_kmh
-        mon = {"failure_mode": pred.mode if unstable else "none",
-               "largest_real_part_per_s": float(np.max(lam.real)),
-               "predicted_critical_speed_kmh": pred.critical_speed_kmh, "predicted_mode": pred.mode,
-               "margin_kmh": None if pred.critical_speed_kmh is None else pred.critical_speed_kmh - speed_kmh,
-               "speed_kmh": speed_kmh,
-               "first_failure_mode": pred.mode if unstable else None,
-               "first_failure_speed_kmh": speed_kmh if unstable else None,
-               "first_failure_time_s": 0.0 if unstable else None,
-               "first_failure_source": "model" if unstable else None}
+    v_crit = pred.critical_speed_kmh
+    t_eig = topic(contract.MONITOR_EIGENVALUES) if with_monitor else None
+    track_i = 0
+    first = None
     fm = contract.frame_magnet_names
     aero_every = max(1, int(round(control_rate_hz / 100.0)))
     diag_every = max(1, int(round(control_rate_hz / 5.0)))
-    for k in range(len(res.t)):
-        ns = int(round(res.t[k] * 1e9))
+    for k in range(len(t_s)):
+        ns = int(round(t_s[k] * 1e9))
         wall = start_wall_ns + ns
         w.write(t_gaps, wall, cdr.encode_joint_state(ns, names, gaps[k], rates[k]))
         w.write(t_clock, wall + 2000, cdr.encode_clock(ns))
@@ -89,13 +109,32 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
             w.write(t_volt[j], wall + 100_000 + 1000 * j,
                     cdr.encode_joint_state(ns, fm(j), effort=volts[k, 4 * (j - 1):4 * j]))
         if k % aero_every == 0:
+            load = model.aero_load(params, kmh[k] * model.KMH, cl, cth)
             w.write(t_aero, wall + 6000, cdr.encode_wrench_stamped(ns, (0.0, 0.0, load.lift),
                                                                     (0.0, load.moment, 0.0)))
-            w.write(t_speed, wall + 7000, cdr.encode_float64(speed_kmh * model.KMH))
-        if with_monitor and k % diag_every == 0:
-            st = {"level": 2 if mon["failure_mode"] != "none" else 0, "name": "maglev stability monitor",
+            w.write(t_speed, wall + 7000, cdr.encode_float64(kmh[k] * model.KMH))
+        if not with_monitor:
+            continue
+        if track_i < len(track) and t_s[k] >= track[track_i][0] - 1e-12:
+            lam = track[track_i][1]
+            track_i += 1
+            w.write(t_eig, wall + 7500, cdr.encode_float64_multiarray(
+                np.column_stack([lam.real, lam.imag]).ravel(),
+                [("eigenvalue", len(lam), 2 * len(lam)), ("re,im", 2, 2)]))
+        unstable = v_crit is not None and kmh[k] >= v_crit
+        if unstable and first is None:
+            first = (kmh[k], t_s[k])
+        if k % diag_every == 0:
+            vals = {"failure_mode": pred.mode if unstable else "none",
+                    "predicted_critical_speed_kmh": v_crit, "predicted_mode": pred.mode,
+                    "margin_kmh": None if v_crit is None else v_crit - kmh[k], "speed_kmh": kmh[k],
+                    "first_failure_mode": pred.mode if first else None,
+                    "first_failure_speed_kmh": first[0] if first else None,
+                    "first_failure_time_s": first[1] if first else None,
+                    "first_failure_source": "model" if first else None}
+            st = {"level": 2 if unstable else 0, "name": "maglev stability monitor",
                   "message": "synthetic", "hardware_id": "maglev_monitor",
-                  "values": {kk: ("None" if vv is None else vv) for kk, vv in mon.items()}}
+                  "values": {kk: ("None" if vv is None else vv) for kk, vv in vals.items()}}
             w.write(t_diag, wall + 8000, cdr.encode_diagnostic_array(ns, [st]))
     w.close()
     return {"path": str(w.path), "counts": w.counts(), "prediction": pred}

@@ -8,10 +8,14 @@ the same attributes), so it needs no file and no ROS.
   mode's growth rate and frequency over the judged window, magnet lock when a
   gap reaches the stop.
 * **Onset**: for magnet lock the first time a magnet is at the stop; for a
-  growing mode the time the envelope of the gap deviation (largest |delta -
-  delta_0| over the 16 magnets in 0.5 s bins) is smallest after the initial
-  transient, i.e. where the motion stopped decaying; its speed is the
-  recorded speed then.
+  growing mode the time its growth rate crossed zero for the last time:
+  the dominant mode is fitted in sliding 2 s windows (every 0.5 s; for an
+  oscillation with a straight line taken out of each window) and the
+  crossing interpolated between the last window that did not grow and the
+  first of the growing run that lasts to the end (on a speed ramp: where the
+  loop lost its damping); its speed is the recorded speed then.
+* Missing gap samples (a lossy log) are filled by linear interpolation onto
+  the control period before the fit, and counted.
 * **Monitor**: the first failure the online monitor reported (mode, speed,
   sim time) and its last prediction, when its diagnostics are in the log.
 """
@@ -23,12 +27,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .observe import MAGNET_LOCK, STABLE, judge
+from .observe import GROWTH_TOL, MAGNET_LOCK, STABLE, STATIC, dominant_mode, judge
 
 #: judged like ``maglev run``: a growing fit counts once it exceeds 20 um and has grown
 MIN_AMPLITUDE_M = 2.0e-5
-ENVELOPE_BIN_S = 0.5
 SKIP_S = 1.0
+ONSET_WINDOW_S = 2.0
+ONSET_STEP_S = 0.5
 
 
 @dataclass
@@ -48,12 +53,15 @@ class LogReport:
     max_gap_deviation_m: float
     min_gap_m: float
     locked_magnets: list
+    contact_time_s: float | None
     judged_window_s: list | None
     monitor_first_failure: dict | None
     monitor_prediction: dict | None
     gains: dict
     counts: dict
     truncated: bool
+    missing_samples: int = 0
+    bad_messages: int = 0
     notes: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -81,7 +89,8 @@ class LogReport:
                  f"| final / highest speed | {f(self.final_speed_kmh)} / {f(self.max_speed_kmh, unit=' km/h')} |",
                  f"| largest gap deviation | {f(self.max_gap_deviation_m * 1e3, '{:.3f}', ' mm')} |",
                  f"| smallest gap | {f(self.min_gap_m * 1e3, '{:.3f}', ' mm')} |",
-                 f"| magnets at the stop | {', '.join(self.locked_magnets) or 'none'} |"]
+                 f"| magnets at the stop | {', '.join(self.locked_magnets) or 'none'}"
+                 f"{'' if self.contact_time_s is None else ' (first contact t = %.3f s)' % self.contact_time_s} |"]
         m = self.monitor_first_failure
         if m:
             lines.append(f"| monitor: first failure | {m.get('mode', '').replace('_', ' ')} at "
@@ -123,28 +132,49 @@ def _num(v):
     return x if math.isfinite(x) else None
 
 
-def envelope(t, dev, bin_s=ENVELOPE_BIN_S):
-    """(bin centres, largest |dev| over all columns per bin)."""
-    if len(t) < 2:
-        return np.asarray(t, float), np.max(np.abs(dev), axis=1) if len(t) else np.zeros(0)
-    nb = max(1, int((t[-1] - t[0]) // bin_s))      # full bins only: a short last bin would
-    edges = t[0] + bin_s * np.arange(nb)          # understate the envelope
-    sel = t < t[0] + nb * bin_s
-    idx = np.clip(np.searchsorted(edges, t[sel], side="right") - 1, 0, nb - 1)
-    peak = np.max(np.abs(dev[sel]), axis=1)
-    env = np.zeros(nb)
-    np.maximum.at(env, idx, peak)
-    return edges + 0.5 * bin_s, env
+def growth_track(t, dev, window_s=ONSET_WINDOW_S, step_s=ONSET_STEP_S, skip_s=SKIP_S, detrend=False):
+    """(window centres, growth rate of the dominant mode in each window; NaN: no fit).
+
+    ``detrend``: take a straight line out of each window first. For an oscillating mode
+    this removes the slow drift of the equilibrium on a speed ramp, which otherwise
+    passes for a slowly growing mode once the oscillation has decayed to its size."""
+    starts = np.arange(t[0] + skip_s, t[-1] - window_s + 1e-9, step_s)
+    centres, rates = [], []
+    for a in starts:
+        lo, hi = np.searchsorted(t, [a, a + window_s])
+        tt, x = t[lo:hi], dev[lo:hi]
+        if detrend and len(tt) > 2:
+            A = np.column_stack([np.ones_like(tt), tt - tt[0]])
+            x = x - A @ np.linalg.lstsq(A, x, rcond=None)[0]
+        est = dominant_mode(tt, x)
+        centres.append(a + 0.5 * window_s)
+        rates.append(np.nan if est is None else est.growth_rate_per_s)
+    return np.array(centres), np.array(rates)
 
 
-def growth_onset(t, dev, skip_s=SKIP_S):
-    """Sim time at which the deviation envelope is smallest after ``skip_s``."""
-    tc, env = envelope(t, dev)
-    sel = tc >= t[0] + skip_s
-    if sel.sum() < 2:
+def growth_onset(t, dev, growth_tol=GROWTH_TOL, oscillating=True):
+    """Sim time where the growth rate last crossed zero (None: no such crossing found)."""
+    tc, r = growth_track(t, dev, detrend=oscillating)
+    if not len(tc) or not np.isfinite(r[-1]) or r[-1] <= growth_tol:
         return None
-    i = int(np.argmin(env[sel]))
-    return float(tc[sel][i])
+    i = len(r) - 1                    # the growing run that lasts to the end
+    while i > 0 and (not np.isfinite(r[i - 1]) or r[i - 1] > 0.0):
+        i -= 1
+    if i == 0:
+        return float(tc[0])           # growing from the first window on
+    r0, r1 = r[i - 1], r[i]
+    return float(tc[i - 1] + (tc[i] - tc[i - 1]) * (0.0 - r0) / (r1 - r0)) if r1 != r0 else float(tc[i])
+
+
+def _uniform(t, g):
+    """The samples on an even grid of the median step (linear interpolation of gaps)."""
+    dt = float(np.median(np.diff(t)))
+    n = int(round((t[-1] - t[0]) / dt)) + 1
+    if n <= len(t):
+        return t, g, 0
+    tg = t[0] + dt * np.arange(n)
+    gg = np.column_stack([np.interp(tg, t, g[:, i]) for i in range(g.shape[1])])
+    return tg, gg, n - len(t)
 
 
 def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float | None = None) -> LogReport:
@@ -154,6 +184,10 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
     notes = []
     if len(t) < 2:
         raise ValueError(f"{data.path}: fewer than two gap samples; nothing to analyse")
+    t, g, missing = _uniform(t, g)
+    if missing:
+        notes.append(f"{missing} gap samples ({100.0 * missing / len(t):.1f} %) are missing from the log "
+                     "and were interpolated for the fit")
     sp = np.asarray(data.speed_mps, float)
     varying = len(sp) > 1 and float(np.ptp(sp)) > 1e-6
     if window_s is None and varying:
@@ -163,7 +197,13 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
     dev = g - nominal_gap_m
     onset = v.onset_time_s
     if v.verdict not in (STABLE, MAGNET_LOCK):
-        onset = growth_onset(t, dev)
+        end = len(t) if v.contact_time_s is None else int(np.searchsorted(t, v.contact_time_s))
+        onset = growth_onset(t[:end], dev[:end], oscillating=v.verdict != STATIC)
+        if onset is None:
+            onset = float(v.window_s[0]) if v.window_s else None
+    if v.contact_time_s is not None and v.verdict != MAGNET_LOCK:
+        notes.append(f"the growing oscillation reached the mechanical stop at t = {v.contact_time_s:.3f} s "
+                     f"({', '.join(v.locked_magnets)}): a dynamic instability, not a magnet lock")
     onset_speed = None
     if onset is not None:
         s = data.speed_at(onset)
@@ -189,14 +229,19 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
         notes.append("no monitor diagnostics in the log: the report is from the measurements only")
     if getattr(data, "duplicates_dropped", 0):
         notes.append(f"{data.duplicates_dropped} re-published gap samples (same stamp) counted once")
+    if getattr(data, "bad_messages", 0):
+        notes.append(f"{data.bad_messages} messages did not parse as their type and were left out")
+    if getattr(data, "damaged", None):
+        notes.append(f"part of the log could not be read: {data.damaged}")
     return LogReport(
-        log=str(data.path), duration_s=float(t[-1] - t[0]), samples=int(len(t)),
+        log=str(data.path), duration_s=float(t[-1] - t[0]), samples=int(len(data.t)),
         failure_mode=v.verdict, onset_time_s=onset, onset_speed_kmh=onset_speed,
         growth_rate_per_s=v.growth_rate_per_s, frequency_hz=v.frequency_hz,
         final_speed_kmh=None if not len(sp) else float(sp[-1] * 3.6),
         max_speed_kmh=None if not len(sp) else float(np.max(sp) * 3.6),
         max_gap_deviation_m=float(np.max(np.abs(dev))), min_gap_m=float(np.min(g)),
-        locked_magnets=list(v.locked_magnets),
+        locked_magnets=list(v.locked_magnets), contact_time_s=v.contact_time_s,
         judged_window_s=None if v.window_s is None else list(v.window_s),
         monitor_first_failure=first, monitor_prediction=pred, gains=dict(data.gains),
-        counts=dict(data.counts), truncated=bool(data.truncated), notes=notes)
+        counts=dict(data.counts), truncated=bool(data.truncated), missing_samples=int(missing),
+        bad_messages=int(getattr(data, "bad_messages", 0)), notes=notes)

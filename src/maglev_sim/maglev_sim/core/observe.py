@@ -6,9 +6,10 @@ channels, its roots, then each root's amplitude by least squares) and returns
 the mode with the largest amplitude at the end of the window: its growth
 rate (1/s) and frequency (Hz).
 
-:func:`judge` turns a record into a verdict: ``magnet_lock`` if any gap
-reached the mechanical stop, ``dynamic_instability`` for a growing
-oscillation, ``static_instability`` for a growing drift (or an oscillation
+:func:`judge` turns a record into a verdict: ``magnet_lock`` if a gap
+reached the mechanical stop without a growing oscillation before (a growing
+oscillation that ends at the stop is a dynamic instability),
+``dynamic_instability`` for a growing oscillation, ``static_instability`` for a growing drift (or an oscillation
 slower than ``static_frequency_hz``: with integral action the static mode
 oscillates slowly, paper Fig. 10b), else ``stable``.
 """
@@ -105,7 +106,8 @@ class Verdict:
     verdict : stable | dynamic_instability | static_instability | magnet_lock
     growth_rate_per_s, frequency_hz : of the dominant mode in the judged window
     onset_time_s : first time a magnet was at the stop (magnet lock), else None
-    locked_magnets : names of magnets at the stop
+    locked_magnets : names of magnets at the stop (any verdict)
+    contact_time_s : first time a magnet was at the stop (any verdict), else None
     """
 
     verdict: str
@@ -114,12 +116,14 @@ class Verdict:
     onset_time_s: float | None = None
     locked_magnets: tuple = ()
     window_s: tuple | None = None
+    contact_time_s: float | None = None
 
     def to_dict(self) -> dict:
         return {"verdict": self.verdict, "growth_rate_per_s": self.growth_rate_per_s,
                 "frequency_hz": self.frequency_hz, "onset_time_s": self.onset_time_s,
                 "locked_magnets": list(self.locked_magnets),
-                "window_s": None if self.window_s is None else list(self.window_s)}
+                "window_s": None if self.window_s is None else list(self.window_s),
+                "contact_time_s": self.contact_time_s}
 
 
 def classify(growth_rate: float, frequency_hz: float, growth_tol: float = GROWTH_TOL,
@@ -149,9 +153,18 @@ def judge(t, gaps, nominal_gap: float, names=None, stop_gap: float = 0.0,
     if at_stop.any():
         first = int(np.argmax(at_stop.any(axis=1)))
         locked = tuple(n for n, hit in zip(names, at_stop.any(axis=0)) if hit)
-        est = dominant_mode(t[:first + 1], g[:first + 1] - nominal_gap) if first > 10 else None
+        t_hit = float(t[first])
+        # the approach: the last few seconds before the first contact
+        sel = (t >= t_hit - (window_s or 4.0)) & (t <= t_hit)
+        est = dominant_mode(t[sel], g[sel] - nominal_gap) if sel.sum() > 10 else None
+        if est is not None and classify(est.growth_rate_per_s, est.frequency_hz, growth_tol,
+                                        static_frequency_hz) == DYNAMIC:
+            # a growing oscillation that ended at the stop: dynamic instability
+            return Verdict(DYNAMIC, est.growth_rate_per_s, est.frequency_hz, None, locked,
+                           (float(t[sel][0]), t_hit), t_hit)
         return Verdict(MAGNET_LOCK, None if est is None else est.growth_rate_per_s,
-                       None if est is None else est.frequency_hz, float(t[first]), locked)
+                       None if est is None else est.frequency_hz, t_hit, locked,
+                       None if est is None else (float(t[sel][0]), t_hit), t_hit)
     if len(t) < 2:
         return Verdict(STABLE, None, None)
     start = t[-1] - window_s if window_s else min(t[0] + skip_s, t[0] + 0.5 * (t[-1] - t[0]))

@@ -90,6 +90,36 @@ def initial_state(params: VehicleParams, n_states: int, **displacements) -> np.n
     return x
 
 
+def closed_loop_transition(params: VehicleParams, speed_kmh: float, cl: float, cth: float,
+                           gains: Gains, control_rate_hz: float | None = None, dt: float = 1e-3):
+    """``(F, equilibrium, step)``: x_{n+1} = F x_n of the closed loop of Eq. (15) at one speed,
+    sampled at ``control_rate_hz`` (zero-order hold; step = T) or, continuous, exact over
+    ``dt``. Raises ValueError where Eq. (14) fails (no linearisation exists)."""
+    from scipy.linalg import expm
+    eq = model.equilibrium(params, model.aero_load(params, speed_kmh * model.KMH, cl, cth))
+    if eq.locked:
+        j, k = eq.weakest_magnet
+        raise ValueError(f"magnet f{j}m{k} has no equilibrium force at {speed_kmh} km/h "
+                         "(Eq. 14 violated): no linearisation exists")
+    ss = model.state_space(params, eq, gains)
+    n = ss.A_cl.shape[0]
+    if not control_rate_hz:
+        return expm(ss.A_cl * dt), eq, dt
+    T = 1.0 / control_rate_hz
+    from .stability import _zoh
+    Phi, Gam = _zoh(ss.A, ss.B, T)
+    F = np.zeros((n, n))
+    F[:36, :36] = Phi + Gam @ ss.K
+    if gains.has_integral:
+        Cs, _ = model.gap_output_matrix(params)
+        ki_col = np.zeros((36, 16))
+        ki_col[20:36, :] = np.eye(16) * gains.ki
+        F[:36, 36:] = Gam @ ki_col
+        F[36:, :36] = T * Cs
+        F[36:, 36:] = np.eye(16)
+    return F, eq, T
+
+
 def linear_response(params: VehicleParams, speed_kmh: float, cl: float, cth: float,
                     gains: Gains, duration_s: float, dt: float = 1e-3,
                     control_rate_hz: float | None = None, initial: dict | None = None) -> TimeResponse:
@@ -99,34 +129,11 @@ def linear_response(params: VehicleParams, speed_kmh: float, cl: float, cth: flo
     ``control_rate_hz`` the loop is sampled at that rate and ``dt`` is the
     control period.
     """
-    from scipy.linalg import expm
     if duration_s <= 0 or dt <= 0:
         raise ValueError("duration_s and dt must be positive")
-    eq = model.equilibrium(params, model.aero_load(params, speed_kmh * model.KMH, cl, cth))
-    if eq.locked:
-        j, k = eq.weakest_magnet
-        raise ValueError(f"magnet f{j}m{k} has no equilibrium force at {speed_kmh} km/h "
-                         "(Eq. 14 violated): no linearisation exists")
-    ss = model.state_space(params, eq, gains)
-    n = ss.A_cl.shape[0]
+    F, eq, step = closed_loop_transition(params, speed_kmh, cl, cth, gains, control_rate_hz, dt)
+    n = F.shape[0]
     x = initial_state(params, n, **(initial if initial is not None else {"z_b1": 1e-4}))
-    if control_rate_hz:
-        T = 1.0 / control_rate_hz
-        from .stability import _zoh
-        Phi, Gam = _zoh(ss.A, ss.B, T)
-        F = np.zeros((n, n))
-        F[:36, :36] = Phi + Gam @ ss.K
-        if gains.has_integral:
-            Cs, _ = model.gap_output_matrix(params)
-            ki_col = np.zeros((36, 16))
-            ki_col[20:36, :] = np.eye(16) * gains.ki
-            F[:36, 36:] = Gam @ ki_col
-            F[36:, :36] = T * Cs
-            F[36:, 36:] = np.eye(16)
-        step = T
-    else:
-        F = expm(ss.A_cl * dt)
-        step = dt
     steps = int(round(duration_s / step))
     X = np.empty((steps + 1, n))
     X[0] = x
