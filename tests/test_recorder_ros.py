@@ -188,7 +188,8 @@ def test_replay_drives_a_fresh_monitor(recorded_run, install_dir, tmp_path):
                             f"result_file:={result}"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     time.sleep(1.0)
     rp = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={s['mcap']}",
-                         "-p", "rate:=1.0", "-p", r"include:=['/clock', '/maglev/(gaps|aero|speed|frame./gains)']"],
+                         "-p", "rate:=1.0", "-p", r"include:=['/clock', '/maglev/(gaps|aero|speed|frame./gains)']",
+                         "-p", "wait_for_subscribers:=['/maglev/gaps']"],
                         capture_output=True, text=True, timeout=120)
     assert rp.returncode == 0, rp.stderr
     assert "finished" in rp.stdout
@@ -196,9 +197,7 @@ def test_replay_drives_a_fresh_monitor(recorded_run, install_dir, tmp_path):
     mon.send_signal(signal.SIGINT)
     mon.wait(timeout=20)
     m = json.loads(result.read_text())
-    # BEST_EFFORT to a normal-priority process on 2 cores: a few percent may not arrive when
-    # the host is busy (seen once: 89 %); what matters is that the monitor judges the log
-    assert m["gaps_received"] > 0.8 * s["recorded"]["/maglev/gaps"], rp.stdout
+    assert m["gaps_received"] > 0.95 * s["recorded"]["/maglev/gaps"], rp.stdout
     assert m["gains"] == {"kp": 1800.0, "kd": 200.0, "ki": 0.0}
     assert m["predicted_critical_speed_kmh"] == pytest.approx(468.3, abs=0.1)
     assert m["first_failure_mode"] is None and m["failure_mode"] == "none"   # 400 km/h < 468.3
@@ -209,3 +208,67 @@ def test_replay_missing_input_is_named(install_dir, tmp_path):
     p = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={missing}"],
                        capture_output=True, text=True, timeout=30)
     assert p.returncode == 2 and str(missing) in p.stderr
+
+
+def _clock_listener(seconds):
+    """A process printing (wall time, /clock sim time) for every /clock message it gets, until
+    none came for 1.5 s (or ``seconds`` have passed)."""
+    code = f"""
+import time, rclpy
+from rosgraph_msgs.msg import Clock
+from maglev_sim import ros_io
+rclpy.init(); node = rclpy.create_node("clock_listener")
+out = []
+node.create_subscription(Clock, "/clock", lambda m: out.append((time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)),
+                         ros_io.sensor_qos(depth=1000))
+print("ready", flush=True)
+t0 = time.monotonic()
+while time.monotonic() - t0 < {seconds} and not (out and time.monotonic() - out[-1][0] > 1.5):
+    rclpy.spin_once(node, timeout_sec=0.05)
+for w, s in out: print(w, s)
+"""
+    import sys
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("rate,clock", [(2.0, "recorded"), (0.5, "synthesised")])
+def test_replay_keeps_the_timing(install_dir, tmp_path, rate, clock):
+    """/clock from a replay advances at `rate` x wall time: the recorded one (the log's sim
+    time), or, with /clock left out of the replay, the one synthesised from the log time."""
+    from maglev_sim.synthetic_log import write_synthetic_log
+    info = write_synthetic_log(tmp_path / "log", duration_s=3.0, speed_kmh=400.0, with_monitor=False)
+    listen = _clock_listener(3.0 / rate + 20.0)
+    assert listen.stdout.readline().strip() == "ready"
+    args = [_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={info['path']}",
+            "-p", f"rate:={rate}"]
+    if clock == "synthesised":
+        args += ["-p", r"include:=['/maglev/speed', '/maglev/aero']"]
+    rp = subprocess.run(args, capture_output=True, text=True, timeout=60)
+    assert rp.returncode == 0, rp.stderr
+    pts = np.array([[float(x) for x in line.split()] for line in listen.communicate(timeout=60)[0].splitlines()])
+    assert len(pts) > 50
+    wall, sim = pts[:, 0], pts[:, 1]
+    slope = np.polyfit(wall - wall[0], sim - sim[0], 1)[0]
+    assert slope == pytest.approx(rate, rel=0.05)
+    assert sim[-1] - sim[0] == pytest.approx(3.0, abs=0.1), (sim[0], sim[-1], rp.stdout[-500:])
+    if clock == "recorded":
+        assert np.all(np.diff(sim) > 0)              # in time order
+        assert len(pts) > 0.9 * info["counts"]["/clock"]
+
+
+def test_recorder_takes_what_is_queued_when_stopped(install_dir, tmp_path):
+    """Messages that arrived just before SIGINT (a batch still queued) end up in the file."""
+    rec = _recorder(install_dir, tmp_path / "bag", "batch_period_s:=0.5")
+    pub = _speed_publisher(200, 1000.0)
+    lines = []
+    for line in pub.stdout:
+        lines.append(line)
+        if len(lines) == 200:
+            rec.send_signal(signal.SIGINT)     # within half a second of the last messages
+            break
+    pub.wait(timeout=30)
+    rec.wait(timeout=30)
+    assert rec.returncode == 0
+    r = mcap_log.LogReader(tmp_path / "bag")
+    vals = [int(cdr.parse_float64(d)) for _, _, _, d in r.messages(["/maglev/speed"])]
+    assert vals == list(range(200)) and not r.truncated

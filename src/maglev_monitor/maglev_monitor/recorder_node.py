@@ -19,8 +19,9 @@ The open chunk is completed and handed to the OS every ``flush_period_s``
 (1 s) of wall time, or sooner when it holds ``chunk_size_bytes``: after a
 SIGKILL the file reads (without its summary) up to the last completed chunk,
 so at most the last ``flush_period_s`` of messages is lost. SIGINT and
-SIGTERM finalise the file (summary, statistics, rosbag2 metadata record,
-``metadata.yaml``).
+SIGTERM finalise the file: it keeps taking until nothing has arrived for
+0.3 s (at most 3 s), then writes the summary, statistics, rosbag2 metadata
+record and ``metadata.yaml``.
 
 Parameters: output (bag directory, or a ``*.mcap`` path; "" or a path ending
 in ``/``: a new bag ``maglev_<date-time>`` there), include, exclude, compression (zstd|lz4|none),
@@ -51,7 +52,7 @@ DEFAULT_INCLUDE = [r"(/.+)?/maglev/.*", r"/diagnostics", r"/clock"]
 #: the QoS each contract class is recorded with: (reliability, durability, depth)
 _RECORD_QOS = {
     "sensor": ("best_effort", "volatile", None),      # depth = sensor_depth
-    "state": ("reliable", "transient_local", contract.QOS_DEPTH),
+    "state": ("reliable", "transient_local", 1000),
     "latched": ("reliable", "transient_local", 10),
     "reliable": ("reliable", "volatile", 1000),
 }
@@ -339,17 +340,35 @@ class RecorderNode(Node):
         if self.context.ok():
             self.pub_diag.publish(arr)
 
+    def _drain(self, quiet_s=0.3, max_s=3.0):
+        """Take until nothing has arrived for ``quiet_s`` (at most ``max_s``): what is queued,
+        and what reliable publishers are still sending."""
+        deadline = time.monotonic() + max_s
+        last = time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - last < quiet_s:
+            batch = []
+            for t in list(self.topics.values()):
+                try:
+                    self._take(t, batch)
+                except Exception:  # noqa: BLE001 - one topic failing must not cost the others
+                    pass
+            if batch:
+                self._write(batch)
+                last = time.monotonic()
+            else:
+                try:
+                    self._loop.wait(0.05)
+                except SystemExit:
+                    break           # the context is gone: nothing more can arrive
+
     def close(self):
         if self.writer.closed:
             return
-        # whatever is still queued is taken before the file is finalised
-        batch = []
-        for t in list(self.topics.values()):
-            try:
-                self._take(t, batch)
-            except Exception:  # noqa: BLE001 - one topic failing must not cost the others
-                pass
-        self._write(batch)
+        # whatever is still queued or in flight is taken before the file is finalised
+        try:
+            self._drain()
+        except Exception:  # noqa: BLE001 - never lose the file for it
+            pass
         self.writer.close()
         self.write_stats()
         st = self.stats()

@@ -13,7 +13,9 @@ with it, so nodes with ``use_sim_time`` follow the log; a log without
 Parameters: input (log file or bag directory; required), rate (1.0; 2.0 =
 twice as fast), include / exclude (regular expressions on topic names;
 default: everything), start_delay_s (1.0: time for subscribers to match
-before the first message; then until the matched subscriptions stop changing), clock_rate_hz (100; 0: never synthesise /clock),
+before the first message; then until the matched subscriptions stop changing),
+wait_for_subscribers (topics that must have a subscriber before the replay
+starts; up to start_timeout_s, 30), clock_rate_hz (100; 0: never synthesise /clock),
 progress_period_s (2.0 wall: a progress line and /diagnostics).
 """
 from __future__ import annotations
@@ -64,6 +66,8 @@ class ReplayNode(Node):
         self.exclude = [self._re("exclude", v) for v in (P("exclude", Parameter.Type.STRING_ARRAY).value or [])
                         if v]
         self.start_delay = float(P("start_delay_s", 1.0).value)
+        self.wait_for = [t for t in (P("wait_for_subscribers", Parameter.Type.STRING_ARRAY).value or []) if t]
+        self.start_timeout = float(P("start_timeout_s", 30.0).value)
         self.clock_rate = float(P("clock_rate_hz", 100.0).value)
         self.progress_period = float(P("progress_period_s", 2.0).value)
         try:
@@ -124,6 +128,18 @@ class ReplayNode(Node):
         """Sleep ``start_delay_s``, then until the number of matched subscriptions has not
         changed for ``settle_s`` (discovery done), at most ``max_extra_s`` longer."""
         time.sleep(max(0.0, self.start_delay))
+        by_topic = {ch.topic: self.pubs.get(ch.id) for ch in self.reader.channels.values()}
+        for topic in self.wait_for:
+            pub = by_topic.get(topic)
+            if pub is None:
+                raise ReplayError(f"parameter wait_for_subscribers: {topic} is not replayed "
+                                  f"(replayed: {', '.join(sorted(t for t, p in by_topic.items() if p))})")
+            t0 = time.monotonic()
+            while pub.get_subscription_count() < 1:
+                if time.monotonic() - t0 > self.start_timeout:
+                    raise ReplayError(f"no subscriber of {topic} within start_timeout_s = "
+                                      f"{self.start_timeout:g} s")
+                time.sleep(0.05)
         pubs = [p for p in self.pubs.values() if p is not None]
 
         def matched():
