@@ -55,8 +55,6 @@ x-maglev: &maglev
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-42}
     ROS_AUTOMATIC_DISCOVERY_RANGE: ${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
     RMW_IMPLEMENTATION: rmw_fastrtps_cpp
-    # 1 s of 1 kHz samples in flight (see config/fastdds_maglev.xml)
-    FASTRTPS_DEFAULT_PROFILES_FILE: /ws/config/fastdds_maglev.xml
     TINI_KILL_PROCESS_GROUP: "1"
     PYTHONUNBUFFERED: "1"
     RCUTILS_COLORIZED_OUTPUT: "0"

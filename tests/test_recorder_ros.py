@@ -26,9 +26,11 @@ def _exe(install_dir, pkg, name):
 
 @pytest.fixture(scope="module")
 def recorded_run(install_dir, tmp_path_factory):
-    """A 3 s run at 400 km/h (stable; C_L 0.6, PD 1800/200, 1 kHz) with record: true."""
+    """A 3 s run at 400 km/h (stable; C_L 0.6, PD 1800/200, 1 kHz) with record: true, paced
+    at 0.8 x real time: the recorder (one priority below the loop) needs idle CPU, and a
+    test host may be slower than the one the default run's figures are from."""
     tmp = tmp_path_factory.mktemp("rec")
-    sc = {"duration_s": 3.0, "record": True, "plant": {"model": "nonlinear"},
+    sc = {"duration_s": 3.0, "record": True, "plant": {"model": "nonlinear", "real_time_factor": 0.8},
           "speed": {"profile": "constant", "kmh": 400}, "aero": {"cl": 0.6, "cth": 0.0},
           "controller": {"type": "pd", "kp": 1800, "kd": 200}}
     f = tmp / "rec.yaml"

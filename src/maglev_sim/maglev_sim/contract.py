@@ -51,15 +51,12 @@ TYPES = {
     MONITOR_EIGENVALUES: "std_msgs/msg/Float64MultiArray",
 }
 
-#: Queue depth (KEEP_LAST) of the slow topics.
+#: Queue depth (KEEP_LAST) of every topic: deep enough that a subscriber that falls
+#: behind for a moment at 1 kHz loses nothing.
 QOS_DEPTH = 100
-#: Queue depth of the 1 kHz streams: a second, so that a subscriber (recorder, monitor)
-#: that is not scheduled for up to a second loses nothing (with the transport of
-#: config/fastdds_maglev.xml, which can hold that much).
-SENSOR_DEPTH = 1000
 
 #: QoS class of each topic (see :mod:`maglev_sim.ros_io` for the profiles):
-#: ``sensor``  BEST_EFFORT, KEEP_LAST(1000), VOLATILE: the 1 kHz lock-step streams (like
+#: ``sensor``  BEST_EFFORT, KEEP_LAST(100), VOLATILE: the 1 kHz lock-step streams (like
 #:             ROS's sensor-data QoS; a lost sample is covered by the plant's stall
 #:             re-publish; subscribe BEST_EFFORT, any reliability may publish voltages);
 #: ``state``   RELIABLE, KEEP_LAST(100), TRANSIENT_LOCAL: slow inputs a late joiner must get;

@@ -76,7 +76,7 @@ def default_env():
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-def sensor_qos(depth: int = contract.SENSOR_DEPTH) -> QoSProfile:
+def sensor_qos(depth: int = contract.QOS_DEPTH) -> QoSProfile:
     """BEST_EFFORT, KEEP_LAST(depth), VOLATILE: the 1 kHz lock-step streams (/clock, gaps,
     currents, voltages). About 15 % less CPU per step than RELIABLE on this machine; a lost
     sample stalls one step for ``stall_republish_s`` and is sent again."""

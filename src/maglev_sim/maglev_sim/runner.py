@@ -62,12 +62,6 @@ def executable(name: str) -> list:
     return [sys.executable, "-c", f"import sys; from {mod} import {fn} as m; sys.exit(m())"]
 
 
-def fastdds_profile() -> str:
-    """The installed config/fastdds_maglev.xml (bigger shared-memory transport), or ""."""
-    f = default_config_dir() / "fastdds_maglev.xml"
-    return str(f) if f.is_file() else ""
-
-
 def ros_env(base=None) -> dict:
     """The environment for the nodes: localhost discovery and a domain of our own."""
     env = dict(os.environ if base is None else base)
@@ -75,9 +69,6 @@ def ros_env(base=None) -> dict:
     if not env.get("ROS_DOMAIN_ID"):
         env["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
     env.setdefault("PYTHONUNBUFFERED", "1")
-    profile = fastdds_profile()
-    if profile:
-        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", profile)
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     return env
 
