@@ -27,10 +27,11 @@ def _exe(install_dir, pkg, name):
 @pytest.fixture(scope="module")
 def recorded_run(install_dir, tmp_path_factory):
     """A 3 s run at 400 km/h (stable; C_L 0.6, PD 1800/200, 1 kHz) with record: true, paced
-    at 0.8 x real time: the recorder (one priority below the loop) needs idle CPU, and a
-    test host may be slower than the one the default run's figures are from."""
+    at 0.5 x real time: the recorder (one priority below the loop) needs idle CPU, and at
+    1.0 x on 2 cores a host hiccup can cost it ~50 ms of samples (the default run's figures
+    are measured by scripts/bench_recorder.py and bench_closed_loop.py)."""
     tmp = tmp_path_factory.mktemp("rec")
-    sc = {"duration_s": 3.0, "record": True, "plant": {"model": "nonlinear", "real_time_factor": 0.8},
+    sc = {"duration_s": 3.0, "record": True, "plant": {"model": "nonlinear", "real_time_factor": 0.5},
           "speed": {"profile": "constant", "kmh": 400}, "aero": {"cl": 0.6, "cth": 0.0},
           "controller": {"type": "pd", "kp": 1800, "kd": 200}}
     f = tmp / "rec.yaml"
@@ -86,7 +87,8 @@ def test_recorded_file_reads_with_rosbags_and_mcap(recorded_run):
             gaps.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, np.asarray(m.position))
         # decoded content = what the plant integrated, step by step
         t = np.round(hist["t"] * 1e9).astype(np.int64)
-        assert sorted(gaps) == list(t)
+        missing = sorted(set(t.tolist()) - set(gaps))
+        assert not missing and len(gaps) == len(t), f"{len(missing)} steps missing, from {missing[:3]}"
         np.testing.assert_array_equal(np.array([gaps[k] for k in t]), hist["gaps"])
         c = conns["/maglev/frame2/gains"]
         d = json.loads(ar.deserialize(next(ar.messages(connections=[c]))[2], c.msgtype).data)

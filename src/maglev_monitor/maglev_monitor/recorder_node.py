@@ -104,7 +104,7 @@ class RecorderNode(Node):
         self.include = self._patterns("include", P("include", DEFAULT_INCLUDE).value)
         self.exclude = self._patterns("exclude", P("exclude", Parameter.Type.STRING_ARRAY).value or [])
         compression = P("compression", "zstd").value
-        chunk = int(P("chunk_size_bytes", 4 * 1024 * 1024).value)
+        chunk = int(P("chunk_size_bytes", 1024 * 1024).value)
         self.flush_period = self._positive("flush_period_s", float(P("flush_period_s", 1.0).value))
         self.discovery_period = self._positive("discovery_period_s",
                                                float(P("discovery_period_s", 0.5).value))
@@ -134,11 +134,27 @@ class RecorderNode(Node):
                 cls = contract.qos_class(topic) or "reliable"
                 self._subscribe(name, type_name, self._contract_request(cls), cls)
         self._rebuild_loop()
+        self._lower_main_thread()
         self.get_logger().info(f"recording to {self.writer.path} ({len(self.topics)} topics so far)")
         self._next_flush = time.monotonic() + self.flush_period
         self._next_discovery = time.monotonic()
         self._last_diag = -math.inf
         self.t_start = time.monotonic()
+
+    @staticmethod
+    def _lower_main_thread():
+        """Under SCHED_FIFO (``maglev run``) put this thread one priority below the DDS
+        receive threads, which were started at the process's priority: a chunk being
+        compressed here must not keep them from draining the transport (threads of equal
+        FIFO priority do not preempt each other; starved for ~50 ms they lose samples)."""
+        import os
+        try:
+            if os.sched_getscheduler(0) == os.SCHED_FIFO:
+                prio = os.sched_getparam(0).sched_priority
+                if prio > 1:
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio - 1))
+        except (AttributeError, OSError):
+            pass
 
     # ---- configuration ------------------------------------------------------
     @staticmethod
