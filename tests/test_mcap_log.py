@@ -336,3 +336,21 @@ def test_ramp_onset_speed_from_measurement(tmp_path):
     assert rep.failure_mode == "dynamic_instability"
     assert rep.onset_speed_kmh == pytest.approx(468.3, rel=0.015)
     assert rep.monitor_first_failure["speed_kmh"] == pytest.approx(468.3, abs=0.1)
+
+
+def test_time_order_from_batched_file(tmp_path):
+    """The recorder writes per-topic batches; replay reads them back merged by log time."""
+    w = mcap_log.BagWriter(tmp_path / "b")
+    a = w.add_topic("/maglev/speed", "std_msgs/msg/Float64", [mcap_log.qos_profile()])
+    b = w.add_topic("/maglev/monitor/eigenvalues", "std_msgs/msg/Float64MultiArray", [mcap_log.qos_profile()])
+    for batch in range(20):                      # 10 ms batches: first all of a, then all of b
+        for rec in (a, b):
+            for k in range(5):
+                t = batch * 10_000_000 + 2_000_000 * k + (1_000_000 if rec is b else 0)
+                w.write(rec, t, cdr.encode_float64(t) if rec is a else cdr.encode_float64_multiarray([t]))
+    w.close()
+    r = mcap_log.LogReader(w.path)
+    file_order = [t for _, t, _, _ in r.messages()]
+    assert file_order != sorted(file_order)
+    merged = [t for _, t, _, _ in r.messages_in_time_order(window_ns=50_000_000)]
+    assert merged == sorted(file_order) and r.reordered_late == 0

@@ -576,24 +576,24 @@ class LogReader:
         seq = 0
         newest = None
         self.reordered_late = 0
-        last_out = None
+        last = [None]
+
+        def pop():
+            out = heapq.heappop(heap)[2]
+            if last[0] is not None and out[1] < last[0]:
+                self.reordered_late += 1
+            last[0] = out[1] if last[0] is None else max(last[0], out[1])
+            return out
+
         for item in self.messages(topics, progress):
             t = item[1]
             newest = t if newest is None else max(newest, t)
             heapq.heappush(heap, (t, seq, item))
             seq += 1
             while heap and heap[0][0] < newest - window_ns:
-                out = heapq.heappop(heap)[2]
-                if last_out is not None and out[1] < last_out:
-                    self.reordered_late += 1
-                last_out = out[1] if last_out is None else max(last_out, out[1])
-                yield out
+                yield pop()
         while heap:
-            out = heapq.heappop(heap)[2]
-            if last_out is not None and out[1] < last_out:
-                self.reordered_late += 1
-            last_out = out[1] if last_out is None else max(last_out, out[1])
-            yield out
+            yield pop()
 
     def summary(self) -> dict:
         """Per-topic counts and times from a full scan (works on truncated files)."""
