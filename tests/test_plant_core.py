@@ -117,17 +117,17 @@ def test_dominant_mode_recovers_a_known_signal():
     assert est.frequency_hz == pytest.approx(3.0, rel=1e-4)
 
 
-def test_growing_oscillation_that_hits_the_stop_is_dynamic(p):
-    """Reaching the stop is magnet lock only when the approach does not oscillate: a 3 Hz
-    oscillation growing at 0.8 1/s until magnets touch the rail is a dynamic instability."""
+def test_contact_with_the_stop_reports_the_approach(p):
+    """A magnet at the stop is magnet lock from the gaps alone, and the verdict carries the
+    approach: a 3 Hz oscillation growing at 0.8 1/s until magnets touch the rail."""
     t = np.arange(0, 8, 1e-3)
     osc = 1e-4 * np.exp(0.8 * t) * np.cos(2 * np.pi * 3.0 * t)
     g = np.clip(p.delta0 + np.column_stack([osc * (1 + 0.1 * i) for i in range(16)]), 0.0, None)
     v = judge(t, g, p.delta0, names=p.magnet_names())
-    assert v.verdict == "dynamic_instability"
+    assert v.verdict == "magnet_lock"
     assert v.growth_rate_per_s == pytest.approx(0.8, rel=0.05)
     assert v.frequency_hz == pytest.approx(3.0, rel=0.02)
-    assert v.contact_time_s is not None and v.locked_magnets and v.onset_time_s is None
+    assert v.contact_time_s == v.onset_time_s and v.locked_magnets
     # a monotone approach to the stop stays magnet lock
     drift = p.delta0 * (1 - np.clip(t / 6.0, 0, 1) ** 3)
     v2 = judge(t, np.column_stack([drift] * 16), p.delta0, names=p.magnet_names())

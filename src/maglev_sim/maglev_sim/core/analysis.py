@@ -201,9 +201,11 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
         onset = growth_onset(t[:end], dev[:end], oscillating=v.verdict != STATIC)
         if onset is None:
             onset = float(v.window_s[0]) if v.window_s else None
-    if v.contact_time_s is not None and v.verdict != MAGNET_LOCK:
-        notes.append(f"the growing oscillation reached the mechanical stop at t = {v.contact_time_s:.3f} s "
-                     f"({', '.join(v.locked_magnets)}): a dynamic instability, not a magnet lock")
+    if (v.verdict == MAGNET_LOCK and v.growth_rate_per_s is not None and v.frequency_hz is not None
+            and v.growth_rate_per_s > GROWTH_TOL and v.frequency_hz >= 0.5):
+        notes.append(f"a {v.frequency_hz:.2f} Hz oscillation growing at {v.growth_rate_per_s:+.3f} 1/s preceded "
+                     f"the contact at t = {v.contact_time_s:.3f} s: if the model says F_m0 > 0 there (see the "
+                     "monitor), this was a dynamic instability that ended at the stop")
     onset_speed = None
     if onset is not None:
         s = data.speed_at(onset)

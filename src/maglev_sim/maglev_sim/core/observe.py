@@ -6,9 +6,8 @@ channels, its roots, then each root's amplitude by least squares) and returns
 the mode with the largest amplitude at the end of the window: its growth
 rate (1/s) and frequency (Hz).
 
-:func:`judge` turns a record into a verdict: ``magnet_lock`` if a gap
-reached the mechanical stop without a growing oscillation before (a growing
-oscillation that ends at the stop is a dynamic instability),
+:func:`judge` turns a record into a verdict: ``magnet_lock`` if any gap
+reached the mechanical stop (with the growth and frequency of the approach),
 ``dynamic_instability`` for a growing oscillation, ``static_instability`` for a growing drift (or an oscillation
 slower than ``static_frequency_hz``: with integral action the static mode
 oscillates slowly, paper Fig. 10b), else ``stable``.
@@ -157,11 +156,9 @@ def judge(t, gaps, nominal_gap: float, names=None, stop_gap: float = 0.0,
         # the approach: the last few seconds before the first contact
         sel = (t >= t_hit - (window_s or 4.0)) & (t <= t_hit)
         est = dominant_mode(t[sel], g[sel] - nominal_gap) if sel.sum() > 10 else None
-        if est is not None and classify(est.growth_rate_per_s, est.frequency_hz, growth_tol,
-                                        static_frequency_hz) == DYNAMIC:
-            # a growing oscillation that ended at the stop: dynamic instability
-            return Verdict(DYNAMIC, est.growth_rate_per_s, est.frequency_hz, None, locked,
-                           (float(t[sel][0]), t_hit), t_hit)
+        # a magnet at the stop is magnet lock whatever led there: near F_m0 = 0 the loop
+        # loses its authority and the approach may oscillate (growth and frequency of the
+        # approach are reported; the model tells the two apart, the gaps cannot reliably)
         return Verdict(MAGNET_LOCK, None if est is None else est.growth_rate_per_s,
                        None if est is None else est.frequency_hz, t_hit, locked,
                        None if est is None else (float(t[sel][0]), t_hit), t_hit)
