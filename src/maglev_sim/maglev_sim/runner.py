@@ -315,8 +315,9 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
                 if name == "recorder" and rt > 1:
                     prio = rt - 1      # below the loop: it runs in the loop's idle time
                 if name == "monitor" and rt > 2:
-                    # below the recorder: at normal priority it was starved long enough that
-                    # its reliable aero/speed readers stalled until the next DDS heartbeat
+                    # its DDS threads below the recorder (its Python thread drops to normal
+                    # priority itself): at normal priority they were starved long enough
+                    # that the reliable aero/speed readers stalled until the next heartbeat
                     prio = rt - 2
                 group.start(name, argv, prio)
         if "recorder" in cmds:
