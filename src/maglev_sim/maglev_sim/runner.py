@@ -314,11 +314,6 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
                 prio = rt if name.startswith("controller") or name == "aero" else 0
                 if name == "recorder" and rt > 1:
                     prio = rt - 1      # below the loop: it runs in the loop's idle time
-                if name == "monitor" and rt > 2:
-                    # its DDS threads below the recorder (its Python thread drops to normal
-                    # priority itself): at normal priority they were starved long enough
-                    # that the reliable aero/speed readers stalled until the next heartbeat
-                    prio = rt - 2
                 group.start(name, argv, prio)
         if "recorder" in cmds:
             _wait_for_recorder(out, [t for t in cmds if t.startswith("controller")], group, sc)
