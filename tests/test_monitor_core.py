@@ -23,6 +23,15 @@ def ramp(p, mon, v0, v1, cl, cth, rate_kmh_per_s=5.0, dt=0.001, t0=0.0):
     return mon
 
 
+def _at_400(p):
+    """A monitor with PD 1800/200 at 400 km/h, C_L 0.6 (below the 1 kHz boundary 468.3)."""
+    mon = StabilityMonitor(p, 1000.0)
+    mon.set_gains(Gains(1800, 200))
+    mon.set_speed(400 / 3.6)
+    mon.set_load(aero_load(p, 400 / 3.6, 0.6, 0.0))
+    return mon
+
+
 @pytest.mark.parametrize("case,cl,cth,kp,kd,v0,v1,mode,v_pred", [
     ("dynamic, C_L 0.6 kp 1800 kd 200 (ERRATA 1 kHz 468.3)", 0.6, 0.0, 1800, 200, 455, 480,
      "dynamic_instability", 468.3),
@@ -53,10 +62,7 @@ def test_margin_warning_before_the_critical_speed(p):
 
 
 def test_gain_change_moves_prediction_at_once(p):
-    mon = StabilityMonitor(p, 1000.0)
-    mon.set_gains(Gains(1800, 200))
-    mon.set_speed(400 / 3.6)
-    mon.set_load(aero_load(p, 400 / 3.6, 0.6, 0.0))
+    mon = _at_400(p)
     assert mon.update_model(0.0)
     before = mon.state.predicted_critical_speed_kmh
     mon.set_gains(Gains(1400, 160))
@@ -133,10 +139,7 @@ def test_speed_arriving_after_the_load_still_gives_a_prediction(p):
 
 
 def test_time_going_back_does_not_block_updates(p):
-    mon = StabilityMonitor(p, 1000.0)
-    mon.set_gains(Gains(1800, 200))
-    mon.set_speed(400 / 3.6)
-    mon.set_load(aero_load(p, 400 / 3.6, 0.6, 0.0))
+    mon = _at_400(p)
     assert mon.update_model(5.0)                 # e.g. a wall-clock time base before sim time runs
     mon.set_speed(401 / 3.6)
     assert mon.update_model(0.0)                 # sim time starts at 0: not held back

@@ -18,7 +18,7 @@ import numpy as np
 
 from maglev_sim.core import model
 from maglev_sim.core.model import AeroLoad, Gains
-from maglev_sim.core.observe import judge
+from maglev_sim.core.observe import MIN_AMPLITUDE_M, judge
 from maglev_sim.core.params import VehicleParams
 from maglev_sim.core.stability import (MAGNET_LOCK, STABLE, CriticalSpeedSolver,
                                        eigen_analysis)
@@ -72,7 +72,7 @@ class StabilityMonitor:
     def __init__(self, params: VehicleParams, control_rate_hz: float | None = 1000.0,
                  update_rate_hz: float = 50.0, warn_margin_kmh: float = 20.0,
                  window_s: float = 4.0, judge_period_s: float = 0.5,
-                 min_amplitude_m: float = 2.0e-5):
+                 min_amplitude_m: float = MIN_AMPLITUDE_M):
         self.params = params
         self.control_period = 1.0 / control_rate_hz if control_rate_hz else None
         self.control_rate_hz = control_rate_hz

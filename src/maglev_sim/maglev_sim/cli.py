@@ -320,12 +320,12 @@ def cmd_run(args):
 
 def cmd_analyze(args):
     from .mcap_log import LogError
-    from .report import _progress_printer, analyze_log_file
+    from .report import analyze_log_file, progress_printer
     try:
         rep, files = analyze_log_file(args.log, args.out, vehicle_file=args.params,
                                       plots=not args.no_plots, window_s=args.window,
                                       namespace=args.namespace,
-                                      progress=None if args.quiet else _progress_printer())
+                                      progress=None if args.quiet else progress_printer())
     except LogError as exc:
         raise CliError(f"maglev analyze: {exc}") from None
     if args.json:

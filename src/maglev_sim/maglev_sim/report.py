@@ -17,7 +17,7 @@ from .core.params import load_vehicle_params
 from .log_data import load_log
 
 
-def _progress_printer(stream=sys.stderr, min_interval_s=0.5):
+def progress_printer(stream=sys.stderr, min_interval_s=0.5):
     """A progress callback that prints ``reading NAME: 42 %`` at most every 0.5 s."""
     last = [0.0]
 

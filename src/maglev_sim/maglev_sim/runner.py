@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .core import model
-from .core.observe import judge
+from .core.observe import MIN_AMPLITUDE_M, judge, judged_window_s
 from .core.params import default_config_dir, load_vehicle_params
 from .core.scenario import Scenario, load_scenario
 from .core.stability import CriticalSpeedSolver
@@ -396,10 +396,10 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
     if len(t) > 1:
         # constant speed: the whole record after the initial transient; a speed profile
         # changes the loop as it goes, so judge the end of the record
-        window = None if sc.speed.profile == "constant" else min(6.0, 0.3 * float(t[-1] - t[0]))
+        window = judged_window_s(float(t[-1] - t[0]), sc.speed.profile != "constant")
         # the monitor's rule: a growing fit counts once the trace has grown and exceeds 20 um
         v = judge(t, gaps, params.delta0, names=meta["names"], window_s=window,
-                  min_amplitude_m=2.0e-5)
+                  min_amplitude_m=MIN_AMPLITUDE_M)
         obs = v.to_dict()
         if v.onset_time_s is not None:
             i = int(np.searchsorted(t, v.onset_time_s))

@@ -27,10 +27,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .observe import GROWTH_TOL, MAGNET_LOCK, STABLE, STATIC, dominant_mode, judge
+from .observe import (GROWTH_TOL, MAGNET_LOCK, MIN_AMPLITUDE_M, STABLE, STATIC, dominant_mode, judge,
+                      judged_window_s)
 
-#: judged like ``maglev run``: a growing fit counts once it exceeds 20 um and has grown
-MIN_AMPLITUDE_M = 2.0e-5
 SKIP_S = 1.0
 ONSET_WINDOW_S = 2.0
 ONSET_STEP_S = 0.5
@@ -190,8 +189,8 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
                      "and were interpolated for the fit")
     sp = np.asarray(data.speed_mps, float)
     varying = len(sp) > 1 and float(np.ptp(sp)) > 1e-6
-    if window_s is None and varying:
-        window_s = min(6.0, 0.3 * float(t[-1] - t[0]))
+    if window_s is None:
+        window_s = judged_window_s(float(t[-1] - t[0]), varying)
     v = judge(t, g, nominal_gap_m, names=data.names, stop_gap=stop_gap_m, window_s=window_s,
               min_amplitude_m=MIN_AMPLITUDE_M)
     dev = g - nominal_gap_m

@@ -28,6 +28,16 @@ MAGNET_LOCK = "magnet_lock"
 STATIC_FREQUENCY_HZ = 0.5
 #: Growth rates within +-this are "not growing" (1/s).
 GROWTH_TOL = 0.004
+#: A measured growing mode counts once the gap deviation exceeds this (m) and has grown
+#: over the window: the rule of the monitor, ``maglev run`` and ``maglev analyze``.
+MIN_AMPLITUDE_M = 2.0e-5
+
+
+def judged_window_s(duration_s: float, speed_varies: bool):
+    """The window a whole record is judged over: None (everything after the initial
+    transient) at constant speed; on a speed profile the end of the record, 30 % of it
+    and at most 6 s, since the loop changes as the speed does."""
+    return min(6.0, 0.3 * float(duration_s)) if speed_varies else None
 
 
 @dataclass(frozen=True)
