@@ -303,15 +303,14 @@ def run_scenario(scenario_path, out_dir, quiet=False) -> dict:
     try:
         for name, argv in cmds.items():
             if name != "plant":
-                # SCHED_FIFO when permitted: the lock-step loop (plant and controllers); aero,
-                # whose load the plant applies (starved, it let the load lag the speed by
-                # seconds on a loaded host); and, one priority lower, the recorder, whose DDS
-                # receive threads must drain the transport while the loop runs (at normal
-                # priority it lost 16-27 % of a 24 s run; at the loop's priority it slowed the
-                # loop to a real-time factor of 0.83-0.91).
-                # The monitor stays at normal priority: it buffers a second of gaps and catches
-                # up when the loop waits
-                prio = rt if name.startswith("controller") or name == "aero" else 0
+                # SCHED_FIFO when permitted: the lock-step loop (plant and controllers) and,
+                # one priority lower, the recorder, whose DDS receive threads must drain the
+                # transport while the loop runs (at normal priority it lost 16-27 % of a 24 s
+                # run; at the loop's priority it slowed the loop to a real-time factor of
+                # 0.83-0.91). Aero and the monitor stay at normal priority: with aero real-time
+                # too, the monitor (normal priority) was starved often enough that its reliable
+                # speed reader stalled until a DDS heartbeat and it labelled failures late
+                prio = rt if name.startswith("controller") else 0
                 if name == "recorder" and rt > 1:
                     prio = rt - 1      # below the loop: it runs in the loop's idle time
                 group.start(name, argv, prio)
