@@ -23,8 +23,6 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 #: environment variables that cap the BLAS/OpenMP thread pools of a worker
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-               "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 
 class MissingExtra(ImportError):
@@ -43,13 +41,7 @@ def require(module: str, extra: str):
 
 
 def _one_thread():
-    for v in THREAD_VARS:
-        os.environ[v] = "1"
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return None
-    return threadpool_limits(limits=1)
+    return one_blas_thread(environ=True)
 
 
 def _worker_init():
@@ -62,11 +54,7 @@ _LIMITER = None
 
 def _run_limited(func, args):
     """Run one chunk with a single BLAS thread (Dask workers: set per task)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return func(*args)
-    with threadpool_limits(limits=1):
+    with one_blas_thread():
         return func(*args)
 
 

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from maglev_core import guideway as gw
+from maglev_core.blas import one_blas_thread
 from maglev_core import model
 from maglev_core.params import VehicleParams
 
@@ -646,21 +647,13 @@ def ride_table(params: VehicleParams, speeds_kmh, cl: float, cth: float, gains, 
     are small (36 to 100 states), and threads only cost time, the more so on a busy machine.
     """
     lines_ = gw.spectral_lines(spectrum, band_m, lines, scale)
-    with _one_blas_thread():
+    with one_blas_thread():
         rows = [ride_at_speed(params, s, cl, cth, gains, spectrum, band_m, lines, scale, control_rate_hz,
                               delay_samples, points, record_s, _lines=lines_) for s in speeds_kmh]
         crit = critical_speed(params, cl, cth, gains, control_rate_hz, delay_samples) if with_critical else None
     return RideTable(rows, crit, cl, cth, gains, getattr(spectrum, "name", ""), tuple(band_m),
                      control_rate_hz, int(delay_samples))
 
-
-def _one_blas_thread():
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:          # optional: without it BLAS keeps its threads
-        import contextlib
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1)
 
 
 def critical_speed(params, cl, cth, gains, control_rate_hz=None, delay_samples=0):

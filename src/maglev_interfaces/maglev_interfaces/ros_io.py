@@ -13,10 +13,13 @@ import time
 import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from maglev_core.blas import one_blas_thread
 from maglev_interfaces import contract
 
 
 _STOP = {"requested": False}
+#: limits held for the life of the process (run_node: one BLAS thread)
+_LIMITS = {}
 
 
 def stop_requested() -> bool:
@@ -38,7 +41,7 @@ def run_node(name, make_node, spin, config_errors=(ValueError,), args=None, own_
 
     import rclpy
     from rclpy.exceptions import InvalidParameterTypeException, ParameterException
-    default_env()
+    prepare_process()
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -152,6 +155,14 @@ def declare(node, name, default, description, read_only=True, lo=None, hi=None, 
 def default_env():
     """Keep DDS on this machine unless the user chose otherwise (and pick no domain)."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def prepare_process():
+    """What every node process does first: :func:`default_env`, and one BLAS thread (the
+    nodes' matrices are small; OpenBLAS's spinning idle threads would take a core from the
+    loop; the variables cover a BLAS loaded later, e.g. scipy.linalg on first use)."""
+    default_env()
+    _LIMITS["blas"] = one_blas_thread(environ=True)
 
 
 def ros_domain() -> str:

@@ -680,7 +680,7 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    ros_io.default_env()
+    ros_io.prepare_process()
     from rclpy.exceptions import ParameterException
     rclpy.init(args=args)
     node = None
