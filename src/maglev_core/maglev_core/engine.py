@@ -22,7 +22,7 @@ import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-#: environment variables that cap the BLAS/OpenMP thread pools of a worker
+from maglev_core.blas import THREAD_VARS, one_blas_thread
 
 
 class MissingExtra(ImportError):
