@@ -68,8 +68,13 @@ def _pingpong(seconds: float) -> str:
 
 def _line(name, s):
     rec = "complete" if s.get("recording_complete") else f"INCOMPLETE (lost {s.get('recording_lost')})"
+    pace = ""
+    if s.get("real_time_factor_target"):
+        pace = (f"; paced: at most {1e3 * (s.get('pace_lag_max_s') or 0):.1f} ms behind schedule, "
+                f"{s.get('pace_late_steps') or 0} steps more than a period late")
     return (f"  {name:8s} RTF {s['real_time_factor']:.3f}  ({s['steps']} steps, wall {s['wall_time_s']:.2f} s; "
-            f"recording {rec}; waited {s.get('ack_wait_s') or 0:.2f} s for acknowledgements; "
+            f"controllers {'in the plant process' if s.get('controller_process') == 'with_plant' else 'own process'}"
+            f"{pace}; recording {rec}; waited {s.get('ack_wait_s') or 0:.2f} s for acknowledgements; "
             f"stall re-publishes {s.get('republished_steps')}; SCHED_FIFO "
             f"{'on' if s.get('realtime_priority') else 'off'})")
 

@@ -43,6 +43,7 @@ setup(
     entry_points={
         'console_scripts': [
             'maglev = maglev_bringup.cli:main',
+            'loop = maglev_bringup.loop_node:main',
         ],
     },
 )

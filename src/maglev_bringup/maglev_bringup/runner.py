@@ -27,7 +27,7 @@ from maglev_core.stability import CriticalSpeedSolver
 from maglev_sim.history import read_history, recover as recover_history
 
 from maglev_bringup.system import (EXECUTABLES, MODULES, RECORDER_STATS, RECORDING_DIR,  # noqa: F401
-                                   composed_controllers, node_parameters, recording_paths,
+                                   composed_controllers, composed_loop, node_parameters, recording_paths,
                                    resolve_vehicle_file)
 
 
@@ -125,8 +125,11 @@ def _ros_args(node_name, params: dict, out: Path, file_name=None) -> list:
 
 def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
     """The processes of a scenario: name -> argv (the recorder first, the plant last); the four
-    controller nodes share one process (``controllers``)."""
+    controller nodes share one process: the plant's (``loop``, ``controller.process:
+    with_plant``, the default) or their own (``controllers``)."""
     table = composed_controllers(node_parameters(sc, vehicle_file, out))
+    if getattr(sc, "controller_process", "with_plant") == "with_plant":
+        table = composed_loop(table)
     return {name: executable(key) + _ros_args(node_name, params, out, file_name=name)
             for name, (key, node_name, params) in table.items()}
 
@@ -246,8 +249,15 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None) -> dict:
                     prio = rt - 1      # below the loop: it runs in the loop's idle time
                 group.start(name, argv, prio)
         if "recorder" in cmds:
-            _wait_for_recorder(out, [] if sc.controller_type == "external" else
-                               [f"controller{j}" for j in range(1, 5)], group, sc)
+            # controllers in the plant's process: they start with it, and the plant waits for the
+            # recorder's match of their voltage publishers itself (min_voltage_subscribers)
+            if sc.controller_type == "external":
+                ctl = []
+            elif "controllers" in cmds:
+                ctl = [f"controller{j}" for j in range(1, 5)]
+            else:
+                ctl = None
+            _wait_for_recorder(out, ctl, group, sc)
         group.start("plant", cmds["plant"], rt)
         plant = group.procs["plant"]
         limit = 120.0 + 20.0 * sc.duration_s
@@ -332,6 +342,10 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    real_time_factor_target=meta.get("real_time_factor_target"),
                    delay_samples=meta.get("delay_samples", 0), ack_from=meta.get("ack_from"),
                    ack_wait_s=meta.get("ack_wait_s"),
+                   pace_lag_max_s=meta.get("pace_lag_max_s"), pace_late_steps=meta.get("pace_late_steps"),
+                   final_ack_wait_s=meta.get("final_ack_wait_s"),
+                   controller_process=(getattr(sc, "controller_process", None)
+                                       if sc.controller_type != "external" else None),
                    error=meta.get("error"))
     if sc.record and summary.get("recorded") is not None:
         summary["recording_complete"] = bool(summary.get("recording_closed")) and all(
@@ -370,13 +384,18 @@ def _recording_summary(out: Path) -> dict:
 def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
     """Before the plant starts: wait until the recorder has matched the publishers that are
     up already (aero, speed, each controller's voltage and gains), so the log misses no step
-    (the plant itself waits for the recorder's subscriptions of /clock, gaps, currents)."""
+    (the plant itself waits for the recorder's subscriptions of /clock, gaps, currents).
+    ``controllers``: the controller process names, [] for external ones, None for controllers
+    in the plant's process (the plant waits for the recorder's match of their voltages; their
+    gains are latched, so a late match still records them)."""
     from maglev_interfaces import contract
     need = [contract.AERO, contract.SPEED]
-    for name in controllers:
+    for name in controllers or ():
         j = int(name[len("controller"):])
         need += [contract.voltage_topic(j), contract.gains_topic(j)]
-    if not controllers:      # external controllers: their voltages at least (gains are optional)
+    if controllers is None:  # co-hosted by the plant: it waits for these matches itself
+        pass
+    elif not controllers:    # external controllers: their voltages at least (gains are optional)
         need += [contract.voltage_topic(j) for j in range(1, contract.N_FRAMES + 1)]
     stats = out / RECORDER_STATS
     deadline = time.monotonic() + (timeout_s or sc.startup_timeout_s)

@@ -16,6 +16,7 @@ EXECUTABLES = {
     "pd": ("maglev_controller", "pd"),
     "pid": ("maglev_controller", "pid"),
     "controllers": ("maglev_controller", "controllers"),
+    "loop": ("maglev_bringup", "loop"),
     "monitor": ("maglev_monitor", "monitor"),
     "recorder": ("maglev_monitor", "recorder"),
 }
@@ -26,6 +27,7 @@ MODULES = {
     "pd": ("maglev_controller.controller_node", "main_pd"),
     "pid": ("maglev_controller.controller_node", "main_pid"),
     "controllers": ("maglev_controller.controller_node", "main_controllers"),
+    "loop": ("maglev_bringup.loop_node", "main"),
     "monitor": ("maglev_monitor.monitor_node", "main"),
     "recorder": ("maglev_monitor.recorder_node", "main"),
 }
@@ -141,6 +143,22 @@ def composed_controllers(nodes: dict) -> dict:
             params = dict(v[2], min_gap_subscribers=v[2]["min_gap_subscribers"] - len(ctl) + 1)
             v = (v[0], v[1], params)
         out[name] = v
+    return out
+
+
+def composed_loop(nodes: dict) -> dict:
+    """``maglev run``'s process table with ``controller.process: with_plant``: the plant and the
+    composed controllers of ``nodes`` (from :func:`composed_controllers`) hosted by one ``loop``
+    process (``maglev_bringup loop``), keyed ``plant`` (the process whose end ends the run), with
+    ``(key, None, {node name: parameters})``; the other entries unchanged, in order."""
+    if "controllers" not in nodes or "plant" not in nodes:
+        return dict(nodes)
+    _, _, sections = nodes["controllers"]
+    _, plant_name, plant = nodes["plant"]
+    # the recorder must have matched every frame's voltage publisher before step 0
+    plant = dict(plant, min_voltage_subscribers=1 + int("recorder" in nodes))
+    out = {n: v for n, v in nodes.items() if n not in ("controllers", "plant")}
+    out["plant"] = ("loop", None, {plant_name: plant, **sections})
     return out
 
 

@@ -200,6 +200,7 @@ class ControllerIO:
         self.pending = []         # raw gaps waiting for their load
         self.rejects = first.rejects
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
+        self._p_aero = self.sub_aero.handle.pointer
 
     def _on_aero(self, m):
         lift, mom = m.wrench.force.z, m.wrench.torque.y
@@ -240,32 +241,45 @@ class ControllerIO:
             c.answer(ns, pos, vel, self.load_t[i], self.loads[i], self._eq)
         return True
 
+    @property
+    def subscriptions(self) -> list:
+        """What :meth:`poll` takes from (for a wait set that serves it: :meth:`spin`, or a host's)."""
+        return [self.sub_gaps, self.sub_aero]
+
+    def poll(self, ready=None):
+        """One pass without waiting: take the stamped loads and the gaps waiting now and answer
+        every gaps message whose load is there (``ready``: the wait set's ready pointers; None:
+        look at both subscriptions)."""
+        if ready is None or self._p_aero in ready:
+            for m in ros_io.take_all(self.sub_aero, WrenchStamped):
+                self._on_aero(m)
+        new = ros_io.take_raw(self.sub_gaps, JointState)
+        if self.pending:
+            new = self.pending + new
+            self.pending = []
+        for k, raw in enumerate(new):
+            if not self._serve(raw):
+                # without the load for t_k the feedforward would be wrong: hold it (and
+                # what came after) until the load is there
+                self.pending = new[k:][-100:]
+                for c in self.controllers:
+                    c.waiting_for_load += 1
+                break
+
+    def voltage_subscribers(self) -> dict:
+        """Frame j -> subscriptions matched by its voltage publisher (start-up of a host)."""
+        return {c.frame: c.pub_v.get_subscription_count() for c in self.controllers}
+
     def spin(self):
-        loop = ros_io.WaitLoop(self.io, [self.sub_gaps, self.sub_aero])
+        loop = ros_io.WaitLoop(self.io, self.subscriptions)
         import gc
         gc.collect()
         gc.freeze()
-        p_aero = self.sub_aero.handle.pointer
         try:
             while True:
                 ready = loop.wait(0.5)
-                if not ready:
-                    continue
-                if p_aero in ready:
-                    for m in ros_io.take_all(self.sub_aero, WrenchStamped):
-                        self._on_aero(m)
-                new = ros_io.take_raw(self.sub_gaps, JointState)
-                if self.pending:
-                    new = self.pending + new
-                    self.pending = []
-                for k, raw in enumerate(new):
-                    if not self._serve(raw):
-                        # without the load for t_k the feedforward would be wrong: hold it (and
-                        # what came after) until the load is there
-                        self.pending = new[k:][-100:]
-                        for c in self.controllers:
-                            c.waiting_for_load += 1
-                        break
+                if ready:
+                    self.poll(ready)
         finally:
             loop.destroy()
 
@@ -285,8 +299,9 @@ def _single(law_kind):
     return ControllerIO([ctl])
 
 
-def _composed():
-    """Four frame nodes maglev_{law}_frame1..4 in this process (``law`` from -p law:=...)."""
+def composed() -> ControllerIO:
+    """Four frame nodes maglev_{law}_frame1..4 in this process (``law`` from -p law:=...), and
+    their data path (also what a host process co-hosts: ``maglev_bringup loop``)."""
     import rclpy.node
     probe = rclpy.node.Node("maglev_controllers", start_parameter_services=False, enable_rosout=False)
     try:
@@ -314,7 +329,7 @@ def main_pid(args=None):
 
 
 def main_controllers(args=None):
-    return _main(_composed, args, "controllers")
+    return _main(composed, args, "controllers")
 
 
 if __name__ == "__main__":

@@ -48,7 +48,14 @@ RUN_DEFAULTS = {
     "realtime_priority": 0,         # 0: normal scheduling
     "disturbance_frame": 1,
     "disturbance_dz_m": 1.0e-4,     # the paper's z_b1 = 0.1 mm (Section 5)
+    "controller_process": "with_plant",
 }
+#: ``controller.process``: where ``maglev run`` hosts the four frame nodes of a pd/pid
+#: controller. ``with_plant``: in the plant's process (``maglev_bringup loop``, ROS 2
+#: composition: the step's gaps and voltages pass in one thread, no wake-up of another
+#: process per step); ``own``: in a process of their own (``maglev_controller controllers``).
+#: The topics, node names and parameters are the same either way.
+CONTROLLER_PROCESSES = ("with_plant", "own")
 
 
 @dataclass(frozen=True)
@@ -146,6 +153,8 @@ class Scenario:
     frame_gains: tuple | None = None
     #: computation delay of the controllers, control periods (the plant applies it)
     delay_samples: int = 0
+    #: where maglev run hosts the four frame nodes (CONTROLLER_PROCESSES)
+    controller_process: str = "with_plant"
     source: str = "<dict>"
     extra: dict = field(default_factory=dict, compare=False)
     #: validated ``guideway`` section (maglev_core.guideway.parse_spec), None: flat guideway
@@ -288,8 +297,9 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     aero_rate = _num(aero, "publish_rate_hz", src, "aero.", default=100.0, positive=True)
 
     ctl = _section(data, "controller", src)
-    _check_keys(ctl, {"type", "kp", "kd", "ki", "delay_samples", "frames"}, src, "controller.")
+    _check_keys(ctl, {"type", "kp", "kd", "ki", "delay_samples", "frames", "process"}, src, "controller.")
     ctype = _choice(ctl, "type", CONTROLLER_TYPES, src, "controller.", "pd")
+    cprocess = _choice(ctl, "process", CONTROLLER_PROCESSES, src, "controller.", RUN_DEFAULTS["controller_process"])
     kp = _num(ctl, "kp", src, "controller.", default=1800.0)
     kd = _num(ctl, "kd", src, "controller.", default=200.0)
     ki = _num(ctl, "ki", src, "controller.", default=50.0 if ctype == "pid" else 0.0)
@@ -353,7 +363,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     realtime_priority=rt_prio, disturbance_frame=frame, disturbance_dz_m=dz,
                     record=record, vehicle_file=vehicle, monitor_enabled=mon_enabled,
                     monitor_params=mon_params, source=src, frame_gains=frame_gains,
-                    delay_samples=delay,
+                    delay_samples=delay, controller_process=cprocess,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)},
                     guideway=guideway_spec)
 

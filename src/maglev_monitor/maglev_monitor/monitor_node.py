@@ -14,7 +14,9 @@ With no gain declaration the monitor judges from the measurements only and
 says so (WARN). Parameters: vehicle_file, control_rate_hz (used when a
 declaration gives none), update_rate_hz (50), warn_margin_kmh (20),
 window_s (4), stale_after_s (1.0 wall), diagnostics_period_s (0.2 wall),
-result_file (JSON written at exit), ack_period_steps (5).
+result_file (JSON written at exit), ack_period_steps (10), batch_period_s (0.005: after
+taking gaps it naps this long, at most a quarter of the acknowledgement window at the
+measured step rate, so it wakes once per batch, not once per step).
 
 Sim time comes only from the gaps stamps: the aero load and speed samples (stamped with
 the sim time they apply from, published ahead by the aero node) take effect when the
@@ -72,6 +74,10 @@ class MonitorNode(Node):
         self.result_file = D("result_file", "", "JSON written at exit (\"\" = none)")
         self.ack_period = int(D("ack_period_steps", 10, "acknowledge on /maglev/progress every this many "
                                 "gaps", lo=1, hi=contract.ACK_WINDOW_STEPS))
+        self.batch = ros_io.Batcher(float(D("batch_period_s", 0.005, "nap after taking gaps, to take "
+                                            "them in batches (wall s; never more than a quarter of "
+                                            "the acknowledgement window at the measured rate)",
+                                            lo=0.0, hi=1.0)), contract.ACK_WINDOW_STEPS)
         self.add_on_set_parameters_callback(self._on_params)
         self.delay_samples = 0
         # the gaps RELIABLE with a deep queue: the plant waits for our acknowledgements, so
@@ -273,8 +279,9 @@ class MonitorNode(Node):
                                           f"t = {f.sim_time_s:.3f} s ({f.source})")
                 self._diagnostics(force=True)
             self._diagnostics()
-            if not ready or self.sub_gaps.handle.pointer not in ready:
-                self._ack(force=True)       # caught up: say so at once
+            self._ack(force=True)           # all that was taken, before a nap or when caught up
+            if ready and self.sub_gaps.handle.pointer in ready:
+                self.batch.nap(self.n_gaps)
 
     def write_result(self):
         if not self.result_file:

@@ -135,6 +135,8 @@ class RecorderNode(Node):
         self.batch_period = float(P("batch_period_s", 0.01).value)
         if not (math.isfinite(self.batch_period) and 0 <= self.batch_period <= 1.0):
             raise RecorderError(f"parameter batch_period_s: expected 0..1 s, got {self.batch_period!r}")
+        # never more than a quarter of the plant's acknowledgement window at the measured rate
+        self.batch = ros_io.Batcher(self.batch_period, contract.ACK_WINDOW_STEPS)
         self.sensor_depth = int(P("sensor_depth", 10000).value)
         if self.sensor_depth < 1:
             raise RecorderError(f"parameter sensor_depth: expected >= 1, got {self.sensor_depth}")
@@ -396,7 +398,12 @@ class RecorderNode(Node):
                 self._last_diag = now
                 self._diagnostics()
             if ready and self.batch_period:
-                time.sleep(self.batch_period)
+                self.batch.nap(self._steps_taken())
+
+    def _steps_taken(self) -> int:
+        """Messages taken on the busiest lock-step stream (one per step: steps, for naps; a
+        stream of this contract that no one publishes in this run stays at 0)."""
+        return max((t.count for t in self.topics.values() if t.stamped), default=0)
 
     # ---- reporting --------------------------------------------------------------
     def _loop_pending(self) -> bool:

@@ -12,7 +12,9 @@ two runs of a scenario are identical.
 
 Parameters: profile (constant|ramp|table), kmh, from_kmh, to_kmh,
 rate_kmh_per_s, start_s, table_t_s, table_kmh, cl, cth, publish_rate_hz,
-lead_periods, vehicle_file (all read-only).
+lead_periods, vehicle_file (all read-only), batch_period_s (0.005: after reading /clock the
+node naps this long, at most a quarter of the lead at the measured sim-time rate, so it
+wakes once per batch of steps, not once per step).
 """
 from __future__ import annotations
 
@@ -70,6 +72,11 @@ class AeroNode(Node):
         self.sub_clock = self.io.create_subscription(Clock, contract.local(contract.CLOCK), lambda m: None,
                                                      ros_io.sensor_qos(), raw=True)
         self.loop = ros_io.WaitLoop(self.io, [self.sub_clock])
+        # /clock comes every step; the samples go out lead_periods ahead, so the node can read
+        # the clock in batches (at most a quarter of the lead at the measured sim-time rate)
+        self.batch = ros_io.Batcher(float(D("batch_period_s", 0.005, "nap after reading /clock (wall s; "
+                                            "at most a quarter of the lead at the measured rate)",
+                                            lo=0.0, hi=1.0)), self.lead * self.period_ns * 1e-9)
         self.next_m = 0           # index of the next sample to publish (stamp next_m * period)
         self.m_speed = Float64()
         self.m_aero = WrenchStamped()
@@ -111,6 +118,7 @@ class AeroNode(Node):
                 # the clock jumped back by more than a second: a new run, start the samples again
                 self.next_m = 0
             self.publish_until(last)
+            self.batch.nap(last * 1e-9)
 
     def destroy_node(self):
         self.loop.destroy()

@@ -94,6 +94,9 @@ class PlantNode(Node):
         self.startup_timeout = float(D("startup_timeout_s", RUN_DEFAULTS["startup_timeout_s"], "wall-clock wait for discovery (s)", lo=0.0))
         self.stop_on_lock = float(D("stop_on_lock_s", RUN_DEFAULTS["stop_on_lock_s"], "stop this long after a magnet locks (s); <0 never"))
         self.history_file = D("history_file", "", "the .npz history written at exit (\"\" = none)")
+        self.min_voltage_subs = int(D("min_voltage_subscribers", 1, "co-hosted controllers (maglev_bringup "
+                                      "loop): start once each frame's voltage publisher has this many "
+                                      "subscriptions (this plant, and a recorder)", lo=0, hi=1000))
         self.diag_period = float(D("diagnostics_period_s", 1.0, "period of /diagnostics (wall s)", lo=1e-3,
                                    read_only=False))
         self.rtf_target = float(D("real_time_factor", RUN_DEFAULTS["real_time_factor"], "pace to this real-time factor (>= 0); "
@@ -168,6 +171,8 @@ class PlantNode(Node):
                                                         ros_io.stream_qos())
         self.loop = ros_io.WaitLoop(self.io, list(self.sub_v.values())
                                     + [self.sub_aero, self.sub_speed, self.sub_progress])
+        self._cohost_poll = None    # co-hosted controllers' data path (cohost)
+        self._cohost_voltage_subs = None
         self.v_topics = {j: contract.voltage_topic(j) for j in range(1, 5)}
         self._ptr = {j: s.handle.pointer for j, s in self.sub_v.items()}
         self._aero_ptrs = {self.sub_aero.handle.pointer, self.sub_speed.handle.pointer,
@@ -183,6 +188,7 @@ class PlantNode(Node):
         self.published_ns = -1      # stamp of the last step published
         self.stale_acks = 0         # acknowledgements ahead of what was published (another run's)
         self.ack_wait_s = 0.0       # wall time spent waiting for acknowledgements
+        self.ack_waits = []         # the first waits longer than PACE_SLACK_S: (sim t, wall s)
         self._v_queue = collections.deque()   # delay_samples: answers not applied yet
         # hot topics go out as raw CDR patched into templates (same bytes as publish(msg))
         self.c_clock = ros_io.ClockCodec()
@@ -211,8 +217,37 @@ class PlantNode(Node):
         except HistoryError as exc:
             raise PlantError(f"parameter history_file: {exc}") from exc
         self._last_diag = -1e9
-        self.wall_start = None
+        self.wall_start = None      # wall time of the loop's start (what the real-time factor counts from)
+        self.final_ack_wait_s = None  # the wait for the last step's acknowledgements (wall s)
+        self._loop_end = None       # wall time the last step was published (before the final acknowledgements)
+        self.pace_origin = None     # pacing: step k is due at pace_origin + k T / rtf (shifted by pauses)
+        self.pace_lag_max_s = 0.0   # paced: the most a step started behind its due time (wall s)
+        self.pace_late_steps = 0    # paced: steps started more than one period behind
         self.wall_loop = 0.0
+
+    # ---- co-hosted nodes (maglev_bringup loop) -----------------------------------
+    def cohost(self, subscriptions, poll, voltage_subscribers=None):
+        """Serve other nodes' data path from this loop, in this thread (ROS 2 composition).
+
+        ``poll(ready)`` (ready: the wait set's ready pointers, or None) takes what waits on
+        ``subscriptions`` and answers without waiting; it is called right after each step's
+        publish and after every wake-up of the wait set, which now holds ``subscriptions`` too.
+        Publisher and subscriber share the process, so DDS hands a message over in the
+        publishing thread: the step's gaps reach the controllers and their voltages reach this
+        plant without a wake-up of another thread. ``voltage_subscribers()`` -> {frame j:
+        subscriptions of its voltage publisher}: start-up waits until each has
+        ``min_voltage_subscribers`` (this plant and a recorder: the log misses no answer).
+        """
+        self.loop.destroy()
+        self.loop = ros_io.WaitLoop(self.io, list(self.sub_v.values())
+                                    + [self.sub_aero, self.sub_speed, self.sub_progress] + list(subscriptions))
+        self._cohost_poll = poll
+        self._cohost_voltage_subs = voltage_subscribers
+
+    def _serve_cohosted(self, t_ns, ready=None):
+        """Let the co-hosted nodes answer what waits for them, and take their answers."""
+        self._cohost_poll(ready)
+        self._drain_voltages(t_ns)
 
     def _validate(self):
         if self.model_kind not in ("nonlinear", "linear"):
@@ -323,6 +358,9 @@ class PlantNode(Node):
         """Before step k: hold the load stamped for t_k and the acknowledgements of step k - W."""
         if self._horizon_ok(t_ns) and self._acks_ok(k):
             return
+        self._drain_aero()      # what has arrived already (not a wait)
+        if self._horizon_ok(t_ns) and self._acks_ok(k):
+            return
         t0 = time.monotonic()
         next_check = t0 + 0.5
         warned = False
@@ -351,8 +389,10 @@ class PlantNode(Node):
             self.loop.wait(0.05)
         waited = time.monotonic() - t0
         self.ack_wait_s += waited
-        if waited > self.PACE_SLACK_S and self.wall_start is not None:
-            self.wall_start += waited       # a paused consumer pauses the loop; pacing goes on from now
+        if waited > self.PACE_SLACK_S and len(self.ack_waits) < 20:
+            self.ack_waits.append((round(t_ns * 1e-9, 6), round(waited, 4)))
+        if waited > self.PACE_SLACK_S and self.pace_origin is not None:
+            self.pace_origin += waited      # a paused consumer pauses the loop; pacing goes on from now
 
     def _drain_voltages(self, stamp_ns, ready=None):
         for j, sub in self.sub_v.items():
@@ -449,8 +489,13 @@ class PlantNode(Node):
             n_stream_subs = min(self.pub_clock.get_subscription_count(),
                                 self.pub_cur.get_subscription_count())
             absent = self._consumers_gone() if self.ack_from else []
+            unheard = []            # co-hosted frames whose voltages are not matched enough yet
+            if self._cohost_voltage_subs is not None:
+                self._cohost_poll(None)
+                unheard = [j for j, n in sorted(self._cohost_voltage_subs().items())
+                           if n < self.min_voltage_subs]
             if (not missing and self.load is not None and n_gap_subs >= max(1, self.min_gap_subs)
-                    and n_stream_subs >= self.min_stream_subs and not absent):
+                    and n_stream_subs >= self.min_stream_subs and not absent and not unheard):
                 break
             if time.monotonic() - t0 > self.startup_timeout:
                 what = []
@@ -469,6 +514,9 @@ class PlantNode(Node):
                 if absent:
                     what.append(f"no acknowledgement publisher on {contract.PROGRESS} from "
                                 + ", ".join(absent))
+                if unheard:
+                    what.append("fewer than " + str(self.min_voltage_subs) + " subscribers (this plant, "
+                                "the recorder) of " + ", ".join(contract.voltage_topic(j) for j in unheard))
                 subs = [(contract.voltage_topic(j), self.sub_v[j]) for j in missing]
                 if self.load is None:
                     subs.append((contract.AERO, self.sub_aero))
@@ -504,7 +552,7 @@ class PlantNode(Node):
         import gc
         gc.collect()
         gc.freeze()   # start-up objects need no more collecting: keeps GC pauses out of the loop
-        self.wall_start = time.monotonic()
+        self.wall_start = self.pace_origin = time.monotonic()
         code = EXIT_OK
         try:
             code = self._run_lockstep(steps) if self.mode == "lockstep" else self._run_freerun(steps)
@@ -519,7 +567,7 @@ class PlantNode(Node):
             self.status = "interrupted"     # shut down (SIGINT/SIGTERM) in the middle of a publish
             code = EXIT_OK
         finally:
-            self.wall_loop = time.monotonic() - self.wall_start
+            self.wall_loop = (self._loop_end or time.monotonic()) - self.wall_start
             self._diagnostics(force=True)
         return code
 
@@ -550,11 +598,15 @@ class PlantNode(Node):
         if self.rtf_target > 0:
             if getattr(self, "_repace", False):     # the target changed at run time
                 self._repace = False
-                self.wall_start = time.monotonic() - k * self.T / self.rtf_target
-            due = self.wall_start + k * self.T / self.rtf_target
+                self.pace_origin = time.monotonic() - k * self.T / self.rtf_target
+            due = self.pace_origin + k * self.T / self.rtf_target
             delay = due - time.monotonic()
             if delay > self.PACE_SLACK_S:
                 time.sleep(delay)
+            elif delay < 0 and k > 1:
+                self.pace_lag_max_s = max(self.pace_lag_max_s, -delay)
+                if -delay > self.T / self.rtf_target:
+                    self.pace_late_steps += 1
 
     def _run_lockstep(self, steps):
         k = 0
@@ -566,6 +618,8 @@ class PlantNode(Node):
             self._apply_inputs(t_ns)
             self._publish(t_ns)
             self.got = {}
+            if self._cohost_poll is not None:
+                self._serve_cohosted(t_ns)
             now = time.monotonic()
             # step 0 may still be waiting for late discovery (a controller answers only once it
             # has the aero load): allow it the start-up timeout
@@ -581,6 +635,9 @@ class PlantNode(Node):
                     self.republished.add(t_ns)
                     self.republish_count += 1
                     stall = now + self.stall_s
+                    if self._cohost_poll is not None:
+                        self._serve_cohosted(t_ns)
+                        continue
                 remaining = deadline - now
                 if remaining <= 0:
                     missing = [contract.voltage_topic(j) for j in range(1, 5) if j not in self.got]
@@ -590,7 +647,11 @@ class PlantNode(Node):
                     self.status = "stopped: controller timeout"
                     return EXIT_TIMEOUT
                 ready = self.loop.wait(min(remaining, max(stall - now, 0.001)))
-                if ready:
+                if ready and self._cohost_poll is not None:
+                    self._serve_cohosted(t_ns, ready)
+                    if not ready.isdisjoint(self._aero_ptrs):
+                        self._drain_aero()
+                elif ready:
                     self._drain_voltages(t_ns, ready)
                     if not ready.isdisjoint(self._aero_ptrs):
                         self._drain_aero()
@@ -609,14 +670,18 @@ class PlantNode(Node):
                 # controllers waiting for the aero load): the real-time clock starts now
                 self.get_logger().info(f"loop closed with all 4 frames after "
                                        f"{time.monotonic() - self.wall_start:.2f} s")
-                self.wall_start = time.monotonic() - self.T / max(self.rtf_target, 1.0)
+                self.wall_start = self.pace_origin = time.monotonic() - self.T / max(self.rtf_target, 1.0)
             if not self._check_state():
                 break
             self._diagnostics()
         self._wait_inputs(k, k * self.T_ns)
         self._apply_inputs(k * self.T_ns)
         self._publish(k * self.T_ns)
+        if self._cohost_poll is not None:
+            self._serve_cohosted(k * self.T_ns)     # the controllers answer the last step too
+        self._loop_end = time.monotonic()     # the loop's wall time ends here; what follows is closing
         self._wait_final_acks(k * self.T_ns)
+        self.final_ack_wait_s = time.monotonic() - self._loop_end
         if self.status == "running":
             self.status = "finished"
         return EXIT_OK
@@ -641,12 +706,16 @@ class PlantNode(Node):
             self._drain_aero()
             self._apply_inputs(t_ns)      # free-run: the latest sample stamped <= t_k held so far
             self._publish(t_ns)
+            if self._cohost_poll is not None:
+                self._cohost_poll(None)
             next_t += self.T
             while True:
                 remaining = next_t - time.monotonic()
                 if remaining <= 0:
                     break
-                self.loop.wait(remaining)
+                ready = self.loop.wait(remaining)
+                if ready and self._cohost_poll is not None:
+                    self._cohost_poll(ready)
                 self._drain_voltages(None)
                 self._drain_aero()
             self.plant.step(self.voltages, self.T)
@@ -672,23 +741,35 @@ class PlantNode(Node):
                 "republished_at_s": sorted(ns * 1e-9 for ns in self.republished)[:200],
                 "delay_samples": self.delay_samples, "ack_from": self.ack_from,
                 "ack_window_steps": self.ack_window, "ack_wait_s": self.ack_wait_s,
+                "ack_waits": self.ack_waits,
                 "acknowledged_s": {a: ns * 1e-9 for a, ns in self.acked.items()},
                 "real_time_factor_target": self.rtf_target,
+                "pace_lag_max_s": self.pace_lag_max_s, "pace_late_steps": self.pace_late_steps,
+                "final_ack_wait_s": self.final_ack_wait_s,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
                 "names": self.names}
         self._hist.close(meta)
 
 
-def main(args=None):
+def main(args=None, make=None):
+    """The ``plant`` executable. ``make`` (a host process, e.g. ``maglev_bringup loop``): returns
+    ``(plant, others)``: nodes, or hosts of nodes with ``service_nodes`` (like
+    ``ControllerIO``), whose parameter services are served beside the plant's and which are
+    destroyed after it (their data path: :meth:`PlantNode.cohost`)."""
     ros_io.prepare_process()
     from rclpy.exceptions import ParameterException
     rclpy.init(args=args)
     node = None
+    others = []
     services = None
     code = EXIT_OK
     try:
-        node = PlantNode()
-        services = ros_io.ServiceThread(node)     # ros2 param list|get|set while the loop runs
+        if make is None:
+            node = PlantNode()
+        else:
+            node, others = make()
+        served = [n for o in others for n in getattr(o, "service_nodes", [o])]
+        services = ros_io.ServiceThread(node, *served)     # ros2 param list|get|set while the loop runs
         code = node.run()
     except (PlantError, ParameterError) as exc:
         print(f"plant: {exc}", file=sys.stderr)
@@ -714,6 +795,8 @@ def main(args=None):
                 node.loop.destroy()
                 node.io.destroy_node()
                 node.destroy_node()
+        for n in others:
+            n.destroy_node()
         rclpy.try_shutdown()
     return code
 
