@@ -5,6 +5,7 @@ machine and give this pytest process its own ROS domain, so parallel runs and
 other sessions on the same host don't see each other's topics. Values the
 user already set are kept.
 """
+import itertools
 import os
 from pathlib import Path
 
@@ -16,6 +17,22 @@ if not os.environ.get('ROS_DOMAIN_ID'):
     os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+
+#: per-test ROS domains (101..230), counted from the session's domain
+_TEST_DOMAINS = itertools.count()
+
+
+@pytest.fixture(autouse=True)
+def _own_ros_domain(request, monkeypatch):
+    """Every ROS test runs in a domain of its own. A node that an earlier test killed (or that
+    is still closing) stays in the DDS graph of its domain until its participant's lease ends,
+    ~20 s: a test that counts node names or acknowledgements would otherwise meet it."""
+    if request.node.get_closest_marker("ros") is None:
+        yield
+        return
+    base = int(os.environ["ROS_DOMAIN_ID"])
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(101 + (base + next(_TEST_DOMAINS)) % 130))
+    yield
 
 
 @pytest.fixture(scope='session')

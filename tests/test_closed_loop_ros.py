@@ -235,8 +235,9 @@ def test_ctrl_c_stops_everything(maglev_exe, tmp_path):
         log = out / "plant.log"
         while time.time() < deadline and not (log.exists() and "loop closed" in log.read_text()):
             time.sleep(0.2)
-        # aero, the controllers (4 nodes, one process), monitor, plant
-        assert len(_node_processes(out)) == len(json.loads((out / "commands.json").read_text())) == 4
+        # aero, monitor, and the plant with the controllers (5 nodes, one process: maglev run's
+        # default controller.process: with_plant)
+        assert len(_node_processes(out)) == len(json.loads((out / "commands.json").read_text())) == 3
         p.send_signal(signal.SIGINT)
         stdout, stderr = p.communicate(timeout=60)
     finally:
@@ -252,7 +253,8 @@ def test_ctrl_c_stops_everything(maglev_exe, tmp_path):
 
 @pytest.mark.parametrize("exe", [("maglev_controller", "pd"), ("maglev_controller", "pid"),
                                  ("maglev_controller", "controllers"),
-                                 ("maglev_sim", "aero"), ("maglev_sim", "plant")])
+                                 ("maglev_sim", "aero"), ("maglev_sim", "plant"),
+                                 ("maglev_bringup", "loop")])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_nodes_exit_on_signal(install_dir, exe, sig):
     """Each node ends promptly on SIGINT/SIGTERM (no busy loop left behind), once it is up
@@ -261,7 +263,7 @@ def test_nodes_exit_on_signal(install_dir, exe, sig):
     from rclpy.parameter_client import AsyncParameterClient
     pkg, name = exe
     node_name = {"pd": "maglev_pd", "pid": "maglev_pid", "controllers": "maglev_pd_frame4",
-                 "aero": "maglev_aero", "plant": "maglev_plant"}[name]
+                 "aero": "maglev_aero", "plant": "maglev_plant", "loop": "maglev_pd_frame3"}[name]
     path = install_dir / pkg / "lib" / pkg / name
     p = subprocess.Popen([str(path), "--ros-args", "-p", "startup_timeout_s:=100.0"],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

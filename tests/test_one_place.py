@@ -5,7 +5,6 @@ Parsed, not imported: string and number constants in the sources of src/.
 import ast
 from pathlib import Path
 
-import pytest
 
 from maglev_core.modes import MODES
 

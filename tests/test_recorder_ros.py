@@ -5,7 +5,6 @@ independent readers (rosbags, mcap); the recorder finalises on SIGINT/SIGTERM an
 a readable file after SIGKILL; replay drives a fresh monitor from the log.
 """
 import json
-import os
 import signal
 import subprocess
 import time

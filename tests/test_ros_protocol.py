@@ -231,6 +231,34 @@ def test_two_runs_are_bit_identical(maglev_exe, tmp_path, request, law, rtf, bur
         assert np.array_equal(a[k], b[k]), (k, np.max(np.abs(a[k] - b[k])))
 
 
+def test_controllers_in_the_plant_process_change_nothing(maglev_exe, tmp_path):
+    """``controller.process: with_plant`` (maglev run's default: the four frame nodes in the
+    plant's process, ``maglev_bringup loop``) and ``own`` (their own process) run the same loop:
+    bit-identical plant_history.npz (PID, unpaced), and both record every step."""
+    from maglev_interfaces import contract
+    hist, summaries = {}, {}
+    for where in ("with_plant", "own"):
+        sc = _ramp(2.0, "pid", 0.0, record=True)
+        sc["controller"]["process"] = where
+        run, out = _start(maglev_exe, tmp_path, where, sc)
+        code, stdout, err = _finish(run)
+        assert code == 0, err
+        s = summaries[where] = json.loads(stdout)
+        assert s["steps"] == 2000 and s["rejected_messages"] == {} and s["recording_complete"], s
+        assert s["controller_process"] == where
+        hist[where] = np.load(out / "plant_history.npz")
+    # the process table: one process for plant and controllers, or two
+    assert (tmp_path / "with_plant" / "plant.params.yaml").is_file()
+    assert not (tmp_path / "with_plant" / "controllers.params.yaml").exists()
+    assert (tmp_path / "own" / "controllers.params.yaml").is_file()
+    a, b = hist["with_plant"], hist["own"]
+    for k in ("t", "gaps", "gap_rates", "currents", "speed"):
+        assert np.array_equal(a[k], b[k]), (k, np.max(np.abs(a[k] - b[k])))
+    for j in range(1, 5):
+        t = contract.voltage_topic(j)
+        assert summaries["with_plant"]["recorded"][t] == summaries["own"]["recorded"][t] >= 2000, t
+
+
 # ---- 5. lossless recording ---------------------------------------------------------------------
 
 def test_sigstop_of_the_recorder_pauses_the_loop_and_loses_nothing(maglev_exe, tmp_path, probe):

@@ -25,6 +25,7 @@ def test_shipped_scenarios_load():
     ({"speed": {"profile": "constant", "kmh": 400, "kph": 3}}, "speed.kph: unknown key"),
     ({"controller": {"type": "lqr"}}, "controller.type: expected one of pd, pid, external"),
     ({"controller": {"type": "pd", "ki": 5}}, "controller.ki: a pd controller has no integral gain"),
+    ({"controller": {"type": "pd", "process": "cloud"}}, "controller.process: expected one of with_plant, own"),
     ({"plant": {"model": "quantum"}}, "plant.model: expected one of nonlinear, linear"),
     ({"disturbance": {"frame": 7}}, "disturbance.frame: expected a frame 1..4"),
     ({"disturbance": {"dz_m": 0.02}}, "disturbance.dz_m: must be smaller than the 10 mm gap"),
@@ -39,6 +40,26 @@ def test_bad_scenarios_name_the_key(patch, needle):
         scenario_from_dict(data, source="scn.yaml")
     assert str(e.value).startswith("scn.yaml: ")
     assert needle in str(e.value)
+
+
+def test_controller_process_and_the_process_table(tmp_path):
+    """controller.process: with_plant (default) puts the plant and the four frame nodes in one
+    ``loop`` process keyed plant (whose end ends the run); own keeps ``controllers`` apart."""
+    from maglev_bringup.system import composed_controllers, composed_loop, node_parameters
+    sc = scenario_from_dict({**BASE, "record": True})
+    assert sc.controller_process == "with_plant"
+    table = composed_loop(composed_controllers(node_parameters(sc, "", tmp_path)))
+    assert list(table) == ["recorder", "aero", "monitor", "plant"]
+    key, name, sections = table["plant"]
+    assert key == "loop" and name is None
+    assert list(sections) == ["maglev_plant", "maglev_controllers"] + [f"maglev_pd_frame{j}" for j in range(1, 5)]
+    assert sections["maglev_plant"]["min_voltage_subscribers"] == 2       # the plant and the recorder
+    assert sections["maglev_plant"]["min_gap_subscribers"] == 3           # controllers, monitor, recorder
+    own = scenario_from_dict({**BASE, "controller": {**BASE["controller"], "process": "own"}})
+    assert own.controller_process == "own"
+    ext = scenario_from_dict({**BASE, "controller": {"type": "external"}})
+    assert "plant" in composed_loop(composed_controllers(node_parameters(ext, "", tmp_path)))
+    assert composed_loop(composed_controllers(node_parameters(ext, "", tmp_path)))["plant"][0] == "plant"
 
 
 def test_missing_speed_section():

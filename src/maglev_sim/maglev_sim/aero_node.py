@@ -18,9 +18,10 @@ wakes once per batch of steps, not once per step).
 """
 from __future__ import annotations
 
-import math
+import struct
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -81,6 +82,10 @@ class AeroNode(Node):
         self.m_speed = Float64()
         self.m_aero = WrenchStamped()
         self.m_aero.header.frame_id = "car_body"
+        self.rejects = ros_io.Rejects(self.get_logger())
+        self.last_clock_ns = None
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.source_qos())
+        self.create_timer(1.0, self._diagnostics)       # served by the parameter-service thread
 
     def publish_at(self, t_ns: int):
         t = t_ns * 1e-9
@@ -109,16 +114,34 @@ class AeroNode(Node):
                 for raw in ros_io.take_raw(self.sub_clock, Clock):
                     try:
                         last = ros_io.ClockCodec.decode(raw)
-                    except Exception:  # noqa: BLE001 - a truncated message
-                        self.get_logger().warning("malformed /clock message ignored",
-                                                  throttle_duration_sec=2.0)
+                    except struct.error as exc:       # a truncated message
+                        self.rejects.reject(contract.CLOCK, "malformed message",
+                                            f"{len(raw)} bytes: {type(exc).__name__}")
             if last is None:
                 continue
+            self.last_clock_ns = last
             if last < (self.next_m - self.lead - 1) * self.period_ns - 10**9:
                 # the clock jumped back by more than a second: a new run, start the samples again
                 self.next_m = 0
             self.publish_until(last)
             self.batch.nap(last * 1e-9)
+
+    def _diagnostics(self):
+        level = DiagnosticStatus.WARN if self.rejects.total else DiagnosticStatus.OK
+        msg = f"published {self.next_m} samples (up to t = {max(self.next_m - 1, 0) * self.period_ns * 1e-9:.3f} s)"
+        if self.rejects.total:
+            msg += f"; rejected {self.rejects.total} messages"
+        vals = {"samples_published": self.next_m, "lead_periods": self.lead,
+                "last_clock_s": None if self.last_clock_ns is None else self.last_clock_ns * 1e-9,
+                "rejected_total": self.rejects.total}
+        for (topic, reason), n in list(self.rejects.counts.items()):
+            vals[f"rejected {topic} {reason}"] = n
+        arr = DiagnosticArray()
+        if self.last_clock_ns is not None:
+            ros_io.set_stamp(arr.header.stamp, self.last_clock_ns)
+        arr.status = [ros_io.diagnostic_status("maglev aero", self.get_name(), level, msg, vals)]
+        if self.context.ok():
+            self.pub_diag.publish(arr)
 
     def destroy_node(self):
         self.loop.destroy()
