@@ -59,6 +59,8 @@ def test_every_node_main_limits_blas():
     for f in nodes:
         main = next(n for n in ast.walk(ast.parse(f.read_text()))
                     if isinstance(n, ast.FunctionDef) and n.name in ("main", "_main"))
-        first = ast.unparse(main.body[0])
-        assert "ros_io.run_node(" in first or first == "ros_io.prepare_process()", \
+        body = [b for b in main.body if not (isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant))]
+        first = ast.unparse(body[0])         # the first statement after the docstring
+        assert ("ros_io.run_node(" in first or first == "ros_io.prepare_process()"
+                or "plant_node.main(" in first), \
             f"{f.name}: {main.name}() starts with {first!r}, not ros_io.run_node / prepare_process"

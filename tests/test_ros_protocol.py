@@ -153,6 +153,8 @@ def test_every_node_serves_parameters_while_the_loop_runs(maglev_exe, tmp_path, 
         probe.spin_until(lambda: probe.clock and probe.clock[-1] > 0.5, run)
         names = ["maglev_plant", "maglev_aero", "maglev_monitor", "maglev_recorder"] + \
             [f"maglev_pd_frame{j}" for j in range(1, 5)]
+        # node names reach the graph on their own discovery topic, which may trail the data
+        probe.spin_until(lambda: set(names) <= set(probe.node.get_node_names()), run)
         graph = probe.node.get_node_names()
         assert all(graph.count(n) == 1 for n in names), graph     # unique, each once
         assert len(graph) == len(set(graph)), graph
