@@ -5,6 +5,8 @@ Prints, for the default demo (config/scenarios/demo_ramp_dynamic.yaml: nonlinear
 1 kHz, lock-step, recorder and monitor on, the four controllers in one process):
 * the real-time factor paced (target >= 1.0 on this 2-core machine);
 * the real-time factor unpaced (plant.real_time_factor: 0; target >= 1.5);
+* for comparison, unpaced with the four controllers in a process of their own
+  (``controller.process: own``; the default hosts them in the plant's process) and the ratio;
 * beside them, the raw rclpy ping-pong rate between two processes measured in the same run
   (scripts/bench_pingpong.py: the shipped ros_io wait-set path), the ceiling of any lock-step loop
   on this host right now.
@@ -72,7 +74,7 @@ def _line(name, s):
     if s.get("real_time_factor_target"):
         pace = (f"; paced: at most {1e3 * (s.get('pace_lag_max_s') or 0):.1f} ms behind schedule, "
                 f"{s.get('pace_late_steps') or 0} steps more than a period late")
-    return (f"  {name:8s} RTF {s['real_time_factor']:.3f}  ({s['steps']} steps, wall {s['wall_time_s']:.2f} s; "
+    return (f"  {name:8s} RTF {s['real_time_factor']:.4f}  ({s['steps']} steps, wall {s['wall_time_s']:.2f} s; "
             f"controllers {'in the plant process' if s.get('controller_process') == 'with_plant' else 'own process'}"
             f"{pace}; recording {rec}; waited {s.get('ack_wait_s') or 0:.2f} s for acknowledgements; "
             f"stall re-publishes {s.get('republished_steps')}; SCHED_FIFO "
@@ -84,6 +86,8 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=None, help="sim seconds (default: the demo's 24 s)")
     ap.add_argument("--runs", type=int, default=1, help="runs of each (paced, unpaced)")
     ap.add_argument("--pingpong-s", type=float, default=3.0, help="seconds of ping-pong")
+    ap.add_argument("--no-own", action="store_true",
+                    help="skip the comparison run with the controllers in a process of their own")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     base = yaml.safe_load((ROOT / "config" / "scenarios" / "demo_ramp_dynamic.yaml").read_text())
@@ -95,12 +99,16 @@ def main(argv=None):
     print(f"closed loop at normal priority (no CAP_SYS_NICE: {'yes' if _no_rt_prefix() else 'setpriv missing'}), "
           f"{os.cpu_count()} CPUs, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0 (unset)')}; default demo "
           f"{base['duration_s']:g} s sim, recorder and monitor on", flush=True)
-    figures = {"paced": [], "unpaced": []}
+    figures = {"paced": [], "unpaced": [], "own": []}
     with tempfile.TemporaryDirectory(prefix="maglev_bench_") as tmp:
         tmp = Path(tmp)
         for i in range(args.runs):
-            for name, rtf in (("paced", 1.0), ("unpaced", 0.0)):
-                sc = dict(base, plant={**base["plant"], "real_time_factor": rtf})
+            runs = [("paced", 1.0, "with_plant"), ("unpaced", 0.0, "with_plant")]
+            if not args.no_own:
+                runs.append(("own", 0.0, "own"))
+            for name, rtf, where in runs:
+                sc = dict(base, plant={**base["plant"], "real_time_factor": rtf},
+                          controller={**base.get("controller", {}), "process": where})
                 s = _run(sc, tmp / f"{name}{i}")
                 figures[name].append(s["real_time_factor"])
                 print(_line(name, s), flush=True)
@@ -108,7 +116,13 @@ def main(argv=None):
     print(_pingpong(args.pingpong_s))
     for name, target in (("paced", 1.0), ("unpaced", 1.5)):
         v = figures[name]
-        print(f"{name}: real-time factor {min(v):.3f}..{max(v):.3f} over {len(v)} run(s)  [target >= {target}]")
+        print(f"{name}: real-time factor {min(v):.4f}..{max(v):.4f} over {len(v)} run(s)  [target >= {target}]")
+    if figures["own"]:
+        a, b = sorted(figures["unpaced"]), sorted(figures["own"])
+        med = lambda v: v[len(v) // 2]  # noqa: E731
+        print(f"unpaced with the controllers in their own process (controller.process: own): "
+              f"{min(b):.4f}..{max(b):.4f}; with them in the plant's process the loop is "
+              f"{med(a) / med(b):.2f}x as fast (medians)")
 
 
 if __name__ == "__main__":
