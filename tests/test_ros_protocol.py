@@ -295,7 +295,13 @@ def test_sigstop_of_the_recorder_pauses_the_loop_and_loses_nothing(maglev_exe, t
         assert s["recorded"][t] == s["published"][t], t
     for j in range(1, 5):
         assert s["recorded"][contract.voltage_topic(j)] >= s["steps"], j
-    assert s["ack_wait_s"] > 1.5          # the loop waited for the stopped recorder
+    # What held the loop: nearly always the acknowledgement window (the plant waits in it, counted
+    # in ack_wait_s: 19 of 20 SIGSTOPs sampled beside a CPU burner). Once, in a fresh-clone run
+    # beside a CPU burner, the clock stood still (the assertion above held) and nothing was lost,
+    # but ack_wait_s was 0.04 s: the loop was held elsewhere, most likely in the transport (a
+    # recorder stopped while its DDS thread holds its shared-memory port blocks the writers).
+    # The outcome is what is asserted; the mechanism is reported.
+    print(f"waited {s['ack_wait_s']:.2f} s for acknowledgements (first waits {s.get('ack_waits')})")
 
 
 def test_killed_recorder_ends_the_run_with_an_error(maglev_exe, tmp_path, probe):

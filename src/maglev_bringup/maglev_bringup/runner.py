@@ -341,7 +341,7 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    published=meta.get("published"),
                    real_time_factor_target=meta.get("real_time_factor_target"),
                    delay_samples=meta.get("delay_samples", 0), ack_from=meta.get("ack_from"),
-                   ack_wait_s=meta.get("ack_wait_s"),
+                   ack_wait_s=meta.get("ack_wait_s"), ack_waits=meta.get("ack_waits"),
                    pace_lag_max_s=meta.get("pace_lag_max_s"), pace_late_steps=meta.get("pace_late_steps"),
                    final_ack_wait_s=meta.get("final_ack_wait_s"),
                    controller_process=(getattr(sc, "controller_process", None)
