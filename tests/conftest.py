@@ -7,6 +7,7 @@ user already set are kept.
 """
 import itertools
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,13 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 if not os.environ.get('ROS_DOMAIN_ID'):
     # 1..100: avoids the default domain 0 and stays well inside the valid range.
     os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
+
+# Tests send SIGINT to the processes they start, as a user's Ctrl-C would. A test run started
+# in the background of a shell without job control inherits SIGINT ignored, and so would every
+# process it starts (an ignored signal stays ignored across exec): take SIGINT back here, so the
+# children start with the default disposition a terminal gives them.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
