@@ -272,9 +272,16 @@ def test_nodes_exit_on_signal(install_dir, exe, sig):
     try:
         client = AsyncParameterClient(probe, f"/{node_name}")
         assert client.wait_for_services(timeout_sec=60.0), f"{node_name} never came up"
-        fut = client.list_parameters()
-        rclpy.spin_until_future_complete(probe, fut, timeout_sec=10.0)
-        assert fut.done() and p.poll() is None, p.stderr.read()
+        for _ in range(3):
+            # a reply sent before the service's reply path has matched this client is lost (the
+            # client sees the request path only): ask again, as any client would
+            fut = client.list_parameters()
+            rclpy.spin_until_future_complete(probe, fut, timeout_sec=10.0)
+            if fut.done() or p.poll() is not None:
+                break
+        # (the node's stderr is read only once it has ended: reading a live one blocks)
+        assert p.poll() is None, p.communicate()[1]
+        assert fut.done(), f"{node_name} did not answer list_parameters in 3 tries"
         p.send_signal(sig)
         p.wait(timeout=5)
     finally:
