@@ -16,10 +16,10 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--lines", type=int, default=2000)
     args = ap.parse_args()
-    from maglev_core import guideway as gw
-    from maglev_core import ride
+    from maglev_core.ride import guideway as gw
+    from maglev_core.ride import quality as ride
     from maglev_core.model import Gains
-    from maglev_core.params import load_vehicle_params
+    from maglev_core.model.params import load_vehicle_params
     params = load_vehicle_params(None)
     speeds = [100.0 + 21.0 * i for i in range(20)]          # 100 .. 499 km/h
     spectrum = gw.spectrum_by_name("german_high")

@@ -38,10 +38,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from maglev_core import Gains, load_vehicle_params
-    from maglev_core.engine import LocalEngine
-    from maglev_core.maps import MapSpec, compute_map
-    from maglev_core.robust import load_uncertainty, robust_study
-    from maglev_core.stability import CriticalSpeedSolver
+    from maglev_core.study.engine import LocalEngine
+    from maglev_core.study.maps import MapSpec, compute_map
+    from maglev_core.study.robust import load_uncertainty, robust_study
+    from maglev_core.analysis.search import CriticalSpeedSolver
 
     params = load_vehicle_params()
     kp = tuple(np.linspace(1000.0, 2500.0, args.n))

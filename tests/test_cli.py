@@ -126,7 +126,7 @@ def test_unexpected_error_is_no_usage_error(monkeypatch, capsys):
     """A bug is reported as an internal error (exit 1), with its traceback under --debug;
     bad input stays a one-line usage error (exit 2)."""
     from maglev_bringup import cli
-    from maglev_core import stability
+    from maglev_core.analysis import search as stability
 
     def broken(*a, **k):
         raise ZeroDivisionError("a bug")

@@ -18,9 +18,9 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from maglev_core import load_vehicle_params  # noqa: E402
-from maglev_core.engine import DaskEngine, SerialEngine, make_engine  # noqa: E402
-from maglev_core.maps import MapSpec, compute_map  # noqa: E402
-from maglev_core.robust import robust_study, uncertainty_from_dict  # noqa: E402
+from maglev_core.study.engine import DaskEngine, SerialEngine, make_engine  # noqa: E402
+from maglev_core.study.maps import MapSpec, compute_map  # noqa: E402
+from maglev_core.study.robust import robust_study, uncertainty_from_dict  # noqa: E402
 
 
 def _dask_cli():

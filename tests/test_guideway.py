@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from maglev_core import guideway as gw
+from maglev_core.ride import guideway as gw
 from maglev_core import model
-from maglev_core.params import load_vehicle_params
-from maglev_core.plant import LinearPlant, NonlinearPlant
+from maglev_core.model.params import load_vehicle_params
+from maglev_core.model.plant import LinearPlant, NonlinearPlant
 from maglev_core.scenario import ScenarioError, scenario_from_dict, load_scenario
 
 P = load_vehicle_params(None)
@@ -139,7 +139,7 @@ def _fundamental(t, a, f, skip):
 def test_linear_plant_with_guideway_matches_sampled_frf():
     """LinearPlant + 1 kHz PD (issue 13 item 2 against item 3): the body-centre acceleration over a
     guideway sinusoid equals the exact sampled frequency response (zero-order hold)."""
-    from maglev_core import ride
+    from maglev_core.ride import quality as ride
     g = model.Gains(1800.0, 200.0)
     kmh = 300.0
     lam = kmh / 3.6 / 2.5                      # 2.5 Hz
@@ -152,7 +152,7 @@ def test_linear_plant_with_guideway_matches_sampled_frf():
 
 def test_nonlinear_plant_with_guideway_small_amplitude_matches_linear():
     """NonlinearPlant with a 0.1 mm guideway sinusoid: acceleration amplitude as the linear model's."""
-    from maglev_core import ride
+    from maglev_core.ride import quality as ride
     g = model.Gains(1800.0, 200.0)
     kmh = 300.0
     lam = kmh / 3.6 / 2.0

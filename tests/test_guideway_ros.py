@@ -3,7 +3,7 @@ the car body's motion are recorded, and the recorded acceleration is the model's
 
 Case: 300 km/h, no aero load, PD 1800/200 at 1 kHz, linear plant, guideway sine of 100 m
 wavelength and 1 mm amplitude: the car-body centre's vertical acceleration in
-``/maglev/car_body`` has the amplitude of ``maglev_core.ride.sine_ride`` (sampled loop).
+``/maglev/car_body`` has the amplitude of ``maglev_core.ride.quality.sine_ride`` (sampled loop).
 """
 import json
 import math
@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from maglev_core import Gains, load_vehicle_params
-from maglev_core.ride import sine_ride
+from maglev_core.ride.quality import sine_ride
 from maglev_log.log_data import load_log
 
 pytestmark = pytest.mark.ros

@@ -11,13 +11,15 @@ import subprocess
 import numpy as np
 import pytest
 
-from maglev_core import model, stability
+from maglev_core import model
+from maglev_core.analysis import eigen, search as stability
 from maglev_core.model import Gains, LoopGains, loop_gains, simplify_gains
-from maglev_core.params import load_vehicle_params
-from maglev_core.response import closed_loop_transition, linear_response
+from maglev_core.model.params import load_vehicle_params
+from maglev_core.analysis.response import closed_loop_transition, linear_response
 from maglev_core.scenario import ScenarioError, scenario_from_dict
-from maglev_core.stability import DYNAMIC, STATIC, CriticalSpeedSolver
-from maglev_core.sweeps import critical_speed_sweep, eigenvalue_locus
+from maglev_core.modes import DYNAMIC, STATIC
+from maglev_core.analysis.search import CriticalSpeedSolver
+from maglev_core.analysis.sweeps import critical_speed_sweep, eigenvalue_locus
 
 REL_TOL = 1e-3
 FRONT_REAR = LoopGains.per_frame([Gains(1800, 200)] * 2 + [Gains(1400, 160)] * 2)
@@ -70,7 +72,7 @@ def _spectra_agree(params, gains, rate, delay):
     """Every eigenvalue of the reduced loop is one of the full 36-state model's (Eq. 15 with
     the gains row by row), and the full spectrum is the reduced one plus the structural modes."""
     eq = model.equilibrium(params, model.aero_load(params, 450 / 3.6, 0.6, 0.3))
-    ea = stability.eigen_analysis(params, eq, gains, None if rate is None else 1.0 / rate, delay)
+    ea = eigen.eigen_analysis(params, eq, gains, None if rate is None else 1.0 / rate, delay)
     F, _, _ = closed_loop_transition(params, 450, 0.6, 0.3, gains, rate, 1e-3, delay)
     full = np.linalg.eigvals(F)
     red = np.exp(ea.eigenvalues * 1e-3) if rate is None else ea.z
@@ -117,7 +119,7 @@ def test_sweeps_locus_response_take_per_frame_gains_and_delay(params):
 def test_pid_static_mode_is_classified_static_at_the_operating_point(params):
     """config/scenarios/pid_static.yaml (PID ki 50, C_L -0.6, kp 1400 kd 160, 770 km/h): the
     slow unstable pair is the static mode of Fig. 10b, as the critical-speed search says."""
-    ea = stability.operating_point(params, 770.0, -0.6, 0.0, Gains(1400, 160, 50), 1000)
+    ea = eigen.operating_point(params, 770.0, -0.6, 0.0, Gains(1400, 160, 50), 1000)
     assert ea.largest_real_part > 0 and ea.critical.is_oscillatory
     assert ea.failure_mode == STATIC
     r = CriticalSpeedSolver(params).critical_speed(-0.6, 0.0, Gains(1400, 160, 50), 1000)

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from maglev_core import Gains, load_vehicle_params
-from maglev_core.engine import LocalEngine, SerialEngine
-from maglev_core.fastsolve import MODE_CODE, MODES
-from maglev_core.maps import MapSpec, compute_map, load_map
-from maglev_core.stability import CriticalSpeedSolver
+from maglev_core.study.engine import LocalEngine, SerialEngine
+from maglev_core.modes import MODE_CODE, MODES
+from maglev_core.study.maps import MapSpec, compute_map, load_map
+from maglev_core.analysis.search import CriticalSpeedSolver
 
 #: the name of the check: relative agreement with the per-point solver (its rtol is 1e-6)
 EQUALS_CRITICAL_RTOL = 1e-4
@@ -27,9 +27,9 @@ def params():
 def _reference(params, spec):
     solver = CriticalSpeedSolver(params, max_speed_kmh=spec.max_speed_kmh)
     v, m = [], []
-    from maglev_core.maps import _gains_of
+    from maglev_core.analysis.search import point_gains
     for p in spec.points():
-        g = _gains_of(p, spec.frame_gains)
+        g = point_gains(p, spec.frame_gains)
         kw = {"delay_samples": p["delay_samples"]} if p["delay_samples"] else {}
         r = solver.critical_speed(p["cl"], p["cth"], g, p["control_rate"], **kw)
         v.append(np.nan if r.critical_speed_kmh is None else r.critical_speed_kmh)
@@ -111,7 +111,7 @@ def test_frame_gains_and_delay_through_per_point_solver(params):
 def test_load_cases_worst_case_and_cut(params):
     """Several load cases: a load_case dimension; worst case is the lowest per point; a cut at
     kd = 200 is the paper's Fig. 11-type curve, equal to `maglev sweep` there."""
-    from maglev_core.sweeps import critical_speed_sweep
+    from maglev_core.analysis.sweeps import critical_speed_sweep
     spec = MapSpec((("kp", (1400.0, 1600.0, 1800.0)), ("kd", (160.0, 200.0))), (),
                    load_cases=((0.6, 0.0), (-0.6, 0.0)))
     m = compute_map(params, spec, engine=SerialEngine())
@@ -204,13 +204,13 @@ def test_fore_aft_mirror_split_keeps_the_spectrum(params):
     """Lift only (C_theta = 0) on the symmetric TR08: the batched search splits every matrix
     into its symmetric and antisymmetric halves; the union of their eigenvalues is the full
     spectrum (continuous and 1 kHz sampled). A pitching moment breaks the symmetry: no split."""
-    from maglev_core import fastsolve
-    P = fastsolve._Plant([params] * 2, np.array([0.6, 0.6]), np.zeros(2), 1800.0, 200.0, 0.0)
+    from maglev_core.analysis import batch
+    P = batch._Plant([params] * 2, np.array([0.6, 0.6]), np.zeros(2), 1800.0, 200.0, 0.0)
     assert P.mirror_basis is not None
     idx, q = np.arange(2), np.array([5e3, 2e4])
     for M in (P.continuous(idx, q), P.discrete(idx, q, 1e-3)):
         full = np.sort_complex(np.linalg.eigvals(M))
-        ev = fastsolve._Evaluator(P, None)
+        ev = batch._Evaluator(P, None)
         split = np.sort_complex(ev._eigvals(M))
         np.testing.assert_allclose(split, full, rtol=1e-8, atol=1e-8)
-    assert fastsolve._Plant([params], np.array([0.0]), np.array([1.2]), 1800.0, 200.0, 0.0).mirror_basis is None
+    assert batch._Plant([params], np.array([0.0]), np.array([1.2]), 1800.0, 200.0, 0.0).mirror_basis is None

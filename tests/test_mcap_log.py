@@ -16,8 +16,8 @@ from maglev_interfaces import cdr
 from maglev_interfaces import contract
 from maglev_log import mcap_log
 from maglev_core.model import Gains
-from maglev_core.params import load_vehicle_params
-from maglev_core.stability import operating_point
+from maglev_core.model.params import load_vehicle_params
+from maglev_core.analysis.eigen import operating_point
 
 
 @pytest.fixture(scope="module")
@@ -282,7 +282,7 @@ def test_analysis_of_model_log_matches_sampled_eigenvalue(synthetic, tmp_path):
 
 
 def test_analysis_of_stable_log(tmp_path):
-    from maglev_core.analysis import analyze
+    from maglev_core.analysis.records import analyze
     from maglev_log.log_data import load_log
     from maglev_log.synthetic_log import write_synthetic_log
     write_synthetic_log(tmp_path / "st", duration_s=8.0, speed_kmh=0.97 * 468.3)
@@ -324,7 +324,7 @@ def _rewrite(src_dir, dst, keep=lambda topic, i, data: data, rename=lambda topic
 
 def test_lossy_log_still_judged(synthetic, tmp_path):
     """15 % of the gap samples missing: interpolated, counted, same verdict and growth."""
-    from maglev_core.analysis import analyze
+    from maglev_core.analysis.records import analyze
     from maglev_log.log_data import load_log
     out, _ = synthetic
     rng = np.random.default_rng(1)
@@ -419,7 +419,7 @@ def test_ramp_onset_speed_from_measurement(tmp_path):
     """A 440 -> 488 km/h ramp through the 1 kHz dynamic boundary (ERRATA: 468.3 km/h for
     C_L 0.6, kp 1800, kd 200): the onset read from the gaps alone, where the growth of the
     3 Hz mode crosses zero, lies within 1.5 % of it."""
-    from maglev_core.analysis import analyze
+    from maglev_core.analysis.records import analyze
     from maglev_log.log_data import load_log
     from maglev_log.synthetic_log import write_synthetic_log
     write_synthetic_log(tmp_path / "ramp", duration_s=16.0, speed_kmh=440.0, ramp_kmh_per_s=3.0)

@@ -16,7 +16,7 @@ import pytest
 from maglev_controller.laws import PDLaw
 from maglev_core import aero_load, load_vehicle_params
 from maglev_core.model import Gains
-from maglev_core.plant import NonlinearPlant
+from maglev_core.model.plant import NonlinearPlant
 from maglev_monitor.monitor_core import StabilityMonitor
 
 T = 1e-3

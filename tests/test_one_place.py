@@ -114,7 +114,7 @@ def test_run_defaults_are_defined_once():
 
 def test_stop_tolerance_is_defined_once():
     """2e-4 m, the gap within which a magnet is at the stop, is plant.STOP_TOLERANCE_M."""
-    home = SRC / "maglev_core" / "maglev_core" / "plant.py"
+    home = SRC / "maglev_core" / "maglev_core" / "model" / "plant.py"
     bad = [f"{f.relative_to(SRC)}:{line}" for f in _sources() if f != home
            for value, line in _constants(f) if isinstance(value, float) and value == 2e-4]
-    assert not bad, "use maglev_core.plant.STOP_TOLERANCE_M: " + ", ".join(bad)
+    assert not bad, "use maglev_core.model.plant.STOP_TOLERANCE_M: " + ", ".join(bad)

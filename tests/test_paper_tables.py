@@ -87,7 +87,7 @@ def test_errata_table1_cl_minus_1_2_kp1400_typo(solver):
 
 def test_full_tables_have_96_entries_and_follow_the_scaling_law(params):
     """Tables 1 and 2: 96 entries; v* scales as 1/sqrt(C) in each column (only q*C matters)."""
-    from maglev_core.sweeps import paper_tables
+    from maglev_core.analysis.sweeps import paper_tables
     entries = paper_tables(params)
     assert len(entries) == 96
     ref = {}

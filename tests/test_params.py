@@ -4,7 +4,7 @@ import copy
 import pytest
 import yaml
 
-from maglev_core.params import ParameterError, default_vehicle_file, load_vehicle_params
+from maglev_core.model.params import ParameterError, default_vehicle_file, load_vehicle_params
 
 
 @pytest.fixture

@@ -5,8 +5,8 @@ import pytest
 from maglev_controller.laws import PDLaw, PIDLaw, make_law
 from maglev_core import Gains, aero_load, equilibrium, load_vehicle_params, operating_point
 from maglev_core.model import AeroLoad
-from maglev_core.observe import dominant_mode, judge
-from maglev_core.plant import LinearPlant, NonlinearPlant
+from maglev_core.analysis.observe import dominant_mode, judge
+from maglev_core.model.plant import LinearPlant, NonlinearPlant
 
 
 @pytest.fixture(scope="module")

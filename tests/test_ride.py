@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from maglev_core import guideway as gw
-from maglev_core import model, ride
-from maglev_core.params import load_vehicle_params
+from maglev_core.ride import guideway as gw
+from maglev_core import model
+from maglev_core.ride import quality as ride
+from maglev_core.model.params import load_vehicle_params
 
 P = load_vehicle_params(None)
 G = model.Gains(1800.0, 200.0)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from maglev_core import load_vehicle_params
-from maglev_core.engine import LocalEngine, SerialEngine
-from maglev_core.robust import (UncertaintyError, clopper_pearson, load_uncertainty,
+from maglev_core.study.engine import LocalEngine, SerialEngine
+from maglev_core.study.robust import (UncertaintyError, clopper_pearson, load_uncertainty,
                                 local_elasticities, robust_study, uncertainty_from_dict)
 
 EXAMPLE = "config/uncertainty_tr08.yaml"

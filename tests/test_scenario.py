@@ -2,7 +2,7 @@
 import pytest
 import yaml
 
-from maglev_core.params import default_config_dir
+from maglev_core.model.params import default_config_dir
 from maglev_core.scenario import ScenarioError, load_scenario, scenario_from_dict
 
 BASE = {"duration_s": 5.0, "speed": {"profile": "constant", "kmh": 400},

@@ -18,6 +18,8 @@ import json
 import math
 import sys
 
+from maglev_core.errors import MaglevError
+
 if __name__ == "__main__":
     # run as ``python -m maglev_bringup.cli`` (the maglev wrapper): the extension modules import
     # maglev_bringup.cli, which must be this module, or their CliError would be another class
@@ -28,7 +30,7 @@ EXIT_USAGE = 2
 EXTENSIONS = ("maglev_bringup.cli_ride", "maglev_bringup.cli_history", "maglev_bringup.cli_study")
 
 
-class CliError(Exception):
+class CliError(MaglevError):
     """A user error: printed as one line, exit status 2."""
 
 
@@ -216,7 +218,7 @@ def _build_parser():
 
 # ---------------------------------------------------------------------------
 def _params(args):
-    from maglev_core.params import load_vehicle_params
+    from maglev_core.model.params import load_vehicle_params
     return load_vehicle_params(args.params)
 
 
@@ -247,7 +249,7 @@ def _write_rows(path, rows):
 def _save_plot(ax, path):
     if not path.endswith(".png"):
         raise CliError(f"--plot {path}: expected a .png file name")
-    from maglev_core.plotting import save
+    from maglev_core.plot.figures import save
     save(ax, path)
 
 
@@ -286,7 +288,7 @@ def _check_delay(args):
 
 
 def cmd_critical(args):
-    from maglev_core.stability import CriticalSpeedSolver
+    from maglev_core.analysis.search import CriticalSpeedSolver
     params = _params(args)
     solver = CriticalSpeedSolver(params, max_speed_kmh=args.max_speed)
     g = _gains(args)
@@ -309,7 +311,7 @@ def cmd_critical(args):
 
 
 def cmd_tables(args):
-    from maglev_core.sweeps import format_tables, paper_tables, table_rows
+    from maglev_core.analysis.sweeps import format_tables, paper_tables, table_rows
     entries = paper_tables(_params(args), args.control_rate)
     if args.json:
         print(json.dumps(table_rows(entries), indent=1))
@@ -319,7 +321,7 @@ def cmd_tables(args):
 
 
 def cmd_sweep(args):
-    from maglev_core.sweeps import critical_speed_sweep
+    from maglev_core.analysis.sweeps import critical_speed_sweep
     param = {"control-rate": "control_rate_hz", "delay-samples": "delay_samples"}.get(args.param, args.param)
     if param == "control_rate_hz" and any(v <= 0 for v in args.values):
         raise CliError("--values: control rates must be positive (Hz)")
@@ -346,7 +348,7 @@ def cmd_sweep(args):
 
 
 def cmd_locus(args):
-    from maglev_core.sweeps import eigenvalue_locus
+    from maglev_core.analysis.sweeps import eigenvalue_locus
     if any(v < 0 for v in args.speeds):
         raise CliError("--speeds: speeds must be non-negative (km/h)")
     _check_delay(args)
@@ -364,7 +366,7 @@ def cmd_locus(args):
 
 
 def cmd_response(args):
-    from maglev_core.response import linear_response
+    from maglev_core.analysis.response import linear_response
     params = _params(args)
     magnet = args.magnet
     if magnet.isdigit():
@@ -440,12 +442,12 @@ def user_errors() -> tuple:
     """Exceptions that mean bad input (a file, a key, a value), each with a message naming it:
     printed as one line with exit status 2. Anything else is a bug: exit status 1, with its
     traceback under ``--debug``."""
-    from maglev_core.params import ParameterError
+    from maglev_core.model.params import ParameterError
     from maglev_core.scenario import ScenarioError
     errors = [CliError, ParameterError, ScenarioError]
-    for mod, name in (("maglev_log.mcap_log", "LogError"), ("maglev_core.robust", "UncertaintyError"),
-                      ("maglev_core.guideway", "GuidewayError"), ("maglev_bringup.runner", "RunError"),
-                      ("maglev_core.engine", "MissingExtra")):
+    for mod, name in (("maglev_log.mcap_log", "LogError"), ("maglev_core.study.robust", "UncertaintyError"),
+                      ("maglev_core.ride.guideway", "GuidewayError"), ("maglev_bringup.runner", "RunError"),
+                      ("maglev_core.study.engine", "MissingExtra")):
         try:
             errors.append(getattr(importlib.import_module(mod), name))
         except (ImportError, AttributeError):

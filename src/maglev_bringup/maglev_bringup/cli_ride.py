@@ -81,8 +81,8 @@ def _loop_dict(args, gains):
 
 
 def cmd_ride(args):
-    from maglev_core import guideway as gw
-    from maglev_core import ride
+    from maglev_core.ride import guideway as gw
+    from maglev_core.ride import quality as ride
     cli._check_delay(args)
     if args.lines < 1 or args.lines > 100000:
         raise cli.CliError(f"maglev ride: --lines expects 1..100000, got {args.lines}")

@@ -1,4 +1,4 @@
-"""``maglev map`` and ``maglev robust``: design studies at scale (see maglev_core.maps/robust).
+"""``maglev map`` and ``maglev robust``: design studies at scale (see maglev_core.study.maps/robust).
 
 Both run on an engine: local worker processes on all cores (default), ``--engine serial``,
 or an existing Dask cluster (``--scheduler ADDRESS`` or ``DASK_SCHEDULER_ADDRESS``).
@@ -12,7 +12,7 @@ import math
 from maglev_bringup import cli
 from maglev_bringup.cli import CliError
 
-#: map flag -> dimension name (maglev_core.maps.MAP_AXES), in dimension order
+#: map flag -> dimension name (maglev_core.study.maps.MAP_AXES), in dimension order
 MAP_FLAGS = (("kp", "--kp"), ("kd", "--kd"), ("ki", "--ki"), ("control_rate", "--control-rate"),
              ("delay_samples", "--delay-samples"), ("cl", "--cl"), ("cth", "--cth"))
 MAP_DEFAULTS = {"kp": 1800.0, "kd": 200.0, "ki": 0.0, "control_rate": None, "delay_samples": 0,
@@ -80,7 +80,7 @@ def _add_engine(p):
 
 
 def _engine(args):
-    from maglev_core.engine import MissingExtra, make_engine
+    from maglev_core.study.engine import MissingExtra, make_engine
     try:
         return make_engine(args.engine, args.scheduler, args.workers)
     except MissingExtra as exc:
@@ -146,7 +146,7 @@ def register(sub):
 
 # ---------------------------------------------------------------------------
 def _map_spec(args):
-    from maglev_core.maps import MapSpec
+    from maglev_core.study.maps import MapSpec
     axes, fixed = [], {}
     for dim, flag in MAP_FLAGS:
         v = getattr(args, f"map_{dim}")
@@ -187,8 +187,8 @@ def _map_spec(args):
 
 
 def cmd_map(args):
-    from maglev_core.engine import MissingExtra
-    from maglev_core.maps import compute_map, partial_dir_for
+    from maglev_core.study.engine import MissingExtra
+    from maglev_core.study.maps import compute_map, partial_dir_for
     spec = _map_spec(args)
     if args.out and not (args.out.endswith(".nc") or args.out.endswith(".zarr")):
         raise CliError(f"--out {args.out}: expected a .nc (netCDF) or .zarr file name")
@@ -254,7 +254,7 @@ def cmd_map(args):
 
 def _map_summary(m, args):
     import numpy as np
-    from maglev_core.fastsolve import MODES
+    from maglev_core.modes import MODES
     v = m.critical_speed_kmh
     fin = np.isfinite(v)
     out = {"dims": list(m.spec.dims), "shape": list(m.spec.shape), "points": m.spec.size,
@@ -281,8 +281,8 @@ def _map_summary(m, args):
 def cmd_robust(args):
     from dataclasses import replace
 
-    from maglev_core.engine import MissingExtra
-    from maglev_core.robust import UncertaintyError, load_uncertainty, robust_study
+    from maglev_core.study.engine import MissingExtra
+    from maglev_core.study.robust import UncertaintyError, load_uncertainty, robust_study
     params = cli._params(args)
     for flag in ("plot", "sobol_plot", "tornado_plot"):
         path = getattr(args, flag)
@@ -300,7 +300,7 @@ def cmd_robust(args):
         spec = replace(spec, operating_speed_kmh=args.operating_speed)
     partial = None
     if args.out:
-        from maglev_core.maps import partial_dir_for
+        from maglev_core.study.maps import partial_dir_for
         partial = partial_dir_for(args.out)
     with _engine(args) as eng:
         try:

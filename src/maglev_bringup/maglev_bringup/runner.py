@@ -20,18 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
-from maglev_core.observe import judge_record
-from maglev_core.params import load_vehicle_params
+from maglev_core.analysis.observe import judge_record
+from maglev_core.model.params import load_vehicle_params
 from maglev_core.scenario import Scenario, load_scenario
-from maglev_core.stability import CriticalSpeedSolver
+from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_sim.history import read_history, recover as recover_history
 
+from maglev_core.errors import MaglevError
 from maglev_bringup.system import (EXECUTABLES, MODULES, RECORDER_STATS, RECORDING_DIR,  # noqa: F401
                                    composed_controllers, composed_loop, node_parameters, recording_paths,
                                    resolve_vehicle_file)
 
 
-class RunError(RuntimeError):
+class RunError(MaglevError, RuntimeError):
     pass
 
 
@@ -352,7 +353,7 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
             r >= p for r, p in recording_complete(summary).values()) and not any(
             (summary.get("recording_lost") or {}).values())
     if len(t) > 1:
-        # the one rule of maglev run, maglev analyze and the monitor (maglev_core.observe)
+        # the one rule of maglev run, maglev analyze and the monitor (maglev_core.analysis.observe)
         v = judge_record(t, gaps, params.delta0, sc.speed.profile != "constant", names=meta["names"])
         obs = v.to_dict()
         if v.onset_time_s is not None:

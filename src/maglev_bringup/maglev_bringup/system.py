@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from maglev_core.params import default_config_dir
+from maglev_core.model.params import default_config_dir
 from maglev_core.scenario import Scenario
 
 #: Where each node lives: (package, executable).
@@ -99,7 +99,7 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
              "voltage_timeout_s": float(sc.voltage_timeout_s),
              "real_time_factor": float(sc.real_time_factor), "delay_samples": delay}
     if getattr(sc, "guideway", None) is not None:
-        from maglev_core import guideway
+        from maglev_core.ride import guideway
         plant["guideway_json"] = guideway.spec_to_json(sc.guideway)
         plant["guideway_max_speed_mps"] = _max_speed_kmh(sp) / 3.6
         plant["guideway_duration_s"] = float(sc.duration_s)

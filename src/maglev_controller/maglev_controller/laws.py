@@ -21,7 +21,7 @@ import numpy as np
 
 from maglev_core import model
 from maglev_core.model import AeroLoad, Gains
-from maglev_core.params import VehicleParams
+from maglev_core.model.params import VehicleParams
 
 
 class ControlLaw:

@@ -13,3 +13,5 @@ STABLE = "stable"
 FAILURE_MODES = (DYNAMIC, STATIC, MAGNET_LOCK)
 #: every value a mode field takes
 MODES = (STABLE,) + FAILURE_MODES
+#: integer codes of the modes (netCDF-friendly arrays of a map or a study): index into MODES
+MODE_CODE = {m: i for i, m in enumerate(MODES)}

@@ -24,9 +24,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from maglev_core.errors import ScenarioError  # noqa: F401 (raised here; importable from here)
 
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names file and key."""
+
 
 
 SPEED_PROFILES = ("constant", "ramp", "table")
@@ -157,7 +157,7 @@ class Scenario:
     controller_process: str = "with_plant"
     source: str = "<dict>"
     extra: dict = field(default_factory=dict, compare=False)
-    #: validated ``guideway`` section (maglev_core.guideway.parse_spec), None: flat guideway
+    #: validated ``guideway`` section (maglev_core.ride.guideway.parse_spec), None: flat guideway
     guideway: dict | None = field(default=None, compare=False)
 
     @property
@@ -336,7 +336,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
 
     guideway_spec = None
     if "guideway" in data:
-        from maglev_core.guideway import GuidewayError, parse_spec
+        from maglev_core.ride.guideway import GuidewayError, parse_spec
         try:
             guideway_spec = parse_spec(data["guideway"], src, "guideway.",
                                        base_dir=Path(src).parent if src != "<dict>" else None)

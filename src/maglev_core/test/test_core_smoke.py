@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from maglev_core import Gains, critical_speed, load_vehicle_params
-from maglev_core.engine import SerialEngine
-from maglev_core.fastsolve import MODE_CODE, solve_batch
-from maglev_core.maps import MapSpec, compute_map
-from maglev_core.robust import robust_study, uncertainty_from_dict
+from maglev_core.study.engine import SerialEngine
+from maglev_core.analysis.batch import solve_batch
+from maglev_core.modes import MODE_CODE
+from maglev_core.study.maps import MapSpec, compute_map
+from maglev_core.study.robust import robust_study, uncertainty_from_dict
 
 
 @pytest.fixture(scope="module")
@@ -20,8 +21,8 @@ def params():
 
 def test_no_ros_needed():
     """The core imports no ROS: the distribution works where none is installed."""
-    import maglev_core.maps  # noqa: F401
-    import maglev_core.robust  # noqa: F401
+    import maglev_core.study.maps  # noqa: F401
+    import maglev_core.study.robust  # noqa: F401
     import sys
     assert not [m for m in sys.modules if m.startswith(("rclpy", "rosidl", "ament_index"))]
 

@@ -15,13 +15,15 @@ import struct
 
 import numpy as np
 
+from maglev_core.errors import MaglevError
+
 #: encapsulation header of little-endian plain CDR, as Fast DDS writes it
 CDR_LE = b"\x00\x01"
 #: alignment is relative to the end of the 4-byte encapsulation header
 ORIGIN = 4
 
 
-class CdrError(ValueError):
+class CdrError(MaglevError, ValueError):
     """A serialized message that does not parse as its type."""
 
 

@@ -39,6 +39,8 @@ from pathlib import Path
 
 import yaml
 
+from maglev_core.errors import MaglevError
+
 PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
@@ -58,7 +60,7 @@ _BUILTIN = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int1
             "int32", "uint32", "int64", "uint64", "string", "wstring"}
 
 
-class LogError(RuntimeError):
+class LogError(MaglevError, RuntimeError):
     """A log that cannot be written or read; the message names the file."""
 
 

@@ -11,9 +11,9 @@ import sys
 import time
 from pathlib import Path
 
-from maglev_core import plotting
-from maglev_core.analysis import analyze
-from maglev_core.params import load_vehicle_params
+from maglev_core.plot import figures as plotting
+from maglev_core.analysis.records import analyze
+from maglev_core.model.params import load_vehicle_params
 from maglev_log.log_data import load_log
 
 
@@ -38,7 +38,7 @@ def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None
     """Analyse one log; returns ``(report, {name: path of each file written})``."""
     params = load_vehicle_params(vehicle_file)
     data = load_log(path, progress=progress, namespace=namespace)
-    from maglev_core.ride import point_positions
+    from maglev_core.ride.quality import point_positions
     rep = analyze(data, params.delta0, window_s=window_s, ride_points=point_positions(params))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -2,7 +2,7 @@
 
 For tests and benchmarks (no data files are shipped): the sampled loop of
 Eq. (15) after the paper's z_b1 = 0.1 mm disturbance, at one constant speed
-(:func:`maglev_core.response.linear_response`) or on a speed ramp (the
+(:func:`maglev_core.analysis.response.linear_response`) or on a speed ramp (the
 loop relinearised every 0.1 s at the current speed), on every topic of the
 contract at the control rate, with aero load and speed at 100 Hz, gain
 declarations, and the monitor's diagnostics and eigenvalues as the model
@@ -10,9 +10,9 @@ gives them. Gaps are delta_0 + s, currents I_0 + i. The voltages are the
 ohmic part R (I_0 + i) only (the controller's output is not modelled here).
 Log times run at real time from ``start_wall_ns``.
 
-With ``guideway`` (a :mod:`maglev_core.guideway` profile) the loop starts at
+With ``guideway`` (a :mod:`maglev_core.ride.guideway` profile) the loop starts at
 rest and is driven by the guideway instead
-(:func:`maglev_core.ride.time_response`, sampled at the control rate): the log
+(:func:`maglev_core.ride.quality.time_response`, sampled at the control rate): the log
 then also carries ``/maglev/guideway`` (r_n, dr_n/dt) and ``/maglev/car_body``
 (heave and pitch with their accelerations), as the plant publishes them, and
 the gaps are delta_0 + s - r.
@@ -28,15 +28,16 @@ from maglev_interfaces import contract
 from maglev_log import mcap_log
 from maglev_core import model
 from maglev_core.model import Gains
-from maglev_core.params import load_vehicle_params
-from maglev_core.response import linear_response
-from maglev_core.stability import CriticalSpeedSolver, operating_point
+from maglev_core.model.params import load_vehicle_params
+from maglev_core.analysis.response import linear_response
+from maglev_core.analysis.eigen import operating_point
+from maglev_core.analysis.search import CriticalSpeedSolver
 
 
 def _simulate(params, speed_kmh, ramp_kmh_per_s, cl, cth, gains, control_rate_hz, duration_s,
               relin_s=0.1):
     """(t, gap fluctuation, currents I0 + i, speed km/h per step, eigen track [(t, lam)])."""
-    from maglev_core.response import closed_loop_transition, initial_state
+    from maglev_core.analysis.response import closed_loop_transition, initial_state
     if not ramp_kmh_per_s:
         res = linear_response(params, speed_kmh, cl, cth, gains, duration_s, dt=1.0 / control_rate_hz,
                               control_rate_hz=control_rate_hz)
@@ -83,7 +84,7 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
     if guideway is not None:
         if ramp_kmh_per_s:
             raise ValueError("a synthetic guideway run is at constant speed (ramp_kmh_per_s = 0)")
-        from maglev_core.ride import time_response
+        from maglev_core.ride.quality import time_response
         m = 4
         tr = time_response(params, speed_kmh, cl, cth, gains, guideway, duration_s,
                            control_rate_hz=control_rate_hz, substeps=m, start_m=guideway_start_m)

@@ -5,7 +5,7 @@ gains and control period), recomputes the closed-loop eigenvalues of the
 sampled-data loop when it changes (rate-limited), and tracks which failure
 mode holds, when and at what speed it first occurred, and the margin to the
 predicted critical speed. Independently it judges a sliding window of the
-measured gaps (:func:`maglev_core.observe.judge`) and says when model and
+measured gaps (:func:`maglev_core.analysis.observe.judge`) and says when model and
 measurement disagree.
 """
 from __future__ import annotations
@@ -18,10 +18,11 @@ import numpy as np
 
 from maglev_core import model
 from maglev_core.model import AeroLoad, gains_to_dict, simplify_gains
-from maglev_core.observe import MIN_AMPLITUDE_M, judge, trend_order
-from maglev_core.params import VehicleParams
-from maglev_core.stability import (MAGNET_LOCK, STABLE, CriticalSpeedSolver,
-                                       eigen_analysis)
+from maglev_core.analysis.observe import MIN_AMPLITUDE_M, judge, trend_order
+from maglev_core.model.params import VehicleParams
+from maglev_core.modes import MAGNET_LOCK, STABLE
+from maglev_core.analysis.eigen import eigen_analysis
+from maglev_core.analysis.search import CriticalSpeedSolver
 
 OK, WARN, ERROR = "OK", "WARN", "ERROR"
 #: the speed counts as steady over a window when it varies less than this (m/s)

@@ -44,7 +44,7 @@ from maglev_interfaces import contract
 from maglev_interfaces import ros_io
 from maglev_core import model as core_model
 from maglev_core.model import AeroLoad, Gains
-from maglev_core.params import ParameterError, load_vehicle_params
+from maglev_core.model.params import ParameterError, load_vehicle_params
 
 from .monitor_core import ERROR, OK, WARN, StabilityMonitor
 

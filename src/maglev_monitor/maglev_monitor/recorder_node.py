@@ -59,6 +59,7 @@ from std_msgs.msg import Header as _Header
 from maglev_interfaces import contract
 from maglev_log import mcap_log
 from maglev_interfaces import ros_io
+from maglev_core.errors import MaglevError
 
 STATUS_NAME = "maglev recorder"
 DEFAULT_INCLUDE = [r"(/.+)?/maglev/.*", r"/diagnostics", r"/clock"]
@@ -68,7 +69,7 @@ DEFAULT_INCLUDE = [r"(/.+)?/maglev/.*", r"/diagnostics", r"/clock"]
 _RECORD_DEPTH = {"sensor": None, "state": 1000, "latched": 10, "reliable": 1000}
 
 
-class RecorderError(ValueError):
+class RecorderError(MaglevError, ValueError):
     pass
 
 

@@ -33,11 +33,12 @@ from rosgraph_msgs.msg import Clock
 from maglev_interfaces import contract
 from maglev_log import mcap_log
 from maglev_interfaces import ros_io
+from maglev_core.errors import MaglevError
 
 STATUS_NAME = "maglev replay"
 
 
-class ReplayError(ValueError):
+class ReplayError(MaglevError, ValueError):
     pass
 
 

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64
 from maglev_interfaces import contract
 from maglev_interfaces import ros_io
 from maglev_core.model import aero_load
-from maglev_core.params import ParameterError, load_vehicle_params
+from maglev_core.model.params import ParameterError, load_vehicle_params
 from maglev_core.scenario import ScenarioError, scenario_from_dict
 
 

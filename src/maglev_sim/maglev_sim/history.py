@@ -44,6 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_core.errors import MaglevError
+
 #: the arrays of a history, in stream order, with their widths (16: one column per magnet)
 COLUMNS = (("t", 1), ("gaps", 16), ("gap_rates", 16), ("currents", 16), ("speed", 1))
 ROW_DOUBLES = sum(w for _, w in COLUMNS)      # 50
@@ -57,7 +59,7 @@ _BLOCK_TAG, _META_TAG = b"BLCK", b"META"
 DEFAULT_BLOCK_ROWS = 1000
 
 
-class HistoryError(RuntimeError):
+class HistoryError(MaglevError, RuntimeError):
     """A history file that cannot be written or read (the message names the file)."""
 
 

@@ -60,20 +60,21 @@ from std_msgs.msg import Float64, Header
 
 from maglev_interfaces import contract
 from maglev_interfaces import ros_io
-from maglev_core import guideway
+from maglev_core.ride import guideway
 from maglev_core import model as core_model
 from maglev_core.model import AeroLoad
-from maglev_core.params import ParameterError, load_vehicle_params
-from maglev_core.plant import STOP_TOLERANCE_M, make_plant
+from maglev_core.model.params import ParameterError, load_vehicle_params
+from maglev_core.model.plant import STOP_TOLERANCE_M, make_plant
 from maglev_core.scenario import RUN_DEFAULTS
 from maglev_sim.history import HistoryError, RecentStamps, open_history
+from maglev_core.errors import MaglevError
 
 EXIT_OK = 0
 EXIT_TIMEOUT = 3
 EXIT_CONFIG = 2
 
 
-class PlantError(RuntimeError):
+class PlantError(MaglevError, RuntimeError):
     pass
 
 
@@ -117,7 +118,7 @@ class PlantNode(Node):
                                 "step k waits for acknowledgement of t_(k - window)", lo=1,
                                 hi=contract.QOS_DEPTH - 2))
         guideway_json = D("guideway_json", "", "the scenario's guideway irregularity (JSON of "
-                          "maglev_core.guideway.parse_spec, docs/guideway.md); \"\" = a flat guideway")
+                          "maglev_core.ride.guideway.parse_spec, docs/guideway.md); \"\" = a flat guideway")
         gw_speed = float(D("guideway_max_speed_mps", 200.0, "fastest speed of the run (m/s): how much "
                            "guideway to tabulate", lo=0.0))
         gw_duration = float(D("guideway_duration_s", 60.0, "length of the run (s): how much guideway "

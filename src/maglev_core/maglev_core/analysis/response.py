@@ -13,7 +13,8 @@ import numpy as np
 
 from maglev_core import model
 from maglev_core.model import N_MAGNETS, N_STATES, Gains
-from maglev_core.params import VehicleParams
+from maglev_core.model.params import VehicleParams
+from maglev_core.model.statespace import zoh
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ class TimeResponse:
                 for t, grow, crow in zip(self.t, self.gap, self.current)]
 
     def plot(self, magnets=(5,), ax=None, title=None):
-        from maglev_core.plotting import plot_time_response
+        from maglev_core.plot.figures import plot_time_response
         return plot_time_response(self, magnets=magnets, ax=ax, title=title)
 
 
@@ -103,7 +104,7 @@ def closed_loop_transition(params: VehicleParams, speed_kmh: float, cl: float, c
     applied (the voltage held over [t_k, t_k + T) is computed from the state at t_(k-d)).
     """
     from scipy.linalg import expm
-    from .stability import _zoh, check_delay
+    from maglev_core.analysis.eigen import check_delay
     eq = model.equilibrium(params, model.aero_load(params, speed_kmh * model.KMH, cl, cth))
     if eq.locked:
         j, k = eq.weakest_magnet
@@ -116,7 +117,7 @@ def closed_loop_transition(params: VehicleParams, speed_kmh: float, cl: float, c
         return expm(ss.A_cl * dt), eq, dt
     T = 1.0 / control_rate_hz
     d = check_delay(delay_samples, T)
-    Phi, Gam = _zoh(ss.A, ss.B, T)
+    Phi, Gam = zoh(ss.A, ss.B, T)
     Gu = Gam[:, 20:36]                                  # voltage -> state over one period
     Ku = ss.K[20:36, :]                                 # state -> the 16 voltages
     ni = N_MAGNETS if gains.has_integral else 0

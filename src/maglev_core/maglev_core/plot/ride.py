@@ -1,9 +1,9 @@
-"""Drawings of the ride results of :mod:`maglev_core.ride` (imported by their ``plot()``)."""
+"""Drawings of the ride results of :mod:`maglev_core.ride.quality` (imported by their ``plot()``)."""
 from __future__ import annotations
 
 import numpy as np
 
-from maglev_core.plotting import _axes
+from maglev_core.plot.figures import _axes
 
 
 def plot_frf(frf, ax=None, title=None):

@@ -12,9 +12,10 @@ import numpy as np
 
 from maglev_core import model
 from maglev_core.model import Gains
-from maglev_core.params import VehicleParams
+from maglev_core.model.params import VehicleParams
 from maglev_core.modes import DYNAMIC, MAGNET_LOCK, STABLE, STATIC
-from maglev_core.stability import CriticalSpeed, CriticalSpeedSolver, eigen_analysis
+from maglev_core.analysis.eigen import eigen_analysis
+from maglev_core.analysis.search import CriticalSpeedSolver
 
 #: Gain sets of the paper's tables: (kp, kd).
 PAPER_GAIN_SETS = ((1800.0, 200.0), (1400.0, 160.0))
@@ -50,7 +51,7 @@ class SweepResult:
         return rows
 
     def plot(self, ax=None, title=None):
-        from maglev_core.plotting import plot_sweep
+        from maglev_core.plot.figures import plot_sweep
         return plot_sweep(self, ax=ax, title=title)
 
 
@@ -131,7 +132,7 @@ class LocusResult:
 
     def plot(self, kind: str = "locus", ax=None, title=None):
         """``kind='locus'``: root locus coloured by speed; ``'max_real'``: Fig. 2."""
-        from maglev_core.plotting import plot_locus
+        from maglev_core.plot.figures import plot_locus
         return plot_locus(self, kind=kind, ax=ax, title=title)
 
 

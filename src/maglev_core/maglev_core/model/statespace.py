@@ -26,341 +26,14 @@ and the same eigenvalues as Eq. (15) apart from those structural modes.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from maglev_core.params import VehicleParams
-
-#: Names of the 10 mechanical degrees of freedom, in the order of Eq. (1)/(16).
-DOF_NAMES = ("z_c", "theta_c", "z_b1", "theta_b1", "z_b2", "theta_b2",
-             "z_b3", "theta_b3", "z_b4", "theta_b4")
-N_DOF = 10
-N_MAGNETS = 16
-N_STATES = 36
-
-#: Names of the 36 states of Eq. (16).
-STATE_NAMES = tuple(
-    [n for d in DOF_NAMES for n in (d, d + "_dot")]
-    + [f"i_{j}{k}" for j in range(1, 5) for k in range(1, 5)])
-
-
-# --------------------------------------------------------------------------
-# control gains and aerodynamic load
-# --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Gains:
-    """Gap feedback gains of Eq. (11), per magnet.
-
-    u_jk = kp s_jk + kd ds_jk/dt (+ ki * integral of s_jk), voltages relative
-    to the equilibrium voltage R I0,jk.
-
-    Attributes
-    ----------
-    kp : float   position gain, V/m
-    kd : float   velocity gain, V s/m
-    ki : float   integral gain, V/(m s); 0 means PD (the paper's loop)
-    """
-
-    kp: float
-    kd: float
-    ki: float = 0.0
-
-    def __post_init__(self):
-        for name in ("kp", "kd", "ki"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise ValueError(f"gain {name} must be a number, got {v!r}")
-            if not math.isfinite(float(v)):
-                raise ValueError(f"gain {name} must be finite, got {v!r}")
-            object.__setattr__(self, name, float(v))
-
-    @property
-    def has_integral(self) -> bool:
-        return self.ki != 0.0
-
-
-def _finite(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-        raise ValueError(f"gain {name} must be a number, got {v!r}")
-    if not math.isfinite(float(v)):
-        raise ValueError(f"gain {name} must be finite, got {v!r}")
-    return float(v)
-
-
-@dataclass(frozen=True)
-class LoopGains:
-    """Gap feedback gains of every magnet of the vehicle (Eq. 11 per magnet).
-
-    u_jk = kp_jk s_jk + kd_jk ds_jk/dt (+ ki_jk * integral of s_jk). A real vehicle's
-    frames are often tuned apart (``ros2 param set /maglev_pd_frame1 kp ...`` does exactly
-    that); uniform gains are the short form :class:`Gains`, and every function of the core
-    takes either. A LoopGains whose 16 magnets share one set of gains gives exactly the
-    numbers of that :class:`Gains`.
-
-    Attributes
-    ----------
-    kp, kd, ki : tuple of 16 floats, magnet order f1m1 .. f4m4 (Eq. 16); V/m, V s/m, V/(m s)
-    """
-
-    kp: tuple
-    kd: tuple
-    ki: tuple
-
-    def __post_init__(self):
-        for name in ("kp", "kd", "ki"):
-            v = getattr(self, name)
-            try:
-                vals = tuple(_finite(f"{name}[{i}]", x) for i, x in enumerate(v))
-            except TypeError:
-                raise ValueError(f"gains {name}: expected {N_MAGNETS} numbers, got {v!r}") from None
-            if len(vals) != N_MAGNETS:
-                raise ValueError(f"gains {name}: expected {N_MAGNETS} numbers (one per magnet), "
-                                 f"got {len(vals)}")
-            object.__setattr__(self, name, vals)
-
-    # -- constructors ------------------------------------------------------
-    @classmethod
-    def uniform(cls, gains: "Gains") -> "LoopGains":
-        return cls((gains.kp,) * N_MAGNETS, (gains.kd,) * N_MAGNETS, (gains.ki,) * N_MAGNETS)
-
-    @classmethod
-    def per_frame(cls, frames) -> "LoopGains":
-        """From the gains of frames 1 to 4 (four :class:`Gains` or (kp, kd[, ki]) tuples)."""
-        frames = list(frames)
-        if len(frames) != N_MAGNETS // 4:
-            raise ValueError(f"per-frame gains: expected 4 frames, got {len(frames)}")
-        gs = [f if isinstance(f, Gains) else Gains(*f) for f in frames]
-        rep = lambda attr: tuple(getattr(g, attr) for g in gs for _ in range(4))  # noqa: E731
-        return cls(rep("kp"), rep("kd"), rep("ki"))
-
-    # -- views ---------------------------------------------------------------
-    @property
-    def has_integral(self) -> bool:
-        return any(k != 0.0 for k in self.ki)
-
-    @property
-    def uniform_gains(self):
-        """The one :class:`Gains` all 16 magnets share, or None."""
-        if len(set(self.kp)) == len(set(self.kd)) == len(set(self.ki)) == 1:
-            return Gains(self.kp[0], self.kd[0], self.ki[0])
-        return None
-
-    @property
-    def frames(self):
-        """The four frames' :class:`Gains` when each frame's magnets share one set, else None."""
-        out = []
-        for j in range(4):
-            sl = slice(4 * j, 4 * j + 4)
-            trip = {(a, b, c) for a, b, c in zip(self.kp[sl], self.kd[sl], self.ki[sl])}
-            if len(trip) != 1:
-                return None
-            out.append(Gains(*trip.pop()))
-        return tuple(out)
-
-    def arrays(self):
-        """(kp, kd, ki) as float arrays of shape (16,)."""
-        return np.array(self.kp), np.array(self.kd), np.array(self.ki)
-
-    def scaled_integral(self, factor: float) -> "LoopGains":
-        return LoopGains(self.kp, self.kd, tuple(k * factor for k in self.ki))
-
-    def to_dict(self) -> dict:
-        """JSON form: the uniform short form, or ``frame_gains`` (4 x [kp, kd, ki]) or, per
-        magnet, ``magnet_gains`` (16 x [kp, kd, ki])."""
-        u = self.uniform_gains
-        if u is not None:
-            return {"kp": u.kp, "kd": u.kd, "ki": u.ki}
-        fr = self.frames
-        if fr is not None:
-            return {"frame_gains": [[g.kp, g.kd, g.ki] for g in fr]}
-        return {"magnet_gains": [[a, b, c] for a, b, c in zip(self.kp, self.kd, self.ki)]}
-
-    def __str__(self):
-        fr = self.frames
-        if fr is not None:
-            return ", ".join(f"f{j + 1} {g.kp:g}/{g.kd:g}" + (f"/{g.ki:g}" if g.ki else "")
-                             for j, g in enumerate(fr))
-        return "per-magnet gains"
-
-
-def loop_gains(gains) -> LoopGains:
-    """A :class:`LoopGains` from a :class:`Gains`, a LoopGains, or four frames' gains."""
-    if isinstance(gains, LoopGains):
-        return gains
-    if isinstance(gains, Gains):
-        return LoopGains.uniform(gains)
-    if isinstance(gains, (list, tuple)):
-        return LoopGains.per_frame(gains)
-    raise ValueError(f"gains: expected Gains or LoopGains, got {gains!r}")
-
-
-def simplify_gains(gains):
-    """The short form where there is one: a :class:`Gains` for uniform gains, else the
-    :class:`LoopGains`. Every computation goes through this, so uniform gains given either way
-    give the same numbers bit for bit."""
-    if isinstance(gains, Gains):
-        return gains
-    lg = loop_gains(gains)
-    u = lg.uniform_gains
-    return u if u is not None else lg
-
-
-def gains_to_dict(gains) -> dict:
-    """JSON form of either kind of gains (uniform: kp, kd, ki)."""
-    g = simplify_gains(gains)
-    if isinstance(g, Gains):
-        return {"kp": g.kp, "kd": g.kd, "ki": g.ki}
-    return g.to_dict()
-
-
-@dataclass(frozen=True)
-class AeroLoad:
-    """Steady aerodynamic load on the car body (Eq. 4).
-
-    lift : N, positive upward (unloads the magnets)
-    moment : N m, positive loads the front magnets (Eqs. 12-13 as printed)
-    """
-
-    lift: float
-    moment: float
-
-
-KMH = 1.0 / 3.6  # m/s per km/h
-
-
-def dynamic_pressure(params: VehicleParams, speed_mps: float) -> float:
-    """q = rho v^2 / 2, Pa."""
-    return 0.5 * params.rho * speed_mps * speed_mps
-
-
-def speed_from_dynamic_pressure(params: VehicleParams, q: float) -> float:
-    """Inverse of :func:`dynamic_pressure`, m/s."""
-    return math.sqrt(max(2.0 * q / params.rho, 0.0))
-
-
-def aero_load(params: VehicleParams, speed_mps: float, cl: float, cth: float) -> AeroLoad:
-    """Eq. (4): F_Az = C_L q A_v, M_Atheta = C_theta q A_v L."""
-    q = dynamic_pressure(params, speed_mps)
-    return AeroLoad(lift=cl * q * params.A_v, moment=cth * q * params.A_v * params.L_ref)
-
-
-# --------------------------------------------------------------------------
-# equilibrium (Eqs. 6, 12, 13, 14)
-# --------------------------------------------------------------------------
-def moment_distribution(params: VehicleParams) -> np.ndarray:
-    """Share of the pitching moment carried by each magnet, x_jk / sum x^2 (1/m).
-
-    Eq. (12) is the same as distributing the moment linearly over all 16
-    magnets (ERRATA.md), which is what this returns, shape (4, 4).
-    """
-    x = params.magnet_x
-    return x / np.sum(x * x)
-
-
-def magnet_load_slope(params: VehicleParams, cl: float, cth: float) -> np.ndarray:
-    """a_jk such that F_m0,jk = W - q a_jk at dynamic pressure q (m^2), shape (4, 4)."""
-    return (cl * params.A_v / params.n_magnets
-            - cth * params.A_v * params.L_ref * moment_distribution(params))
-
-
-def equilibrium_forces(params: VehicleParams, load: AeroLoad) -> np.ndarray:
-    """Eq. (13): F_m0,jk = m_c g/16 + m_b g/4 - F_Az/16 + dF_jk(M), N, shape (4, 4)."""
-    return (params.static_magnet_load - load.lift / params.n_magnets
-            + load.moment * moment_distribution(params))
-
-
-def equilibrium_forces_at_pressure(params: VehicleParams, q: float, cl: float, cth: float):
-    """Eq. (13) at dynamic pressure q: F_m0,jk = W - q a_jk (:func:`magnet_load_slope`)."""
-    return params.static_magnet_load - q * magnet_load_slope(params, cl, cth)
-
-
-@dataclass(frozen=True)
-class Equilibrium:
-    """Equilibrium of every magnet at one aerodynamic load.
-
-    Arrays have shape (4, 4), indexed [frame j-1, magnet k-1].
-
-    Attributes
-    ----------
-    load : AeroLoad
-    force : equilibrium magnet force F_m0,jk, N (Eq. 13)
-    current : equilibrium coil current I0,jk, A (Eq. 6); NaN where F_m0 <= 0
-    k_i : force/current gain, N/A (Eq. 6); 0 where F_m0 <= 0
-    k_c : force/gap stiffness, N/m (Eq. 6); 2 F_m0/delta0
-    """
-
-    load: AeroLoad
-    force: np.ndarray
-    current: np.ndarray
-    k_i: np.ndarray
-    k_c: np.ndarray
-
-    @property
-    def locked(self) -> bool:
-        """Eq. (14) violated: some F_m0,jk <= 0 (failure mode 3, magnet lock)."""
-        return bool(np.any(self.force <= 0.0))
-
-    @property
-    def weakest_magnet(self) -> tuple:
-        """(j, k), 1-based, of the magnet with the smallest equilibrium force."""
-        j, k = np.unravel_index(int(np.argmin(self.force)), self.force.shape)
-        return int(j) + 1, int(k) + 1
-
-    @property
-    def min_force(self) -> float:
-        return float(np.min(self.force))
-
-
-def equilibrium(params: VehicleParams, load: AeroLoad) -> Equilibrium:
-    """Equilibrium forces, currents and linearisation constants (Eqs. 6, 13)."""
-    force = equilibrium_forces(params, load)
-    return _equilibrium_from_forces(params, load, force)
-
-
-def linearisation_constants(params: VehicleParams, force):
-    """Eq. (6) at equilibrium forces ``force`` (N): ``(k_i, k_c)``.
-
-    k_i = N sqrt(mu0 A F)/delta0 (= mu0 A N^2 I0/(2 delta0^2)), 0 where F <= 0;
-    k_c = 2 F/delta0 (= mu0 A N^2 I0^2/(2 delta0^3)). Both from the one F, so that
-    k_i^2 = k_c L0 holds exactly (ERRATA.md: the loop is hypersensitive to it).
-    """
-    force = np.asarray(force, dtype=float)
-    root = np.sqrt(np.clip(force, 0.0, None))
-    k_i = params.N_m * math.sqrt(params.mu0 * params.A_m) / params.delta0 * root
-    k_c = 2.0 * force / params.delta0
-    return k_i, k_c
-
-
-def _equilibrium_from_forces(params, load, force):
-    # I0 = 2 delta0/N sqrt(F/(mu0 A)), from the same F as k_i and k_c
-    root = np.sqrt(np.clip(force, 0.0, None))
-    current = np.where(force > 0.0,
-                       2.0 * params.delta0 / params.N_m * root / math.sqrt(params.mu0 * params.A_m),
-                       np.nan)
-    k_i, k_c = linearisation_constants(params, force)
-    return Equilibrium(load=load, force=force, current=current, k_i=k_i, k_c=k_c)
-
-
-def equilibrium_at_pressure(params: VehicleParams, q: float, cl: float, cth: float) -> Equilibrium:
-    load = AeroLoad(lift=cl * q * params.A_v, moment=cth * q * params.A_v * params.L_ref)
-    return equilibrium(params, load)
-
-
-def magnet_lock_pressure(params: VehicleParams, cl: float, cth: float):
-    """Smallest dynamic pressure at which some F_m0,jk reaches 0, and that magnet.
-
-    Returns ``(q_lock, (j, k))``, or ``(inf, None)`` when the load never
-    unloads a magnet.
-    """
-    a = magnet_load_slope(params, cl, cth)
-    amax = float(np.max(a))
-    if amax <= 0.0:
-        return math.inf, None
-    j, k = np.unravel_index(int(np.argmax(a)), a.shape)
-    return params.static_magnet_load / amax, (int(j) + 1, int(k) + 1)
+from maglev_core.model.params import N_DOF, N_MAGNETS, N_STATES, VehicleParams
+from maglev_core.model.gains import Gains, simplify_gains
+from maglev_core.model.equilibrium import Equilibrium
 
 
 # --------------------------------------------------------------------------
@@ -687,3 +360,46 @@ def structural_eigenvalues(params: VehicleParams, gains, control_period=None,
         z = np.exp(lam * control_period)
         return np.concatenate([z, np.zeros(8 * int(delay_samples), dtype=complex)])
     return lam
+
+
+# --------------------------------------------------------------------------
+# guideway input and discretisation
+# --------------------------------------------------------------------------
+def guideway_input_matrix(params: VehicleParams, eq: Equilibrium) -> np.ndarray:
+    """E_w (36, 32): x' = A x + B u + E_w [r; dr/dt] in the states of Eq. (16).
+
+    The magnet force k_i i - k_c (s - r) puts -k_c r into the frames' equations
+    (they carry -sum dF), the coil k_i/L0 (ds/dt - dr/dt) puts -k_i/L0 dr/dt into
+    the currents'.
+    """
+    st = structure(params)
+    kc = eq.k_c.reshape(-1)
+    kI = eq.k_i.reshape(-1)
+    Ew = np.zeros((36, 32))
+    vel = np.arange(N_DOF) * 2 + 1
+    Ew[vel, :16] = -st.M_inv[:, None] * (st.H.T * kc[None, :])
+    Ew[20:36, 16:] = -np.diag(kI / st.L0)
+    return Ew
+
+
+def zoh(A: np.ndarray, B: np.ndarray, T: float):
+    """Zero-order-hold discretisation: Phi = e^{AT}, Gamma = int_0^T e^{As} ds B."""
+    from scipy.linalg import expm  # local: scipy import is slow, only sampled control needs it
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = expm(M * T)
+    return E[:n, :n], E[:n, n:]
+
+
+def foh(A, B, dt):
+    """x(dt) = Phi x + G0 w0 + G1 (w1 - w0) for w linear over the step."""
+    from scipy.linalg import expm
+    n, m = B.shape
+    M = np.zeros((n + 2 * m, n + 2 * m))
+    M[:n, :n] = A
+    M[:n, n:n + m] = B
+    M[n:n + m, n + m:] = np.eye(m) / dt
+    E = expm(M * dt)
+    return E[:n, :n], E[:n, n:n + m], E[:n, n + m:]

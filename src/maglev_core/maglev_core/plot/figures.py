@@ -8,18 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .modes import DYNAMIC, MAGNET_LOCK, STABLE, STATIC
-
-MODE_STYLE = {
-    DYNAMIC: dict(marker="o", color="tab:red", label="dynamic instability"),
-    STATIC: dict(marker="s", color="tab:blue", label="static instability"),
-    MAGNET_LOCK: dict(marker="^", color="tab:purple", label="magnet lock (F_m0 <= 0)"),
-    STABLE: dict(marker="x", color="tab:gray", label="stable up to max speed"),
-}
-
-_UNITS = {"kp": "k_p (V/m)", "kd": "k_d (V·s/m)", "ki": "k_i (V/(m·s))",
-          "control_rate_hz": "control rate (Hz)", "delay_samples": "computation delay (samples)"}
-
+from maglev_core.modes import STABLE
+from maglev_core.plot.labels import MODE_STYLE, SWEEP_LABELS
 
 def _pyplot():
     import matplotlib.pyplot as plt
@@ -34,7 +24,7 @@ def _axes(ax, figsize=(7, 4.5)):
 
 
 def _load_text(cl, cth, gains, rate, delay_samples=0):
-    from .model import Gains, simplify_gains
+    from maglev_core.model import Gains, simplify_gains
     g = simplify_gains(gains)
     if isinstance(g, Gains):
         s = f"C_L = {cl:g}, C_θ = {cth:g}, k_p = {g.kp:g}, k_d = {g.kd:g}"
@@ -64,7 +54,7 @@ def plot_sweep(result, ax=None, title=None):
         if sel.any():
             ax.scatter(x[sel], y[sel], zorder=2, **style)
     r0 = result.results[0]
-    ax.set_xlabel(_UNITS.get(result.parameter, result.parameter))
+    ax.set_xlabel(SWEEP_LABELS.get(result.parameter, result.parameter))
     ax.set_ylabel("critical speed (km/h)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")

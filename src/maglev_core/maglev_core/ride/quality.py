@@ -1,7 +1,7 @@
 """Ride quality over an irregular guideway: frequency response, PSD, RMS, Sperling, ISO 2631.
 
 The linear loop of Eq. (15) with the guideway r (positive down, see
-:mod:`maglev_core.guideway` and docs/guideway.md) as input. The gap of magnet n
+:mod:`maglev_core.ride.guideway` and docs/guideway.md) as input. The gap of magnet n
 is delta0 + s_n - r_n, so r and dr/dt enter exactly where s and ds/dt do:
 
 * magnet force   dF_n = k_i,n i_n - k_c,n (s_n - r_n)   (Eq. 7 with the rail moving);
@@ -50,10 +50,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from maglev_core import guideway as gw
+from maglev_core.ride import guideway as gw
 from maglev_core.blas import one_blas_thread
 from maglev_core import model
-from maglev_core.params import VehicleParams
+from maglev_core.model.params import VehicleParams
+from maglev_core.model.statespace import foh, guideway_input_matrix, zoh
 
 #: Named points of the car body: x (m, front positive); the ends are the outermost
 #: secondary-suspension points (l_c1 + l_b1, l_c4 + l_b2).
@@ -123,23 +124,6 @@ class GuidewayLoop:
         C[:, 1] = 1.0
         C[:, 3] = np.asarray(positions, float)
         return C
-
-
-def guideway_input_matrix(params: VehicleParams, eq: model.Equilibrium) -> np.ndarray:
-    """E_w (36, 32): x' = A x + B u + E_w [r; dr/dt] in the states of Eq. (16).
-
-    The magnet force k_i i - k_c (s - r) puts -k_c r into the frames' equations
-    (they carry -sum dF), the coil k_i/L0 (ds/dt - dr/dt) puts -k_i/L0 dr/dt into
-    the currents'.
-    """
-    st = model.structure(params)
-    kc = eq.k_c.reshape(-1)
-    kI = eq.k_i.reshape(-1)
-    Ew = np.zeros((36, 32))
-    vel = np.arange(model.N_DOF) * 2 + 1
-    Ew[vel, :16] = -st.M_inv[:, None] * (st.H.T * kc[None, :])
-    Ew[20:36, 16:] = -np.diag(kI / st.L0)
-    return Ew
 
 
 def guideway_loop(params: VehicleParams, speed_kmh: float, cl: float, cth: float, gains) -> GuidewayLoop:
@@ -219,7 +203,7 @@ class FrequencyResponse:
         return np.abs(self.H[point])
 
     def plot(self, ax=None, title=None):
-        from maglev_core.ride_plots import plot_frf
+        from maglev_core.plot.ride import plot_frf
         return plot_frf(self, ax=ax, title=title)
 
 
@@ -273,8 +257,7 @@ def discrete_loop(loop: GuidewayLoop, T: float, d: int):
 
     Returns (F, Phi, Gam, layout) with layout = (n_x, n_xi, n_p).
     """
-    from maglev_core.stability import _zoh
-    Phi, Gam = _zoh(loop.A, loop.Bu, T)
+    Phi, Gam = zoh(loop.A, loop.Bu, T)
     nx = 36
     nxi = 16 if loop.has_integral else 0
     n_p = 16 * d
@@ -487,7 +470,7 @@ class RideAtSpeed:
         return d
 
     def plot(self, ax=None, title=None):
-        from maglev_core.ride_plots import plot_accel_psd
+        from maglev_core.plot.ride import plot_accel_psd
         return plot_accel_psd([self], ax=ax, title=title)
 
 
@@ -498,7 +481,7 @@ def ride_at_speed(params: VehicleParams, speed_kmh: float, cl: float, cth: float
     """Acceleration PSD, RMS, Sperling W_z and ISO a_w at one speed over a spectrum.
 
     The band is cut into ``lines`` log-spaced bins carrying the spectrum's exact
-    variance (:func:`maglev_core.guideway.spectral_lines`); the acceleration's mean
+    variance (:func:`maglev_core.ride.guideway.spectral_lines`); the acceleration's mean
     square is sum |H(f_i)|^2 var_i (the steady state of the seeded realisations,
     whatever the seed).
     """
@@ -617,11 +600,11 @@ class RideTable:
                 "critical_mode": getattr(self.critical, "mode", None), "rows": self.to_rows()}
 
     def plot(self, ax=None, title=None, point="centre"):
-        from maglev_core.ride_plots import plot_wz_vs_speed
+        from maglev_core.plot.ride import plot_wz_vs_speed
         return plot_wz_vs_speed(self, ax=ax, title=title, point=point)
 
     def plot_psd(self, ax=None, title=None, point="centre", speeds=None):
-        from maglev_core.ride_plots import plot_accel_psd
+        from maglev_core.plot.ride import plot_accel_psd
         rows = [r for r in self.rows if r.stable]
         if speeds is not None:
             rows = [r for r in rows if any(abs(r.speed_kmh - s) < 1e-9 for s in speeds)]
@@ -657,8 +640,8 @@ def ride_table(params: VehicleParams, speeds_kmh, cl: float, cth: float, gains, 
 
 
 def critical_speed(params, cl, cth, gains, control_rate_hz=None, delay_samples=0):
-    """The loop's critical speed (:class:`maglev_core.stability.CriticalSpeedSolver`)."""
-    from maglev_core.stability import CriticalSpeedSolver
+    """The loop's critical speed (:class:`maglev_core.analysis.search.CriticalSpeedSolver`)."""
+    from maglev_core.analysis.search import CriticalSpeedSolver
     solver = CriticalSpeedSolver(params)
     if delay_samples:
         return solver.critical_speed(cl, cth, gains, control_rate_hz, delay_samples=delay_samples)
@@ -710,20 +693,8 @@ class RideTimeResponse:
         return complex(2.0 * np.mean(a[sel] * np.exp(-2j * math.pi * freq_hz * t[sel])))
 
     def plot(self, point="centre", ax=None, title=None):
-        from maglev_core.ride_plots import plot_ride_time
+        from maglev_core.plot.ride import plot_ride_time
         return plot_ride_time(self, point=point, ax=ax, title=title)
-
-
-def _foh(A, B, dt):
-    """x(dt) = Phi x + G0 w0 + G1 (w1 - w0) for w linear over the step."""
-    from scipy.linalg import expm
-    n, m = B.shape
-    M = np.zeros((n + 2 * m, n + 2 * m))
-    M[:n, :n] = A
-    M[:n, n:n + m] = B
-    M[n:n + m, n + m:] = np.eye(m) / dt
-    E = expm(M * dt)
-    return E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
 
 
 def time_response(params: VehicleParams, speed_kmh: float, cl: float, cth: float, gains, profile,
@@ -750,7 +721,7 @@ def time_response(params: VehicleParams, speed_kmh: float, cl: float, cth: float
         t = np.arange(steps + 1) * h
         W = np.hstack(inp.series(start_m + v * t, v))
         Acl, Ecl = loop.continuous_closed_loop()
-        Phi, G0, G1 = _foh(Acl, Ecl, h)
+        Phi, G0, G1 = foh(Acl, Ecl, h)
         drive = W[:-1] @ (G0 - G1).T + W[1:] @ G1.T
         Z = np.zeros((steps + 1, Acl.shape[0]))
         PhiT = Phi.T
@@ -767,7 +738,7 @@ def time_response(params: VehicleParams, speed_kmh: float, cl: float, cth: float
         nfine = periods * m
         t = np.arange(nfine + 1) * h
         W = np.hstack(inp.series(start_m + v * t, v))
-        Phi, G0, G1 = _foh(loop.A, np.hstack([loop.Bu, loop.Ew]), h)
+        Phi, G0, G1 = foh(loop.A, np.hstack([loop.Bu, loop.Ew]), h)
         G0u, Gw0, Gw1 = G0[:, :16], (G0[:, 16:] - G1[:, 16:]), G1[:, 16:]
         PhiT = Phi.T
         # one control period: x_(k+1) = PhiP x_k + GamP u_k + drive_k

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from maglev_core.modes import DYNAMIC, MAGNET_LOCK, STABLE, STATIC  # noqa: F401 (re-exported)
-from maglev_core.plant import STOP_TOLERANCE_M
+from maglev_core.model.plant import STOP_TOLERANCE_M
 
 #: Unstable modes slower than this count as static (Hz).
 STATIC_FREQUENCY_HZ = 0.5

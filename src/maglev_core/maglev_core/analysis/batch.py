@@ -1,6 +1,6 @@
 """Batched critical-speed search: many operating configurations at once.
 
-The algorithm is the one of :class:`maglev_core.stability.CriticalSpeedSolver`
+The algorithm is the one of :class:`maglev_core.analysis.search.CriticalSpeedSolver`
 (grid in sqrt(q) up to the magnet-lock or maximum load, the golden-section bump
 check where the grid saw no crossing, Brent's method on the first bracket), run
 in lock-step over a batch of points, so that
@@ -17,10 +17,11 @@ in lock-step over a batch of points, so that
 Every point equals ``CriticalSpeedSolver.critical_speed`` at the same point to
 the solver's tolerance (tests/test_maps.py). Uniform PD/PID gains and delay 0 are
 handled here; other loops (per-frame gains, computation delay) go through the
-per-point solver (:func:`solve_points` does the dispatch).
+per-point solver (:func:`maglev_core.analysis.search.critical_speeds` does the dispatch: the one
+search API for a point and a batch).
 
 Each point carries its own vehicle parameters, so a Monte-Carlo sample of
-vehicles (maglev_core.robust) is one batch too.
+vehicles (maglev_core.study.robust) is one batch too.
 """
 from __future__ import annotations
 
@@ -31,13 +32,11 @@ import numpy as np
 
 from maglev_core import model
 from maglev_core.model import KMH, Gains
-from maglev_core.params import VehicleParams
-from maglev_core.stability import (DYNAMIC, MAGNET_LOCK, STABLE, STATIC, CriticalSpeedSolver,
-                                   DEFAULT_MAX_SPEED_KMH, classify_eigenvalue)
+from maglev_core.model.params import VehicleParams
+from maglev_core.modes import DYNAMIC, MAGNET_LOCK, MODE_CODE
+from maglev_core.analysis.eigen import DEFAULT_MAX_SPEED_KMH, classify_eigenvalue
+from maglev_core.analysis.bracket import refine_bumps
 
-#: integer codes of the failure modes (netCDF-friendly); index = code
-MODES = (STABLE, DYNAMIC, STATIC, MAGNET_LOCK)
-MODE_CODE = {m: i for i, m in enumerate(MODES)}
 
 
 @dataclass
@@ -275,7 +274,7 @@ class _Evaluator:
 
 
 # --------------------------------------------------------------------------
-# vectorised Brent (the same iteration as stability._brent, element-wise)
+# vectorised Brent (the same iteration as bracket.brent, element-wise)
 # --------------------------------------------------------------------------
 def _brent_vec(f, a, b, fa, fb, rtol):
     a, b, fa, fb = (np.array(x, dtype=float) for x in (a, b, fa, fb))
@@ -328,10 +327,6 @@ def _brent_vec(f, a, b, fa, fb, rtol):
 # --------------------------------------------------------------------------
 # the batched search
 # --------------------------------------------------------------------------
-def _refine_bumps_scalar(f, rs, fs):
-    return CriticalSpeedSolver._refine_bumps(f, rs, fs)
-
-
 def solve_batch(params_list, cl, cth, kp, kd, ki=0.0, control_rate_hz=None, *, grid=10,
                 rtol=1e-6, max_speed_kmh=DEFAULT_MAX_SPEED_KMH, seed_order=None,
                 stats=None) -> BatchResult:
@@ -417,7 +412,7 @@ def solve_batch(params_list, cl, cth, kp, kd, ki=0.0, control_rate_hz=None, *, g
         def f1(x, i=i):
             return float(ev.margin(np.array([i]), np.array([x * x]))[0])
         rs = [r_top[i] * k / grid for k in range(grid + 1)]
-        br = _refine_bumps_scalar(f1, rs, list(fs[i]))
+        br = refine_bumps(f1, rs, list(fs[i]))
         if br is not None:
             lo[i], hi[i], flo[i], fhi[i] = br
     bracketed = np.flatnonzero(~np.isnan(hi) & ~at_rest)

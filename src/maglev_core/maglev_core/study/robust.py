@@ -28,16 +28,17 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from maglev_core import fastsolve, model
-from maglev_core.fastsolve import MODES
+from maglev_core import model
+from maglev_core.analysis import batch
+from maglev_core.modes import MODES
 from maglev_core.model import KMH, Gains
-from maglev_core.params import _SCHEMA, VehicleParams
-from maglev_core.stability import (DEFAULT_MAX_SPEED_KMH, MAGNET_LOCK, STABLE,
-                                   CriticalSpeedSolver)
+from maglev_core.model.params import _SCHEMA, VehicleParams
+from maglev_core.modes import MAGNET_LOCK, STABLE
+from maglev_core.analysis.eigen import DEFAULT_MAX_SPEED_KMH
+from maglev_core.analysis.search import CriticalSpeedSolver
+from maglev_core.errors import UncertaintyError  # noqa: F401 (raised here; importable from here)
 
 
-class UncertaintyError(ValueError):
-    """A malformed uncertainty file; the message names the file, the key and the value."""
 
 
 #: vehicle-file key -> VehicleParams attribute (scalar entries only)
@@ -303,7 +304,7 @@ def evaluate_values(params, spec, names, values):
         kp.append(c)
         kd.append(d)
         ki.append(e)
-    r = fastsolve.solve_batch(plist, np.array(cl), np.array(cth), np.array(kp), np.array(kd),
+    r = batch.solve_batch(plist, np.array(cl), np.array(cth), np.array(kp), np.array(kd),
                               np.array(ki), spec.control_rate_hz, max_speed_kmh=spec.max_speed_kmh)
     return r.critical_speed_kmh, r.mode
 
@@ -331,7 +332,7 @@ def _config_matrix(params, spec, overrides, q):
     """Closed-loop matrix (continuous, or the sampled transition matrix) at pressure q."""
     names = list(overrides)
     p, cl, cth, kp, kd, ki = apply_values(params, spec, names, [overrides[k] for k in names])
-    P = fastsolve._Plant([p], np.array([cl]), np.array([cth]), kp, kd, ki)
+    P = batch._Plant([p], np.array([cl]), np.array([cth]), kp, kd, ki)
     idx = np.array([0])
     if spec.control_rate_hz is None:
         return P.continuous(idx, np.array([q]))[0]
@@ -522,7 +523,7 @@ class RobustResult:
 
     def plot(self, kind="cdf", ax=None, title=None):
         """``cdf`` (default), ``hist``, ``sobol`` (bars of S1/ST) or ``tornado`` (elasticities)."""
-        from maglev_core.plotting_study import plot_robust
+        from maglev_core.plot.study import plot_robust
         return plot_robust(self, kind=kind, ax=ax, title=title)
 
 
@@ -537,7 +538,7 @@ def robust_study(params: VehicleParams, spec: UncertaintySpec, samples: int, see
                  engine=None, chunk_size=None, sobol_base=None, sobol=True, local=True,
                  progress=None, partial_dir=None) -> RobustResult:
     """Monte-Carlo, Sobol and local sensitivities of the critical speed (see module doc)."""
-    from maglev_core.engine import LocalEngine, progress_bar, require
+    from maglev_core.study.engine import LocalEngine, progress_bar, require
     if samples < 2:
         raise ValueError(f"samples must be at least 2, got {samples}")
     if seed < 0:
@@ -569,7 +570,7 @@ def robust_study(params: VehicleParams, spec: UncertaintySpec, samples: int, see
         if partial_dir:
             import hashlib
             import json as _json
-            from maglev_core.maps import _PartialStore
+            from maglev_core.study.maps import _PartialStore
             key = hashlib.sha256(_json.dumps({"spec": repr(spec), "params": repr(params), "n": samples,
                                               "seed": seed, "cs": cs, "sobol": sobol_base if sobol else None,
                                               "kinds": [t[:3] for t in tasks]}).encode()).hexdigest()[:16]

@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_core.errors import GuidewayError  # noqa: F401 (raised here; importable from here)
+
 #: German high-speed spectra: Omega_c, Omega_r (rad/m) and A_v (m rad) per disturbance level.
 GERMAN_OMEGA_C = 0.8246
 GERMAN_OMEGA_R = 0.0206
@@ -53,8 +55,6 @@ DEFAULT_BAND_M = (1.0, 200.0)
 DEFAULT_LINES = 2000
 
 
-class GuidewayError(ValueError):
-    """A guideway description is malformed; the message names the file/key."""
 
 
 # --------------------------------------------------------------------------

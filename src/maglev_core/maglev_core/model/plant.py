@@ -37,7 +37,8 @@ import numpy as np
 
 from maglev_core import model
 from maglev_core.model import AeroLoad
-from maglev_core.params import VehicleParams
+from maglev_core.model.params import VehicleParams
+from maglev_core.model.statespace import foh, guideway_input_matrix, zoh
 
 #: A magnet whose gap is within this of the mechanical stop counts as at the stop (m): the one
 #: threshold of the plant, its node, and the judging of measured gaps.
@@ -365,10 +366,9 @@ class LinearPlant:
         key = ("gw", round(dt, 12))
         F = self._cache.get(key)
         if F is None:
-            from maglev_core.ride import guideway_input_matrix, _foh
             ss = model.state_space(self.p, self._eq, model.Gains(0.0, 0.0))
             Ew = guideway_input_matrix(self.p, self._eq)
-            Phi, G0, G1 = _foh(ss.A[:36, :36], np.hstack([ss.B[:36, 20:36], Ew]), dt)
+            Phi, G0, G1 = foh(ss.A[:36, :36], np.hstack([ss.B[:36, 20:36], Ew]), dt)
             F = self._cache[key] = (Phi, G0[:, :16], G0[:, 16:] - G1[:, 16:], G1[:, 16:], ss.A[:36, :36],
                                     ss.B[:36, 20:36], Ew)
         return F
@@ -377,9 +377,8 @@ class LinearPlant:
         key = round(dt, 12)
         F = self._cache.get(key)
         if F is None:
-            from maglev_core.stability import _zoh
             ss = model.state_space(self.p, self._eq, model.Gains(0.0, 0.0))
-            Phi, Gam = _zoh(ss.A, ss.B[:, 20:36], dt)
+            Phi, Gam = zoh(ss.A, ss.B[:, 20:36], dt)
             F = self._cache[key] = (Phi, Gam)
         return F
 
@@ -411,7 +410,6 @@ class LinearPlant:
         """d^2 q/dt^2 of the 10 DOFs now (deviation from the equilibrium), last voltages held."""
         mats = self._cache.get("acc")
         if mats is None:
-            from maglev_core.ride import guideway_input_matrix
             ss = model.state_space(self.p, self._eq, model.Gains(0.0, 0.0))
             mats = self._cache["acc"] = (ss.A[1:20:2, :36].copy(), ss.B[1:20:2, 20:36].copy(),
                                          guideway_input_matrix(self.p, self._eq)[1:20:2])
@@ -456,7 +454,7 @@ def _init_guideway(plant):
 
 
 def _set_guideway(plant, profile, start_m):
-    from maglev_core.guideway import GuidewayInput
+    from maglev_core.ride.guideway import GuidewayInput
     plant._gw = None if profile is None else GuidewayInput(profile, plant.p, start_m)
     plant._gw_start = float(start_m)
     _reset_guideway(plant)

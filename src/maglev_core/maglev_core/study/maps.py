@@ -6,8 +6,8 @@ the others fixed (fixed gains may be per frame), for one or several load cases
 same point (to the solver's tolerance); the paper's Figs. 11-15 and 19 are 1-D cuts.
 
 Computation is split into chunks of consecutive points (C order, last axis fastest)
-run on an :mod:`maglev_core.engine`; within a chunk the points go through the batched
-search of :mod:`maglev_core.fastsolve` (shared zero-order hold, stacked eigenvalue
+run on an :mod:`maglev_core.study.engine`; within a chunk the points go through the batched
+search of :mod:`maglev_core.analysis.batch` (shared zero-order hold, stacked eigenvalue
 solves, brackets seeded from the neighbour's root). Finished chunks can be written to
 a partial-results folder so an interrupted map resumes.
 """
@@ -23,20 +23,18 @@ from pathlib import Path
 
 import numpy as np
 
-from maglev_core import fastsolve
-from maglev_core.fastsolve import MODE_CODE, MODES, BatchResult
-from maglev_core.params import VehicleParams
-from maglev_core.stability import DEFAULT_MAX_SPEED_KMH, STABLE
+from maglev_core.analysis.batch import BatchResult
+from maglev_core.analysis.search import critical_speeds
+from maglev_core.modes import MODE_CODE, MODES
+from maglev_core.model.params import VehicleParams
+from maglev_core.modes import STABLE
+from maglev_core.analysis.eigen import DEFAULT_MAX_SPEED_KMH
 
 #: the parameters a map can sweep (also the netCDF dimension names)
 MAP_AXES = ("kp", "kd", "ki", "control_rate", "delay_samples", "cl", "cth")
 AXIS_UNITS = {"kp": "V/m", "kd": "V s/m", "ki": "V/(m s)", "control_rate": "Hz",
               "delay_samples": "1", "cl": "1", "cth": "1"}
-AXIS_LABELS = {"kp": "$k_p$ (V/m)", "kd": "$k_d$ (V s/m)", "ki": "$k_i$ (V/(m s))",
-               "control_rate": "control rate (Hz)", "delay_samples": "delay (samples)",
-               "cl": "$C_L$", "cth": r"$C_\theta$"}
-#: colours of the failure-mode regions (index = mode code)
-MODE_COLOURS = ("#d9d9d9", "#e6550d", "#3182bd", "#31a354")
+
 
 
 @dataclass(frozen=True)
@@ -138,65 +136,15 @@ def _jsonable(spec):
             "operating_speed_kmh": spec.operating_speed_kmh, "max_speed_kmh": spec.max_speed_kmh}
 
 
-def _gains_of(point, frame_gains):
-    from maglev_core.model import Gains
-    if frame_gains is not None:
-        from maglev_core.model import LoopGains, simplify_gains
-        return simplify_gains(LoopGains.per_frame([Gains(*g) for g in frame_gains]))
-    return Gains(point["kp"], point["kd"], point["ki"])
-
 
 # --------------------------------------------------------------------------
 # one chunk (runs on a worker)
 # --------------------------------------------------------------------------
-def solve_points(params: VehicleParams, points, frame_gains=None,
-                 max_speed_kmh=DEFAULT_MAX_SPEED_KMH, fast=True, stats=None) -> BatchResult:
-    """Critical speed of each point (dicts with kp, kd, ki, cl, cth, control_rate, delay_samples).
-
-    Points with uniform gains and no delay go through the batched search (grouped by
-    control rate, in the given order so neighbours seed each other); the others, or all
-    with ``fast=False``, through the per-point :class:`CriticalSpeedSolver`.
-    """
-    from maglev_core.model import Gains
-    from maglev_core.stability import CriticalSpeedSolver
-    points = list(points)
-    n = len(points)
-    out = BatchResult.empty(n)
-    gains = [_gains_of(p, frame_gains) for p in points]
-    use_fast = [fast and fastsolve.fast_path_applies(g, p["delay_samples"])
-                for g, p in zip(gains, points)]
-    groups = {}
-    for i, (p, f) in enumerate(zip(points, use_fast)):
-        if f:
-            groups.setdefault((p["control_rate"], p["ki"] != 0.0), []).append(i)
-    for (rate, _pid), idx in groups.items():
-        idx = np.array(idx)
-        arr = lambda k: np.array([points[i][k] for i in idx], dtype=float)  # noqa: E731
-        res = fastsolve.solve_batch(params, arr("cl"), arr("cth"), arr("kp"), arr("kd"), arr("ki"),
-                                    rate, max_speed_kmh=max_speed_kmh,
-                                    seed_order=np.arange(len(idx)), stats=stats)
-        out.put(idx, res)
-    slow = [i for i, f in enumerate(use_fast) if not f]
-    if slow:
-        solver = CriticalSpeedSolver(params, max_speed_kmh=max_speed_kmh)
-        res = []
-        for i in slow:
-            p = points[i]
-            g = gains[i]
-            if not isinstance(g, Gains) or p["delay_samples"]:
-                r = solver.critical_speed(p["cl"], p["cth"], g, p["control_rate"],
-                                          delay_samples=p["delay_samples"])
-            else:
-                r = solver.critical_speed(p["cl"], p["cth"], g, p["control_rate"])
-            res.append(r)
-        out.put(np.array(slow), fastsolve.result_from_critical(res))
-    return out
-
 
 def _map_chunk(params, points, frame_gains, max_speed_kmh, fast):
     import time
     c0 = time.process_time()
-    out = _pack(solve_points(params, points, frame_gains, max_speed_kmh, fast))
+    out = _pack(critical_speeds(params, points, frame_gains, max_speed_kmh, fast))
     out["cpu_s"] = np.float64(time.process_time() - c0)   # the worker's compute time
     return out
 
@@ -256,7 +204,7 @@ class StabilityMap:
 
     def to_xarray(self):
         """An ``xarray.Dataset`` (needs the ``study`` extra)."""
-        from maglev_core.engine import require
+        from maglev_core.study.engine import require
         xr = require("xarray", "study")
         dims = self.spec.dims
         dv = {
@@ -308,7 +256,7 @@ class StabilityMap:
         if path.endswith(".nc"):
             ds.to_netcdf(path, engine="scipy")
         elif path.endswith(".zarr"):
-            from maglev_core.engine import require
+            from maglev_core.study.engine import require
             require("zarr", "study")
             ds.to_zarr(path, mode="w")
         else:
@@ -391,7 +339,7 @@ class StabilityMap:
 
     def plot(self, ax=None, title=None):
         """2-D: mode regions and critical-speed contours; 1-D: the paper's curve by mode."""
-        from maglev_core.plotting_study import plot_map
+        from maglev_core.plot.study import plot_map
         return plot_map(self, ax=ax, title=title)
 
 
@@ -407,14 +355,14 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
 
     Parameters
     ----------
-    engine : :class:`maglev_core.engine.Engine` or None (LocalEngine on all cores)
+    engine : :class:`maglev_core.study.engine.Engine` or None (LocalEngine on all cores)
     chunk_size : points per chunk (default :func:`default_chunk_size`)
     partial_dir : folder for finished chunks; chunks already there (same study) are
         not recomputed, so an interrupted map resumes
     progress : None (a bar when stderr is a terminal), True or False
     fast : False sends every point through the per-point solver (the reference)
     """
-    from maglev_core.engine import LocalEngine, progress_bar
+    from maglev_core.study.engine import LocalEngine, progress_bar
     own = engine is None
     engine = engine or LocalEngine()
     try:
@@ -502,7 +450,7 @@ def partial_dir_for(out_path) -> Path:
 
 def load_map(path):
     """Open a map written by :meth:`StabilityMap.save` as an xarray Dataset."""
-    from maglev_core.engine import require
+    from maglev_core.study.engine import require
     xr = require("xarray", "study")
     path = str(path)
     if path.endswith(".zarr"):

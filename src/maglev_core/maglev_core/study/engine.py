@@ -23,10 +23,9 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from maglev_core.blas import THREAD_VARS, one_blas_thread
+from maglev_core.errors import MissingExtra  # noqa: F401 (raised here; importable from here)
 
 
-class MissingExtra(ImportError):
-    """An optional dependency of a study is not installed; the message names the extra."""
 
 
 def require(module: str, extra: str):

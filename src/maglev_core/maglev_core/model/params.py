@@ -12,15 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_core.errors import ParameterError  # noqa: F401 (raised here; importable from here)
+
 #: Name of the default parameter file (TR08 with the ERRATA values).
 DEFAULT_VEHICLE_FILE = "vehicle_tr08.yaml"
 
 
-class ParameterError(ValueError):
-    """A parameter file is missing, malformed or physically invalid.
-
-    The message names the file, the key and the expected unit.
-    """
 
 
 # key -> (section, yaml key, unit, kind, count)
@@ -119,7 +116,7 @@ class VehicleParams:
 
 
 #: The vehicle file shipped inside this distribution (works without ROS and without the repo).
-PACKAGED_VEHICLE_FILE = Path(__file__).resolve().parent / "data" / DEFAULT_VEHICLE_FILE
+PACKAGED_VEHICLE_FILE = Path(__file__).resolve().parent.parent / "data" / DEFAULT_VEHICLE_FILE
 
 
 def default_config_dir() -> Path:
@@ -227,3 +224,18 @@ def load_vehicle_params(path=None) -> VehicleParams:
     except yaml.YAMLError as exc:
         raise ParameterError(f"{path}: not valid YAML ({exc})") from None
     return params_from_dict(data, source=str(path))
+
+
+# the vehicle's dimensions (Eq. 1, 16)
+#: Names of the 10 mechanical degrees of freedom, in the order of Eq. (1)/(16).
+DOF_NAMES = ("z_c", "theta_c", "z_b1", "theta_b1", "z_b2", "theta_b2",
+             "z_b3", "theta_b3", "z_b4", "theta_b4")
+N_DOF = 10
+N_MAGNETS = 16
+N_STATES = 36
+
+#: Names of the 36 states of Eq. (16).
+STATE_NAMES = tuple(
+    [n for d in DOF_NAMES for n in (d, d + "_dot")]
+    + [f"i_{j}{k}" for j in range(1, 5) for k in range(1, 5)])
+

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from maglev_core.modes import MODES, DYNAMIC, MAGNET_LOCK, STABLE, STATIC
-from maglev_core.plotting import MODE_STYLE, _axes
+from maglev_core.plot.figures import _axes
+from maglev_core.plot.labels import AXIS_LABELS, MODE_STYLE
 
 _MODE_ORDER = MODES
 _MODE_FILL = {STABLE: "#e0e0e0", DYNAMIC: "#fcbba1", STATIC: "#c6dbef", MAGNET_LOCK: "#dadaeb"}
@@ -34,7 +35,6 @@ def plot_map(m, ax=None, title=None):
     """2-D map: failure-mode regions (filled) and labelled contours of critical speed
     (operating speed in bold when given); 1-D: critical speed against the swept value,
     markers by failure mode (the paper's Figs. 11-15)."""
-    from maglev_core.maps import AXIS_LABELS
     if m.spec.load_cases:
         m = m.worst_case()
     names = [a for a, _ in m.spec.axes]
@@ -87,7 +87,6 @@ def _nice_levels(lo, hi, n=10):
 
 
 def _plot_cut(m, ax, title):
-    from maglev_core.maps import AXIS_LABELS
     ax = _axes(ax)
     name = m.spec.axes[0][0]
     x = np.asarray(m.spec.axes[0][1], dtype=float)

@@ -1,0 +1,2 @@
+"""Analyses of the linearised loop: eigenvalues, the critical-speed search, sweeps and loci,
+time responses, and verdicts from signals (observe, records)."""

@@ -1,0 +1,1 @@
+"""Every figure and axis label (matplotlib, imported only when a plot is asked for)."""

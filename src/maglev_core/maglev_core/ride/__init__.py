@@ -1,0 +1,1 @@
+"""Ride quality: guideway irregularity and the car body's response to it."""
