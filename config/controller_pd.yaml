@@ -1,8 +1,8 @@
-# Gains for the per-frame controllers (Table 1's first set). The frame
-# parameter is set per node by the launch file.
+# GENERATED from maglev_controller/controller_params.py by
+# `python -m maglev_bringup.param_docs --write`: do not edit.
+# Gains of the per-frame controllers; the launch file sets `frame` per node.
 /**:
   ros__parameters:
-    kp: 1800.0                # V/m
-    kd: 200.0                 # V s/m
-    ki: 50.0                  # V/(m s), pid only
-    control_rate_hz: 1000.0
+    kp: 1800.0  # proportional gain (V/m); [0.0, 10000000]
+    kd: 200.0  # derivative gain (V s/m); [0.0, 10000000]
+    ki: 50.0  # integral gain (pid only) (V/(m s)); [0.0, 10000000]

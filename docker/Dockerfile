@@ -67,7 +67,7 @@ RUN . "/opt/ros/${ROS_DISTRO}/setup.bash" \
 # 4. Smoke test of the built image: the node modules import with Ubuntu's numpy/scipy and the
 #    core computes Table 1 and 2 (no DDS traffic, no node started).
 RUN . "/opt/ros/${ROS_DISTRO}/setup.bash" && . /ws/install/setup.bash \
-    && python3 -c "import maglev_sim.plant_node, maglev_sim.aero_node, maglev_controller.controller_node, maglev_monitor.monitor_node, maglev_monitor.recorder_node" \
+    && python3 -c "import maglev_sim.plant_node, maglev_sim.aero_node, maglev_controller.controller_node, maglev_monitor.monitor_node, maglev_log.nodes.recorder_node" \
     && for p in maglev_sim maglev_controller maglev_monitor maglev_bringup; do ros2 pkg executables "$p"; done \
     && ros2 run maglev_bringup maglev tables > /dev/null
 

@@ -8,7 +8,7 @@ Prints, for the default demo (config/scenarios/demo_ramp_dynamic.yaml: nonlinear
 * for comparison, unpaced with the four controllers in a process of their own
   (``controller.process: own``; the default hosts them in the plant's process) and the ratio;
 * beside them, the raw rclpy ping-pong rate between two processes measured in the same run
-  (scripts/bench_pingpong.py: the shipped ros_io wait-set path), the ceiling of any lock-step loop
+  (scripts/bench_pingpong.py: the shipped wait-set path), the ceiling of any lock-step loop
   on this host right now.
 
 Every process runs without real-time privileges: the runs are started through

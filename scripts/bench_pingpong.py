@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
-"""Two-process rclpy round trips through the shipped transport (maglev_interfaces.ros_io).
+"""Two-process rclpy round trips through the shipped transport (maglev_interfaces.wait, .codecs, .qos).
 
 The ceiling of any lock-step loop on this host right now: a ``ping`` process publishes the
-/clock-sized message of step k (``ros_io.ClockCodec``, raw CDR, reliable as the plant
-publishes), a ``pong`` process takes it raw through ``ros_io.WaitLoop``/``take_raw`` (best
+/clock-sized message of step k (``codecs.ClockCodec``, raw CDR, reliable as the plant
+publishes), a ``pong`` process takes it raw through ``wait.WaitLoop``/``take_raw`` (best
 effort, as the controllers read) and answers with the same stamp; ping waits for the answer
 before step k + 1. Prints the round trips per second. Used by scripts/bench_closed_loop.py;
 the findings behind the node design are in docs/lockstep_findings.md.
@@ -21,21 +21,22 @@ def _role(name, seconds):
     import rclpy
     from rosgraph_msgs.msg import Clock
 
-    from maglev_interfaces import ros_io
+    from maglev_interfaces import codecs, wait
+    from maglev_interfaces.qos import qos_for
     rclpy.init()
     node = rclpy.create_node(f"maglev_pingpong_{name}")
     mine, theirs = ("/maglev_bench/ping", "/maglev_bench/pong") if name == "ping" else \
         ("/maglev_bench/pong", "/maglev_bench/ping")
-    pub = node.create_publisher(Clock, mine, ros_io.source_qos())
-    sub = node.create_subscription(Clock, theirs, lambda m: None, ros_io.sensor_qos(), raw=True)
-    loop = ros_io.WaitLoop(node, [sub])
-    codec = ros_io.ClockCodec()
+    pub = node.create_publisher(Clock, mine, qos_for("/clock", "publisher"))
+    sub = node.create_subscription(Clock, theirs, lambda m: None, qos_for("/clock", "lockstep"), raw=True)
+    loop = wait.WaitLoop(node, [sub])
+    codec = codecs.ClockCodec()
     publish = pub.handle.publish_raw
     try:
         if name == "pong":
             while True:
                 if loop.wait(0.5):
-                    for raw in ros_io.take_raw(sub, Clock):
+                    for raw in wait.take_raw(sub, Clock):
                         publish(raw)
         while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
             loop.wait(0.05)
@@ -46,7 +47,7 @@ def _role(name, seconds):
             deadline = time.monotonic() + 0.05
             while not got:
                 if loop.wait(max(deadline - time.monotonic(), 0.0)):
-                    got = any(ros_io.ClockCodec.decode(r) == k for r in ros_io.take_raw(sub, Clock))
+                    got = any(codecs.ClockCodec.decode(r) == k for r in wait.take_raw(sub, Clock))
                 elif time.monotonic() >= deadline:
                     break            # lost before the match settled: say it again
             if not got:
@@ -84,7 +85,7 @@ def main():
     if out.returncode != 0:
         print(out.stderr, file=sys.stderr)
         return out.returncode
-    print(f"{out.stdout.strip()} round trips/s (two processes, ros_io raw wait-set path, "
+    print(f"{out.stdout.strip()} round trips/s (two processes, the raw wait-set path, "
           "reliable writer, best-effort reader)")
     return 0
 

@@ -40,11 +40,13 @@ GENERATOR = textwrap.dedent(r'''
     from std_msgs.msg import Float64, Float64MultiArray, String
     from maglev_interfaces import cdr
     from maglev_interfaces import contract
-    from maglev_interfaces import ros_io
+    from maglev_interfaces import codecs
+    from maglev_interfaces.qos import qos_for
     factor, seconds = float(sys.argv[1]), float(sys.argv[2])
     rclpy.init()
     n = Node("maglev_load_generator")
-    sq, st, rq = ros_io.sensor_qos(), ros_io.state_qos(), ros_io.stream_qos()
+    sq, st, rq = (qos_for(contract.CLOCK, "lockstep"), qos_for(contract.AERO, "publisher"),
+                  qos_for(contract.DIAGNOSTICS, "publisher"))
     names = contract.magnet_names()
     pubs = {
         contract.CLOCK: (n.create_publisher(Clock, contract.CLOCK, sq), None),
@@ -56,7 +58,7 @@ GENERATOR = textwrap.dedent(r'''
         contract.MONITOR_EIGENVALUES: (n.create_publisher(Float64MultiArray, "maglev/monitor/eigenvalues", st), None),
     }
     volt = {j: n.create_publisher(JointState, f"maglev/frame{j}/voltage", sq) for j in range(1, 5)}
-    gains = {j: n.create_publisher(String, f"maglev/frame{j}/gains", ros_io.latched_qos()) for j in range(1, 5)}
+    gains = {j: n.create_publisher(String, f"maglev/frame{j}/gains", qos_for(contract.gains_topic(j), "publisher")) for j in range(1, 5)}
     allpubs = [p for p, _ in pubs.values()] + list(volt.values()) + list(gains.values())
     t0 = time.monotonic()
     while any(p.get_subscription_count() < 1 for p in allpubs):
@@ -64,10 +66,10 @@ GENERATOR = textwrap.dedent(r'''
             print(json.dumps({"error": "recorder did not subscribe"})); sys.exit(1)
         time.sleep(0.05)
     time.sleep(0.5)
-    cg = ros_io.JointStateCodec(names, fields=("position", "velocity"))
-    cc = ros_io.JointStateCodec(names, fields=("effort",))
-    cv = {j: ros_io.JointStateCodec(contract.frame_magnet_names(j), fields=("effort",)) for j in range(1, 5)}
-    clk = ros_io.ClockCodec()
+    cg = codecs.JointStateCodec(names, fields=("position", "velocity"))
+    cc = codecs.JointStateCodec(names, fields=("effort",))
+    cv = {j: codecs.JointStateCodec(contract.frame_magnet_names(j), fields=("effort",)) for j in range(1, 5)}
+    clk = codecs.ClockCodec()
     diag = cdr.encode_diagnostic_array(0, [{"level": 0, "name": "maglev stability monitor", "message": "ok",
                                             "hardware_id": "m", "values": {f"k{i}": "1.0" for i in range(18)}}])
     eig = cdr.encode_float64_multiarray(np.zeros(56), [("eigenvalue", 28, 56), ("re,im", 2, 2)])

@@ -73,14 +73,12 @@ def commands(out: Path, rate_hz: float) -> dict:
             args += ["--params-file", params, "-p", f"history_file:={hist}", "-p", "real_time_factor:=0.0",
                      "-p", f"control_rate_hz:={rate_hz}"]
         elif key == "pd":
-            args += ["--params-file", ctl, "-p", f"frame:={name[-1]}", "-p", "use_sim_time:=true",
-                     "-p", f"control_rate_hz:={rate_hz}"]
+            args += ["--params-file", ctl, "-p", f"frame:={name[-1]}", "-p", "use_sim_time:=true"]
         elif key == "recorder":
             args += ["-p", f"output:={out / 'recording'}"]      # the launch file gives only this
         else:
+            # the control rate is the plant's: the others learn it from its /maglev/loop
             args += ["--params-file", params, "-p", "use_sim_time:=true"]
-            if key == "monitor":
-                args += ["-p", f"control_rate_hz:={rate_hz}"]
         cmds[name] = executable(key) + args
     return cmds
 

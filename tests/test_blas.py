@@ -41,12 +41,12 @@ def test_one_blas_thread_covers_a_blas_loaded_later():
 
 
 def test_every_node_main_limits_blas():
-    """Every node executable starts with ros_io.prepare_process (run_node calls it first),
+    """Every node executable starts with ros_node.prepare_process (run_node calls it first),
     which sets the limit."""
     import ast
     from pathlib import Path
     src = Path(__file__).resolve().parent.parent / "src"
-    tree = ast.parse((src / "maglev_interfaces/maglev_interfaces/ros_io.py").read_text())
+    tree = ast.parse((src / "maglev_interfaces/maglev_interfaces/ros_node.py").read_text())
     funcs = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
 
     def calls(fn):
@@ -54,13 +54,13 @@ def test_every_node_main_limits_blas():
     assert "one_blas_thread" in calls(funcs["prepare_process"])
     c = calls(funcs["run_node"])
     assert "prepare_process" in c and c.index("prepare_process") < c.index("make_node")
-    nodes = list(src.glob("maglev_*/maglev_*/*_node.py"))
+    nodes = [f for f in src.glob("maglev_*/maglev_*/**/*_node.py") if f.name != "ros_node.py"]
     assert len(nodes) >= 6
     for f in nodes:
         main = next(n for n in ast.walk(ast.parse(f.read_text()))
                     if isinstance(n, ast.FunctionDef) and n.name in ("main", "_main"))
         body = [b for b in main.body if not (isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant))]
         first = ast.unparse(body[0])         # the first statement after the docstring
-        assert ("ros_io.run_node(" in first or first == "ros_io.prepare_process()"
+        assert (first.startswith("return run_node(") or first == "prepare_process()"
                 or "plant_node.main(" in first), \
-            f"{f.name}: {main.name}() starts with {first!r}, not ros_io.run_node / prepare_process"
+            f"{f.name}: {main.name}() starts with {first!r}, not run_node / prepare_process"

@@ -2,6 +2,7 @@
 import csv
 import json
 import subprocess
+import sys
 
 import pytest
 
@@ -139,3 +140,31 @@ def test_unexpected_error_is_no_usage_error(monkeypatch, capsys):
     assert "Traceback" in capsys.readouterr().err
     assert cli.main(["critical", "--params", "/nonexistent/vehicle.yaml"]) == 2
     assert "/nonexistent/vehicle.yaml" in capsys.readouterr().err
+
+
+def test_project_error_is_one_line_with_its_exit_code(monkeypatch, capsys):
+    """Any MaglevError is bad input: ``maglev CMD: error: MESSAGE``, exit status exc.exit_code (2);
+    a CliError is one too, printed bare."""
+    from maglev_bringup import cli, cli_common, cli_history, cli_ride, cli_study
+    from maglev_core.analysis import search as stability
+    from maglev_core.errors import MaglevError
+
+    class SomeProjectError(MaglevError):
+        pass
+
+    def bad_input(*a, **k):
+        raise SomeProjectError("/x/y.yaml: key z: expected metres")
+    monkeypatch.setattr(stability.CriticalSpeedSolver, "critical_speed", bad_input)
+    assert cli.main(["critical", "--cl", "0.6"]) == MaglevError.exit_code == 2
+    assert capsys.readouterr().err == "maglev critical: error: /x/y.yaml: key z: expected metres\n"
+    assert issubclass(cli.CliError, MaglevError)
+    assert cli.CliError is cli_common.CliError is cli_ride.CliError is cli_study.CliError is cli_history.CliError
+
+
+def test_module_run_reports_an_extension_error_in_one_line(tmp_path):
+    """Run as ``python -m maglev_bringup.cli`` (the ros2_ws/bin/maglev wrapper), an extension
+    module's CliError is the one main catches: printed bare, one line, exit 2."""
+    p = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "ride", "--lines", "0"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stderr == "maglev ride: --lines expects 1..100000, got 0\n"

@@ -329,7 +329,9 @@ def test_controller_gains_at_runtime(install_dir):
         ok = set_param("kp", 1500.0)
         assert ok.successful
         nan = set_param("kd", float("nan"))
-        assert not nan.successful and "must be finite" in nan.reason
+        assert not nan.successful and "kd" in nan.reason      # refused by the table's range
+        negative = set_param("kp", -100.0)
+        assert not negative.successful and "kp" in negative.reason
         text = set_param("kp", "fast")
         assert not text.successful
         t0 = time.time()

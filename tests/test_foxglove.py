@@ -342,7 +342,7 @@ def test_replay_of_a_rosbags_log_drives_a_fresh_monitor(synthetic, install_dir, 
     try:
         rp = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={rb}",
                              "-p", "rate:=1.0", "-p",
-                             r"include:=['/clock', '/maglev/(gaps|aero|speed|frame./gains)']",
+                             r"include:=['/clock', '/maglev/(gaps|aero|speed|loop|frame./gains)']",
                              "-p", "wait_for_subscribers:=['/maglev/gaps', '/maglev/frame1/gains']"],
                             capture_output=True, text=True, timeout=120)
         assert rp.returncode == 0, rp.stderr

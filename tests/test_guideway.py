@@ -9,7 +9,7 @@ from maglev_core.ride import guideway as gw
 from maglev_core import model
 from maglev_core.model.params import load_vehicle_params
 from maglev_core.model.plant import LinearPlant, NonlinearPlant
-from maglev_core.scenario import ScenarioError, scenario_from_dict, load_scenario
+from maglev_bringup.scenario import ScenarioError, scenario_from_dict, load_scenario
 
 P = load_vehicle_params(None)
 

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from maglev_sim.history import (COLUMNS, HistoryError, HistoryWriter, NullHistory, RecentStamps,
+from maglev_interfaces.lockstep import RecentStamps
+from maglev_sim.history import (COLUMNS, HistoryError, HistoryWriter, NullHistory,
                                 open_history, read_history, recover, stream_path, stream_rows)
 
 

@@ -63,7 +63,7 @@ def _nodes(mod, **overrides):
 def _entry_points(repo_root):
     import re
     eps = {}
-    for pkg in ("maglev_sim", "maglev_controller", "maglev_monitor"):
+    for pkg in ("maglev_sim", "maglev_controller", "maglev_monitor", "maglev_log"):
         text = (repo_root / "src" / pkg / "setup.py").read_text()
         eps[pkg] = set(re.findall(r"'(\w+) = ", text))
     return eps
@@ -89,7 +89,10 @@ def test_scenario_with_record_and_namespace(launch_module, repo_root, tmp_path):
     plant = by_name["maglev_plant"]["parameters"][0]
     scenario = yaml.safe_load(sc.read_text())
     assert plant["duration_s"] == scenario["duration_s"] and plant["model"] == "nonlinear"
-    assert plant["min_gap_subscribers"] == 6       # 4 controllers + monitor + recorder
+    # the participants the plant waits for, by name; the loop's facts are the plant's alone
+    assert plant["ack_from"] == ["maglev_recorder", "maglev_monitor"]
+    assert all("control_rate_hz" not in n["parameters"][0] and "vehicle_file" not in n["parameters"][0]
+               for name, n in by_name.items() if name != "maglev_plant")
     assert plant["history_file"] == str(tmp_path / "out" / "plant_history.npz")
     aero = by_name["maglev_aero"]["parameters"][0]
     assert (aero["profile"], aero["from_kmh"], aero["to_kmh"], aero["cl"]) == ("ramp", 380.0, 520.0, 0.6)

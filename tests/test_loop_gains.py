@@ -16,7 +16,7 @@ from maglev_core.analysis import eigen, search as stability
 from maglev_core.model import Gains, LoopGains, loop_gains, simplify_gains
 from maglev_core.model.params import load_vehicle_params
 from maglev_core.analysis.response import closed_loop_transition, linear_response
-from maglev_core.scenario import ScenarioError, scenario_from_dict
+from maglev_bringup.scenario import ScenarioError, scenario_from_dict
 from maglev_core.modes import DYNAMIC, STATIC
 from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_core.analysis.sweeps import critical_speed_sweep, eigenvalue_locus
@@ -158,12 +158,66 @@ def test_cli_frame_gains_and_delay(install_dir):
     assert bad.returncode == 2 and "4 comma-separated" in bad.stderr
 
 
-def test_solver_caches_are_bounded(params):
-    """A long-lived solver (the monitor's) forgets old gain sets: its caches stay bounded."""
+def _count_eigen_solves(monkeypatch, solver):
+    """Wrap ``solver._eigs``, the search's eigenvalue evaluation: the list returned gets one
+    entry per eigen-solve."""
+    calls = []
+    inner = solver._eigs
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return inner(*args, **kwargs)
+    monkeypatch.setattr(solver, "_eigs", counted)
+    return calls
+
+
+@pytest.mark.parametrize("rate", [None, 1000])
+def test_solver_cache_answers_a_repeat_without_eigen_solves(params, monkeypatch, rate):
+    """A repeated configuration (or the same load direction at another scale) is answered from
+    the cache, with no new eigen-solve, and equals what a solver that cannot cache (an LRU of
+    size 0) computes afresh on every call."""
+    g = Gains(1800, 200)
     s = CriticalSpeedSolver(params)
-    for i in range(stability.CACHE_SIZE + 20):
-        s.critical_speed(0.6, 0.0, Gains(1800 + i, 200))
-    assert len(s._cache) <= stability.CACHE_SIZE and len(s._builders) <= stability.CACHE_SIZE
-    # a recent entry is still cached (the same object comes back)
-    g = Gains(1800 + stability.CACHE_SIZE + 19, 200)
-    assert s.critical_speed(0.6, 0.0, g).critical_speed_kmh == s.critical_speed(0.6, 0.0, g).critical_speed_kmh
+    calls = _count_eigen_solves(monkeypatch, s)
+    first = s.critical_speed(0.6, 0.0, g, rate)
+    searched = len(calls)
+    assert searched > 0                                  # the counter sees the search
+    second = s.critical_speed(0.6, 0.0, g, rate)
+    scaled = s.critical_speed(1.2, 0.0, g, rate)         # same direction: same critical load
+    assert len(calls) == searched
+    assert scaled.critical_speed_kmh == pytest.approx(first.critical_speed_kmh / np.sqrt(2), rel=1e-12)
+
+    uncached = CriticalSpeedSolver(params)
+    uncached._cache = stability._LRU(0)
+    ucalls = _count_eigen_solves(monkeypatch, uncached)
+    a = uncached.critical_speed(0.6, 0.0, g, rate)
+    b = uncached.critical_speed(0.6, 0.0, g, rate)
+    assert len(ucalls) == 2 * searched                   # without the cache each call searches
+    assert first == second == a == b
+    assert first.critical_speed_kmh == pytest.approx(518.9 if rate is None else 468.3, rel=REL_TOL)
+
+
+def test_solver_caches_are_bounded_and_evict_the_least_recently_used(params, monkeypatch):
+    """A long-lived solver (the monitor's) forgets old gain sets and loads: each cache holds at
+    most CACHE_SIZE entries and drops the least recently used first (shown with CACHE_SIZE 3)."""
+    s = CriticalSpeedSolver(params)
+    assert s._cache.size == s._builders.size == s._slopes.size == stability.CACHE_SIZE
+    monkeypatch.setattr(stability, "CACHE_SIZE", 3)
+    s = CriticalSpeedSolver(params)
+    calls = _count_eigen_solves(monkeypatch, s)
+
+    def solves(g, cth=0.0):
+        n = len(calls)
+        s.critical_speed(0.6, cth, g)
+        return len(calls) - n
+    g = [Gains(1800 + 20 * i, 200) for i in range(4)]
+    assert all(solves(gi) > 0 for gi in g[:3])           # the cache is full: g0, g1, g2
+    assert solves(g[0]) == 0                             # a hit, now the most recently used
+    assert solves(g[3]) > 0                              # evicts g1, the least recently used
+    assert len(s._cache) == len(s._builders) == 3
+    assert solves(g[0]) == 0 and solves(g[2]) == 0 and solves(g[3]) == 0
+    assert solves(g[1]) > 0                              # forgotten: searched again
+    assert solves(g[1]) == 0
+    for k in range(1, 5):                                # other load directions, one slope each
+        assert solves(g[1], cth=0.1 * k) > 0
+    assert len(s._slopes) == len(s._cache) == 3

@@ -82,6 +82,12 @@ def test_runtime_gain_change_moves_prediction(install_dir):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         pa = node.create_publisher(WrenchStamped, "/maglev/aero", latched)
         ps = node.create_publisher(Float64, "/maglev/speed", latched)
+        # what the plant declares: the loop runs at 1 kHz with no delay, the installed vehicle
+        from std_msgs.msg import String
+        pl = node.create_publisher(String, "/maglev/loop", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        pl.publish(String(data=json.dumps({"control_rate_hz": 1000.0, "delay_samples": 0, "vehicle_file": "",
+                                           "model": "nonlinear", "node": "/monitor_tester"})))
         load = aero_load(p, 400 / 3.6, 0.6, 0.0)
         w = WrenchStamped()
         w.wrench.force.z = load.lift

@@ -79,8 +79,8 @@ def _names(path):
 
 def test_qos_is_defined_once():
     """The topics' QoS lives in contract.OFFERED_QOS / LOCKSTEP_READER_QOS; only
-    maglev_interfaces/ros_io.py turns it into rclpy policies."""
-    home = SRC / "maglev_interfaces" / "maglev_interfaces" / "ros_io.py"
+    maglev_interfaces/qos.py turns it into rclpy policies."""
+    home = SRC / "maglev_interfaces" / "maglev_interfaces" / "qos.py"
     policies = {"ReliabilityPolicy", "DurabilityPolicy", "QoSProfile", "HistoryPolicy"}
     bad = [f"{f.relative_to(SRC)}:{line}: {name}" for f in _sources() if f != home
            for name, line in _names(f) if name in policies]
@@ -95,21 +95,104 @@ def test_qos_is_defined_once():
                     node.elts[0].value in ("reliable", "best_effort") and \
                     node.elts[1].value in ("volatile", "transient_local"):
                 bad.append(f"{f.relative_to(SRC)}:{node.lineno}: a QoS tuple")
-    assert not bad, "take QoS from maglev_interfaces (contract, ros_io):\n" + "\n".join(bad)
+    assert not bad, "take QoS from maglev_interfaces (contract, qos):\n" + "\n".join(bad)
 
 
-def test_run_defaults_are_defined_once():
-    """The plant node's parameter defaults for the run options are the scenario's
-    (maglev_core.scenario.RUN_DEFAULTS), not literals of their own."""
-    from maglev_core.scenario import RUN_DEFAULTS
-    node = SRC / "maglev_sim" / "maglev_sim" / "plant_node.py"
+#: the parameter tables and the files that hold them (each default and range is written there)
+TABLE_FILES = {"maglev_sim/maglev_sim/plant_params.py", "maglev_sim/maglev_sim/aero_params.py",
+               "maglev_controller/maglev_controller/controller_params.py",
+               "maglev_monitor/maglev_monitor/monitor_params.py",
+               "maglev_log/maglev_log/nodes/recorder_params.py",
+               "maglev_log/maglev_log/nodes/replay_params.py"}
+
+
+#: files that hold chosen values, not defaults: the launch file's demo (param_docs.LAUNCH_DEMO)
+VALUES_NOT_DEFAULTS = {"maglev_bringup/maglev_bringup/param_docs.py"}
+
+
+def _tables():
+    from maglev_bringup.scenario import RUNNER
+    from maglev_controller.controller_params import COMPOSED, CONTROLLER
+    from maglev_monitor.monitor_params import MONITOR
+    from maglev_log.nodes.recorder_params import RECORDER
+    from maglev_log.nodes.replay_params import REPLAY
+    from maglev_sim.aero_params import AERO
+    from maglev_sim.plant_params import PLANT
+    return [PLANT, AERO, CONTROLLER, COMPOSED, MONITOR, RECORDER, REPLAY, RUNNER]
+
+
+def _number(node) -> bool:
+    """A literal number other than 0 (zero reads "none": no delay, no integral gain)."""
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        node = node.operand
+    return isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+        and not isinstance(node.value, bool) and node.value != 0
+
+
+def _names_by_package() -> dict:
+    """Which parameter names a package must not write numbers for: its own nodes' tables, and
+    the plant's run-wide facts (owner) everywhere; the bringup maps every table."""
+    from maglev_controller.controller_params import COMPOSED, CONTROLLER
+    from maglev_monitor.monitor_params import MONITOR
+    from maglev_log.nodes.recorder_params import RECORDER
+    from maglev_log.nodes.replay_params import REPLAY
+    from maglev_sim.aero_params import AERO
+    from maglev_sim.plant_params import PLANT
+    owner = {p.name for p in PLANT if p.owner}
+    own = {"maglev_sim": [PLANT, AERO], "maglev_controller": [CONTROLLER, COMPOSED],
+           "maglev_monitor": [MONITOR, RECORDER, REPLAY], "maglev_interfaces": [],
+           "maglev_bringup": _tables()}
+    return {pkg: owner | {p.name for t in ts for p in t} for pkg, ts in own.items()}
+
+
+def test_node_parameters_are_written_only_in_their_tables():
+    """A node parameter's default or range is written once, in its node's table: no file of the
+    node packages or the bringup writes a number beside a table parameter's name (a dict entry
+    ``"kp": 1800.0``, a call ``declare(node, "kp", 1800.0)``, a keyword ``kp=1800.0`` or a
+    function default), and no node declares a parameter but through its table."""
+    by_pkg = _names_by_package()
+    assert {"control_rate_hz", "kp", "kd", "delay_samples", "update_rate_hz"} <= by_pkg["maglev_bringup"]
+    assert "control_rate_hz" in by_pkg["maglev_monitor"] and "kp" in by_pkg["maglev_controller"]
     bad = []
-    for call in ast.walk(ast.parse(node.read_text())):
-        if (isinstance(call, ast.Call) and getattr(call.func, "id", None) == "D" and len(call.args) >= 2
-                and isinstance(call.args[0], ast.Constant) and call.args[0].value in RUN_DEFAULTS
-                and isinstance(call.args[1], ast.Constant)):
-            bad.append(f"{call.args[0].value} = {call.args[1].value!r} (line {call.lineno})")
-    assert not bad, "plant_node: use RUN_DEFAULTS for " + ", ".join(bad)
+    for f in _sources():
+        rel = str(f.relative_to(SRC))
+        if rel in TABLE_FILES or rel in VALUES_NOT_DEFAULTS or rel.startswith(("maglev_core/", "maglev_log/")):
+            continue
+        names = by_pkg[rel.split("/")[0]]
+        for node in ast.walk(ast.parse(f.read_text())):
+            where = f"{rel}:{getattr(node, 'lineno', 0)}"
+            if isinstance(node, ast.Dict):
+                for k, v in zip(node.keys, node.values):
+                    if isinstance(k, ast.Constant) and k.value in names and _number(v):
+                        bad.append(f"{where}: {k.value!r}: {ast.unparse(v)}")
+            elif isinstance(node, ast.Call):
+                if (len(node.args) >= 2 and isinstance(node.args[0], ast.Constant)
+                        and node.args[0].value in names and _number(node.args[1])):
+                    bad.append(f"{where}: {ast.unparse(node)[:60]}")
+                if len(node.args) >= 3 and isinstance(node.args[1], ast.Constant) \
+                        and node.args[1].value in names and _number(node.args[2]):
+                    bad.append(f"{where}: {ast.unparse(node)[:60]}")
+                for kw in node.keywords:
+                    if kw.arg in names and _number(kw.value):
+                        bad.append(f"{where}: {kw.arg}={ast.unparse(kw.value)}")
+                if isinstance(node.func, ast.Attribute) and node.func.attr == "declare_parameter" \
+                        and rel != "maglev_interfaces/maglev_interfaces/ros_node.py":
+                    bad.append(f"{where}: declare_parameter outside declare_table")
+            elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                args = node.args.args[-len(node.args.defaults):] if node.args.defaults else []
+                for a, d in list(zip(args, node.args.defaults)) + list(zip(node.args.kwonlyargs,
+                                                                           node.args.kw_defaults)):
+                    if d is not None and a.arg in names and _number(d):
+                        bad.append(f"{where}: def {node.name}({a.arg}={ast.unparse(d)})")
+    assert not bad, "write these in the node's parameter table:\n" + "\n".join(bad)
+
+
+def test_every_table_default_is_in_its_range():
+    """The tables check their own defaults (a Param validates its default when it is made), and
+    every node's table is reachable: the shipped params files are generated from them."""
+    for t in _tables():
+        for p in t:
+            assert p.check(p.default) == p.default or p.type.endswith("_array")
 
 
 def test_stop_tolerance_is_defined_once():

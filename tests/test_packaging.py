@@ -14,8 +14,9 @@ import pytest
 
 PACKAGES = ['maglev_core', 'maglev_interfaces', 'maglev_log', 'maglev_sim', 'maglev_controller',
             'maglev_monitor', 'maglev_bringup']
-#: the packages that start ROS nodes (the others are libraries)
-NODE_PACKAGES = ['maglev_sim', 'maglev_controller', 'maglev_monitor']
+#: the packages that start ROS nodes (the others are libraries; maglev_log is the log format, a
+#: library without rclpy, with its recorder and replay nodes beside it in maglev_log.nodes)
+NODE_PACKAGES = ['maglev_sim', 'maglev_controller', 'maglev_monitor', 'maglev_log']
 PY_DIR = f'python{sys.version_info.major}.{sys.version_info.minor}'
 
 
@@ -73,7 +74,7 @@ def test_package_xml_format3_ament_python(repo_root: Path, pkg: str):
     exec_deps = {e.text for e in root.findall('exec_depend')}
     if pkg in NODE_PACKAGES:
         assert 'rclpy' in exec_deps and 'maglev_interfaces' in exec_deps
-    if pkg in ('maglev_core', 'maglev_log'):
+    if pkg == 'maglev_core':
         assert 'rclpy' not in exec_deps
 
 

@@ -113,9 +113,9 @@ def _speed_publisher(n, rate_hz, topic="maglev/speed"):
     code = f"""
 import time, rclpy
 from std_msgs.msg import Float64
-from maglev_interfaces import ros_io
+from maglev_interfaces.qos import qos_for
 rclpy.init(); node = rclpy.create_node("speed_pub")
-pub = node.create_publisher(Float64, "{topic}", ros_io.state_qos(depth=1000))
+pub = node.create_publisher(Float64, "{topic}", qos_for("/maglev/speed", "publisher", depth=1000))
 t0 = time.monotonic()
 while pub.get_subscription_count() < 1 and time.monotonic() - t0 < 20: time.sleep(0.02)
 time.sleep(0.3)
@@ -194,7 +194,7 @@ def test_replay_drives_a_fresh_monitor(recorded_run, install_dir, tmp_path):
                             f"result_file:={result}"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     # the replay waits for the monitor's subscription of the gaps; the latched inputs reach it late too
     rp = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={s['mcap']}",
-                         "-p", "rate:=1.0", "-p", r"include:=['/clock', '/maglev/(gaps|aero|speed|frame./gains)']",
+                         "-p", "rate:=1.0", "-p", r"include:=['/clock', '/maglev/(gaps|aero|speed|loop|frame./gains)']",
                          "-p", "wait_for_subscribers:=['/maglev/gaps']"],
                         capture_output=True, text=True, timeout=120)
     assert rp.returncode == 0, rp.stderr
@@ -224,11 +224,13 @@ def _clock_listener(seconds):
     code = f"""
 import time, rclpy
 from rosgraph_msgs.msg import Clock
-from maglev_interfaces import ros_io
+from maglev_interfaces.codecs import ClockCodec
+from maglev_interfaces.qos import qos_for
+from maglev_interfaces.wait import WaitLoop
 rclpy.init(); node = rclpy.create_node("clock_listener")
 out = []
-sub = node.create_subscription(Clock, "/clock", lambda m: None, ros_io.sensor_qos(depth=10000), raw=True)
-loop = ros_io.WaitLoop(node, [sub])
+sub = node.create_subscription(Clock, "/clock", lambda m: None, qos_for("/clock", "lockstep", depth=10000), raw=True)
+loop = WaitLoop(node, [sub])
 print("ready", flush=True)
 t0 = time.monotonic()
 last = None
@@ -239,7 +241,7 @@ while time.monotonic() - t0 < {seconds} and not (last and time.monotonic() - las
             if r is None:
                 break
             data, info = r
-            out.append((info["received_timestamp"] * 1e-9, ros_io.ClockCodec.decode(data) * 1e-9))
+            out.append((info["received_timestamp"] * 1e-9, ClockCodec.decode(data) * 1e-9))
             last = time.monotonic()
 for w, s in out: print(w, s)
 """

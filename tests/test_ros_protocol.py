@@ -72,15 +72,15 @@ class _Probe:
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Header
 
-        from maglev_interfaces import ros_io
+        from maglev_interfaces.qos import qos_for
         rclpy.init()
         self.rclpy = rclpy
         self.node = rclpy.create_node("maglev_test_probe")
         self.clock = []
         self.acks = {}
         self.node.create_subscription(Clock, "/clock", lambda m: self.clock.append(
-            m.clock.sec + m.clock.nanosec * 1e-9), ros_io.sensor_qos(depth=1000))
-        self.node.create_subscription(Header, "/maglev/progress", self._on_ack, ros_io.stream_qos())
+            m.clock.sec + m.clock.nanosec * 1e-9), qos_for("/clock", "lockstep", depth=1000))
+        self.node.create_subscription(Header, "/maglev/progress", self._on_ack, qos_for("/maglev/progress", "reader"))
 
     def _on_ack(self, m):
         self.acks[m.frame_id] = m.stamp.sec + m.stamp.nanosec * 1e-9
@@ -124,16 +124,17 @@ def test_graph_names_incompatible_qos():
     import rclpy
     from std_msgs.msg import Float64
 
-    from maglev_interfaces import ros_io
+    from maglev_interfaces.qos import qos_for
+    from maglev_interfaces.ros_node import unmatched
     rclpy.init()
     try:
         a = rclpy.create_node("qos_reader")
         b = rclpy.create_node("qos_writer")
-        sub = a.create_subscription(Float64, "/maglev/aero_test", lambda m: None, ros_io.state_qos())
-        b.create_publisher(Float64, "/maglev/aero_test", ros_io.sensor_qos())
+        sub = a.create_subscription(Float64, "/maglev/aero_test", lambda m: None, qos_for("/maglev/aero", "reader"))
+        b.create_publisher(Float64, "/maglev/aero_test", qos_for("/clock", "lockstep"))
         report = []
         while not report or "no publisher" in report[0]:
-            report = ros_io.unmatched(a, [("/maglev/aero_test", sub)])
+            report = unmatched(a, [("/maglev/aero_test", sub)])
             rclpy.spin_once(a, timeout_sec=0.05)
         assert "incompatible QoS" in report[0] and "qos_writer offers BEST_EFFORT" in report[0]
         assert "requested RELIABLE" in report[0]
@@ -142,12 +143,23 @@ def test_graph_names_incompatible_qos():
 
 
 # ---- 3. full ROS nodes ------------------------------------------------------------------------
+#: the parameters rclpy declares on every node of its own
+RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}
+
 
 def test_every_node_serves_parameters_while_the_loop_runs(maglev_exe, tmp_path, probe):
     """With the loop at 1 kHz (recorder and monitor on), every node answers list/get/describe
-    within 1 s, read-only parameters are refused, a gain is taken; node names are unique."""
+    within 1 s and lists exactly its parameter table, read-only parameters are refused, a gain is
+    taken and a gain outside its range refused; node names are unique; the loop runs on."""
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
+    from maglev_controller.controller_params import PD
+    from maglev_log.nodes.recorder_params import RECORDER
+    from maglev_monitor.monitor_params import MONITOR
+    from maglev_sim.aero_params import AERO
+    from maglev_sim.plant_params import PLANT
+    tables = {"maglev_plant": PLANT, "maglev_aero": AERO, "maglev_monitor": MONITOR,
+              "maglev_recorder": RECORDER, **{f"maglev_pd_frame{j}": PD for j in range(1, 5)}}
     run, out = _start(maglev_exe, tmp_path, "params", _ramp(600.0, record=True))
     try:
         probe.spin_until(lambda: probe.clock and probe.clock[-1] > 0.5, run)
@@ -166,19 +178,21 @@ def test_every_node_serves_parameters_while_the_loop_runs(maglev_exe, tmp_path, 
             assert fut.done(), "no answer within 5 s"
             return fut.result(), time.monotonic() - t0
 
+        clock_start = probe.clock[-1]
         for n in names:
             c = AsyncParameterClient(probe.node, f"/{n}")
             assert c.wait_for_services(timeout_sec=10.0), n
             res, dt = call(lambda: c.list_parameters())
             assert dt < 1.0 and res.result.names, (n, dt)
+            # the node declares its table, nothing more and nothing less (beside rclpy's own)
+            assert set(res.result.names) - RCLPY_PARAMETERS == set(tables[n].names), n
             res, dt = call(lambda: c.describe_parameters(list(res.result.names)))
             assert dt < 1.0, (n, dt)
-            assert all(d.description for d in res.descriptors if d.name != "use_sim_time"), n
-            clock_before = probe.clock[-1]
+            assert all(d.description for d in res.descriptors if d.name not in RCLPY_PARAMETERS), n
             _, dt = call(lambda: c.get_parameters(["use_sim_time"]))
             assert dt < 1.0, (n, dt)
-        # the loop ran on while we asked
-        assert probe.clock[-1] > clock_before or run.poll() is None
+        # the loop ran on while we asked (a stalled loop would time this out)
+        probe.spin_until(lambda: probe.clock[-1] > clock_start + 0.1, run)
         c = AsyncParameterClient(probe.node, "/maglev_pd_frame2")
         d, _ = call(lambda: c.describe_parameters(["frame", "kp"]))
         frame, kp = d.descriptors
@@ -188,9 +202,13 @@ def test_every_node_serves_parameters_while_the_loop_runs(maglev_exe, tmp_path, 
         assert not r.results[0].successful
         r, _ = call(lambda: c.set_parameters([Parameter("kp", value=1700.0)]))
         assert r.results[0].successful
-        g, _ = call(lambda: c.get_parameters(["kp", "delay_samples"]))
-        assert g.values[0].double_value == 1700.0 and g.values[1].integer_value == 0
+        r, _ = call(lambda: c.set_parameters([Parameter("kp", value=-100.0)]))
+        assert not r.results[0].successful                       # outside the table's range
+        g, _ = call(lambda: c.get_parameters(["kp"]))
+        assert g.values[0].double_value == 1700.0
         p = AsyncParameterClient(probe.node, "/maglev_plant")
+        g, _ = call(lambda: p.get_parameters(["control_rate_hz", "delay_samples"]))
+        assert g.values[0].double_value == 1000.0 and g.values[1].integer_value == 0     # the owner
         d, _ = call(lambda: p.describe_parameters(["model", "ack_from"]))
         assert d.descriptors[0].read_only
         g, _ = call(lambda: p.get_parameters(["ack_from"]))

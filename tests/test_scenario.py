@@ -3,7 +3,7 @@ import pytest
 import yaml
 
 from maglev_core.model.params import default_config_dir
-from maglev_core.scenario import ScenarioError, load_scenario, scenario_from_dict
+from maglev_bringup.scenario import ScenarioError, load_scenario, scenario_from_dict
 
 BASE = {"duration_s": 5.0, "speed": {"profile": "constant", "kmh": 400},
         "aero": {"cl": 0.6}, "controller": {"type": "pd", "kp": 1800, "kd": 200}}
@@ -27,8 +27,11 @@ def test_shipped_scenarios_load():
     ({"controller": {"type": "pd", "ki": 5}}, "controller.ki: a pd controller has no integral gain"),
     ({"controller": {"type": "pd", "process": "cloud"}}, "controller.process: expected one of with_plant, own"),
     ({"plant": {"model": "quantum"}}, "plant.model: expected one of nonlinear, linear"),
-    ({"disturbance": {"frame": 7}}, "disturbance.frame: expected a frame 1..4"),
-    ({"disturbance": {"dz_m": 0.02}}, "disturbance.dz_m: must be smaller than the 10 mm gap"),
+    ({"disturbance": {"frame": 7}}, "disturbance.frame: expected a value in [1, 4], got 7"),
+    ({"disturbance": {"dz_m": 0.02}}, "disturbance.dz_m: expected a value in [-0.009, 0.009] m, got 0.02"),
+    ({"control_rate_hz": 25000}, "control_rate_hz: expected a value in (0.0, 20000] Hz"),
+    ({"controller": {"type": "pd", "kp": -100.0}}, "controller.kp: expected a value in [0.0, 10000000] V/m"),
+    ({"controller": {"type": "pd", "delay_samples": 0.5}}, "controller.delay_samples: expected a whole number"),
     ({"control_rate_hz": float("inf")}, "control_rate_hz: expected a finite number"),
     ({"record": "yes"}, "record: expected true or false"),
     ({"speeed": 1}, "speeed: unknown key"),
@@ -53,8 +56,8 @@ def test_controller_process_and_the_process_table(tmp_path):
     key, name, sections = table["plant"]
     assert key == "loop" and name is None
     assert list(sections) == ["maglev_plant", "maglev_controllers"] + [f"maglev_pd_frame{j}" for j in range(1, 5)]
-    assert sections["maglev_plant"]["min_voltage_subscribers"] == 2       # the plant and the recorder
-    assert sections["maglev_plant"]["min_gap_subscribers"] == 3           # controllers, monitor, recorder
+    # readiness by participant name: the plant waits for the recorder and the monitor
+    assert sections["maglev_plant"]["ack_from"] == ["maglev_recorder", "maglev_monitor"]
     own = scenario_from_dict({**BASE, "controller": {**BASE["controller"], "process": "own"}})
     assert own.controller_process == "own"
     ext = scenario_from_dict({**BASE, "controller": {"type": "external"}})

@@ -10,6 +10,11 @@
   <exec_depend>maglev_core</exec_depend>
   <exec_depend>maglev_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- the recorder and replay nodes (maglev_log.nodes) -->
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

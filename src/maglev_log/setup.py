@@ -1,4 +1,5 @@
-"""ament_python packaging for maglev_log (MCAP logs and their offline analysis, no rclpy)."""
+"""ament_python packaging for maglev_log: MCAP logs, their reader and offline analysis (no rclpy),
+and the recorder and replay nodes beside the format (maglev_log.nodes, the only rclpy code)."""
 from setuptools import find_packages, setup
 
 package_name = 'maglev_log'
@@ -17,4 +18,10 @@ setup(
     maintainer_email='maglev@example.com',
     description='rosbag2-compatible MCAP logs of the maglev system and their analysis.',
     license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'recorder = maglev_log.nodes.recorder_node:main',
+            'replay = maglev_log.nodes.replay_node:main',
+        ],
+    },
 )

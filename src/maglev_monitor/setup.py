@@ -20,8 +20,10 @@ setup(
     entry_points={
         'console_scripts': [
             'monitor = maglev_monitor.monitor_node:main',
-            'recorder = maglev_monitor.recorder_node:main',
-            'replay = maglev_monitor.replay_node:main',
+            # the log's nodes live beside its format (maglev_log.nodes); installed here too under
+            # the names users know (ros2 run maglev_monitor recorder|replay)
+            'recorder = maglev_log.nodes.recorder_node:main',
+            'replay = maglev_log.nodes.replay_node:main',
         ],
     },
 )

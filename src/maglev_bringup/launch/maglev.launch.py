@@ -50,7 +50,7 @@ def _scenario_nodes(context, path, ns, sim_time):
     from dataclasses import replace
     from pathlib import Path
 
-    from maglev_core.scenario import load_scenario
+    from maglev_bringup.scenario import load_scenario
     from maglev_bringup.system import node_parameters, resolve_vehicle_file
     sc = load_scenario(path)
     controller = LaunchConfiguration("controller").perform(context) or sc.controller_type
@@ -108,7 +108,7 @@ def _nodes(context):
                           namespace=ns, parameters=[params, {"use_sim_time": sim_time}], output="screen"))
     if _flag(context, "record", False):
         bag = LaunchConfiguration("bag").perform(context)
-        nodes.append(Node(package="maglev_monitor", executable="recorder", name="maglev_recorder",
+        nodes.append(Node(package="maglev_log", executable="recorder", name="maglev_recorder",
                           namespace=ns, parameters=[{"output": bag}] if bag else [], output="screen"))
     return nodes
 

@@ -11,182 +11,67 @@ run        run a scenario: plant, aero and controller nodes over ROS 2
 """
 from __future__ import annotations
 
-import argparse
-import csv
 import importlib
 import json
-import math
 import sys
 
 from maglev_core.errors import MaglevError
 
-if __name__ == "__main__":
-    # run as ``python -m maglev_bringup.cli`` (the maglev wrapper): the extension modules import
-    # maglev_bringup.cli, which must be this module, or their CliError would be another class
-    sys.modules.setdefault("maglev_bringup.cli", sys.modules[__name__])
+from maglev_bringup.cli_common import (EXIT_ERROR, EXIT_USAGE, CliError, Parser, add_common,
+                                       add_load_and_gains, check_delay, gains_from_args,
+                                       number, number_range, positive, save_plot,
+                                       vehicle_params, write_rows)
 
-EXIT_USAGE = 2
-#: modules adding subcommands (``register(sub)``); they may use the helpers of this module
+#: modules adding subcommands (``register(sub)``); they take the shared helpers from
+#: :mod:`maglev_bringup.cli_common`
 EXTENSIONS = ("maglev_bringup.cli_ride", "maglev_bringup.cli_history", "maglev_bringup.cli_study")
 
 
-class CliError(MaglevError):
-    """A user error: printed as one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage dump
-        raise CliError(f"{self.prog}: {message}")
-
-
-def _number(name):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} expects a number, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} expects a finite number, got {text!r}")
-        return v
-    return parse
-
-
-def _positive(name):
-    base = _number(name)
-
-    def parse(text):
-        v = base(text)
-        if v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
-        return v
-    return parse
-
-
-def _range(name):
-    """``start:stop:step`` (inclusive) or a comma-separated list of numbers."""
-    def parse(text):
-        try:
-            if ":" in text:
-                parts = [float(p) for p in text.split(":")]
-                if len(parts) != 3:
-                    raise ValueError
-                start, stop, step = parts
-                if step <= 0 or stop < start:
-                    raise argparse.ArgumentTypeError(
-                        f"{name}: need start <= stop and step > 0 in start:stop:step, got {text!r}")
-                n = int(math.floor((stop - start) / step + 1e-9)) + 1
-                if n > 100000:
-                    raise argparse.ArgumentTypeError(f"{name}: {n} points is too many (max 100000)")
-                return [start + i * step for i in range(n)]
-            vals = [float(p) for p in text.split(",") if p.strip()]
-            if not vals:
-                raise ValueError
-            return vals
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} expects start:stop:step or a comma-separated list, got {text!r}") from None
-    return parse
-
-
-def _add_load_and_gains(p, kp=1800.0, kd=200.0):
-    p.add_argument("--cl", type=_number("--cl"), default=0.0,
-                   help="lift coefficient C_L (positive upward, negative downward)")
-    p.add_argument("--cth", type=_number("--cth"), default=0.0,
-                   help="pitching-moment coefficient C_theta")
-    p.add_argument("--kp", type=_number("--kp"), default=kp, help="position gain k_p, V/m")
-    p.add_argument("--kd", type=_number("--kd"), default=kd, help="velocity gain k_d, V s/m")
-    p.add_argument("--ki", type=_number("--ki"), default=0.0,
-                   help="integral gain k_i, V/(m s) (0: PD, the paper's loop)")
-    p.add_argument("--control-rate", type=_positive("--control-rate"), default=None, metavar="HZ",
-                   help="sampled control at this rate (zero-order hold); default continuous")
-    p.add_argument("--delay-samples", type=_delay, default=0, metavar="D",
-                   help="computation delay in control periods (needs --control-rate): the voltage "
-                        "held over [t_k, t_k+T) is computed from the gaps of t_(k-D); default 0")
-    p.add_argument("--frame-gains", type=_frame_gains, default=None,
-                   metavar="KP/KD[/KI],KP/KD[/KI],KP/KD[/KI],KP/KD[/KI]",
-                   help="gains of frames 1 to 4 (override --kp/--kd/--ki)")
-
-
-def _delay(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--delay-samples expects a whole number >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"--delay-samples expects a whole number >= 0, got {text!r}")
-    return v
-
-
-def _frame_gains(text):
-    """``KP/KD[/KI]`` for each of the four frames, comma separated -> list of 4 (kp, kd, ki)."""
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) != 4:
-        raise argparse.ArgumentTypeError(
-            f"--frame-gains expects 4 comma-separated KP/KD[/KI] (frames 1 to 4), got {text!r}")
-    out = []
-    for j, part in enumerate(parts, start=1):
-        fields = part.split("/")
-        try:
-            vals = [float(f) for f in fields]
-        except ValueError:
-            vals = None
-        if vals is None or len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
-            raise argparse.ArgumentTypeError(
-                f"--frame-gains: frame {j}: expected KP/KD or KP/KD/KI (numbers), got {part!r}")
-        out.append(tuple(vals) if len(vals) == 3 else (vals[0], vals[1], 0.0))
-    return out
-
-
-def _add_common(p):
-    p.add_argument("--params", default=None, metavar="FILE",
-                   help="vehicle parameter file (default: config/vehicle_tr08.yaml)")
-
-
 def _build_parser():
-    top = _Parser(prog="maglev", description="Vertical stability of an EMS maglev vehicle "
-                  "under steady aerodynamic lift and pitching moment.")
+    top = Parser(prog="maglev", description="Vertical stability of an EMS maglev vehicle "
+                 "under steady aerodynamic lift and pitching moment.")
     top.add_argument("--debug", action="store_true",
                      help="on an unexpected error, print its traceback")
-    sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
 
     p = sub.add_parser("critical", help="critical speed and failure mode of one configuration")
-    _add_load_and_gains(p)
-    _add_common(p)
-    p.add_argument("--max-speed", type=_positive("--max-speed"), default=5000.0, metavar="KMH",
+    add_load_and_gains(p)
+    add_common(p)
+    p.add_argument("--max-speed", type=positive("--max-speed"), default=5000.0, metavar="KMH",
                    help="top of the search when no magnet can lock (km/h)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("tables", help="the paper's Tables 1 and 2")
-    _add_common(p)
-    p.add_argument("--control-rate", type=_positive("--control-rate"), default=None, metavar="HZ")
+    add_common(p)
+    p.add_argument("--control-rate", type=positive("--control-rate"), default=None, metavar="HZ")
     p.add_argument("--json", action="store_true", help="print one JSON object per entry (a list)")
 
     p = sub.add_parser("sweep", help="critical speed versus one gain or the control rate")
     p.add_argument("--param", required=True, choices=["kp", "kd", "ki", "control-rate", "delay-samples"],
                    help="what to vary")
-    p.add_argument("--values", required=True, type=_range("--values"),
+    p.add_argument("--values", required=True, type=number_range("--values"),
                    help="start:stop:step (inclusive) or a comma-separated list")
-    _add_load_and_gains(p)
-    _add_common(p)
+    add_load_and_gains(p)
+    add_common(p)
     p.add_argument("--out", metavar="FILE", help="write .csv or .json (default: print a table)")
     p.add_argument("--plot", metavar="FILE.png", help="save a plot")
 
     p = sub.add_parser("locus", help="closed-loop eigenvalues versus speed")
-    p.add_argument("--speeds", required=True, type=_range("--speeds"), metavar="KMH",
+    p.add_argument("--speeds", required=True, type=number_range("--speeds"), metavar="KMH",
                    help="speeds in km/h: start:stop:step or a list")
-    _add_load_and_gains(p)
-    _add_common(p)
+    add_load_and_gains(p)
+    add_common(p)
     p.add_argument("--out", metavar="FILE", help="write .csv or .json")
     p.add_argument("--plot", metavar="FILE.png", help="save a plot")
     p.add_argument("--kind", choices=["locus", "max_real"], default="locus",
                    help="root locus (Figs. 7-9) or largest real part vs speed (Fig. 2)")
 
     p = sub.add_parser("response", help="linear time history after the z_b1 = 0.1 mm disturbance")
-    p.add_argument("--speed", required=True, type=_number("--speed"), metavar="KMH")
-    _add_load_and_gains(p)
-    _add_common(p)
-    p.add_argument("--duration", type=_positive("--duration"), default=10.0, metavar="S")
-    p.add_argument("--dt", type=_positive("--dt"), default=1e-3, metavar="S",
+    p.add_argument("--speed", required=True, type=number("--speed"), metavar="KMH")
+    add_load_and_gains(p)
+    add_common(p)
+    p.add_argument("--duration", type=positive("--duration"), default=10.0, metavar="S")
+    p.add_argument("--dt", type=positive("--dt"), default=1e-3, metavar="S",
                    help="output step for continuous control (ignored when sampled)")
     p.add_argument("--magnet", default="5", help="magnet number 1..16 or f{j}m{k} for --plot")
     p.add_argument("--out", metavar="FILE", help="write .csv or .json")
@@ -203,7 +88,7 @@ def _build_parser():
     p.add_argument("log", help="the .mcap file or its bag directory")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (report.json, report.md, PNGs)")
     p.add_argument("--params", metavar="YAML", help="vehicle parameter file (default: TR08 of the paper)")
-    p.add_argument("--window", type=_positive("--window"), metavar="S",
+    p.add_argument("--window", type=positive("--window"), metavar="S",
                    help="judge the last S seconds (default: 30 %% of a speed ramp, at most 6 s)")
     p.add_argument("--namespace", metavar="NS", help="which vehicle, when the log holds several")
     p.add_argument("--no-plots", action="store_true", help="write the report only")
@@ -217,42 +102,6 @@ def _build_parser():
 
 
 # ---------------------------------------------------------------------------
-def _params(args):
-    from maglev_core.model.params import load_vehicle_params
-    return load_vehicle_params(args.params)
-
-
-def _gains(args):
-    """The loop's gains: uniform ``Gains`` from --kp/--kd/--ki, or per frame (--frame-gains)."""
-    from maglev_core.model import Gains
-    fg = getattr(args, "frame_gains", None)
-    if fg:
-        from maglev_core.model import LoopGains
-        return LoopGains.per_frame([Gains(*g) for g in fg])
-    return Gains(args.kp, args.kd, args.ki)
-
-
-def _write_rows(path, rows):
-    if path.endswith(".json"):
-        with open(path, "w") as f:
-            json.dump(rows, f, indent=1)
-    elif path.endswith(".csv"):
-        with open(path, "w", newline="") as f:
-            if rows:
-                w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
-                w.writeheader()
-                w.writerows(rows)
-    else:
-        raise CliError(f"--out {path}: expected a .csv or .json file name")
-
-
-def _save_plot(ax, path):
-    if not path.endswith(".png"):
-        raise CliError(f"--plot {path}: expected a .png file name")
-    from maglev_core.plot.figures import save
-    save(ax, path)
-
-
 def _describe(r) -> str:
     if r.critical_speed_kmh is None:
         head = f"stable up to {r.max_speed_kmh:g} km/h"
@@ -281,18 +130,12 @@ def _gains_text(gains) -> str:
     return f"gains per frame: {g}"
 
 
-def _check_delay(args):
-    if getattr(args, "delay_samples", 0) and not getattr(args, "control_rate", None):
-        raise CliError(f"maglev {args.command}: --delay-samples needs --control-rate "
-                       "(a computation delay is a whole number of control periods)")
-
-
 def cmd_critical(args):
     from maglev_core.analysis.search import CriticalSpeedSolver
-    params = _params(args)
+    params = vehicle_params(args)
     solver = CriticalSpeedSolver(params, max_speed_kmh=args.max_speed)
-    g = _gains(args)
-    _check_delay(args)
+    g = gains_from_args(args)
+    check_delay(args)
     r = solver.critical_speed(args.cl, args.cth, g, args.control_rate, args.delay_samples)
     out = r.to_dict()
     if args.control_rate:
@@ -312,7 +155,7 @@ def cmd_critical(args):
 
 def cmd_tables(args):
     from maglev_core.analysis.sweeps import format_tables, paper_tables, table_rows
-    entries = paper_tables(_params(args), args.control_rate)
+    entries = paper_tables(vehicle_params(args), args.control_rate)
     if args.json:
         print(json.dumps(table_rows(entries), indent=1))
     else:
@@ -331,19 +174,20 @@ def cmd_sweep(args):
         if not args.control_rate:
             raise CliError("maglev sweep: --param delay-samples needs --control-rate")
     else:
-        _check_delay(args)
-    res = critical_speed_sweep(_params(args), param, args.values, args.cl, args.cth,
-                               _gains(args), args.control_rate, delay_samples=args.delay_samples)
+        check_delay(args)
+    res = critical_speed_sweep(vehicle_params(args), param, args.values, args.cl, args.cth,
+                               gains_from_args(args), args.control_rate,
+                               delay_samples=args.delay_samples)
     rows = res.to_rows()
     if args.out:
-        _write_rows(args.out, rows)
+        write_rows(args.out, rows)
     else:
         print(f"{param:>16} {'critical km/h':>14}  mode")
         for v, r in zip(res.values, res.results):
             cs = "-" if r.critical_speed_kmh is None else f"{r.critical_speed_kmh:.2f}"
             print(f"{v:16g} {cs:>14}  {r.mode}")
     if args.plot:
-        _save_plot(res.plot(), args.plot)
+        save_plot(res.plot(), args.plot)
     return 0
 
 
@@ -351,23 +195,23 @@ def cmd_locus(args):
     from maglev_core.analysis.sweeps import eigenvalue_locus
     if any(v < 0 for v in args.speeds):
         raise CliError("--speeds: speeds must be non-negative (km/h)")
-    _check_delay(args)
-    res = eigenvalue_locus(_params(args), args.speeds, args.cl, args.cth, _gains(args),
-                           args.control_rate, args.delay_samples)
+    check_delay(args)
+    res = eigenvalue_locus(vehicle_params(args), args.speeds, args.cl, args.cth,
+                           gains_from_args(args), args.control_rate, args.delay_samples)
     if args.out:
-        _write_rows(args.out, res.to_rows())
+        write_rows(args.out, res.to_rows())
     else:
         print(f"{'speed km/h':>10} {'max real 1/s':>14} {'min F_m0 N':>12}")
         for v, m, f in zip(res.speeds_kmh, res.largest_real_part, res.min_magnet_force):
             print(f"{v:10g} {m:14.5g} {f:12.1f}")
     if args.plot:
-        _save_plot(res.plot(kind=args.kind), args.plot)
+        save_plot(res.plot(kind=args.kind), args.plot)
     return 0
 
 
 def cmd_response(args):
     from maglev_core.analysis.response import linear_response
-    params = _params(args)
+    params = vehicle_params(args)
     magnet = args.magnet
     if magnet.isdigit():
         magnet = int(magnet)
@@ -376,23 +220,24 @@ def cmd_response(args):
     elif magnet not in params.magnet_names():
         raise CliError(f"--magnet: expected 1..{params.n_magnets} or f{{j}}m{{k}}, got {args.magnet!r}")
     try:
-        _check_delay(args)
-        res = linear_response(params, args.speed, args.cl, args.cth, _gains(args), args.duration,
-                              args.dt, args.control_rate, delay_samples=args.delay_samples)
+        check_delay(args)
+        res = linear_response(params, args.speed, args.cl, args.cth, gains_from_args(args),
+                              args.duration, args.dt, args.control_rate,
+                              delay_samples=args.delay_samples)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     if args.out:
-        _write_rows(args.out, res.to_rows())
+        write_rows(args.out, res.to_rows())
     else:
         print(f"magnet {magnet}: envelope growth rate {res.envelope_growth_rate(magnet):+.4f} 1/s, "
               f"{res.sign_changes(magnet)} zero crossings in {args.duration:g} s")
     if args.plot:
-        _save_plot(res.plot(magnets=(magnet,)), args.plot)
+        save_plot(res.plot(magnets=(magnet,)), args.plot)
     return 0
 
 
 def cmd_run(args):
-    from maglev_core.scenario import ScenarioError
+    from maglev_core.errors import ScenarioError
     from maglev_bringup.runner import RunError, format_summary, run_scenario
     try:
         summary = run_scenario(args.scenario, args.out, quiet=args.json,
@@ -435,26 +280,6 @@ COMMANDS = {"run": cmd_run, "analyze": cmd_analyze, "critical": cmd_critical, "t
             "locus": cmd_locus, "response": cmd_response}
 
 
-EXIT_ERROR = 1
-
-
-def user_errors() -> tuple:
-    """Exceptions that mean bad input (a file, a key, a value), each with a message naming it:
-    printed as one line with exit status 2. Anything else is a bug: exit status 1, with its
-    traceback under ``--debug``."""
-    from maglev_core.model.params import ParameterError
-    from maglev_core.scenario import ScenarioError
-    errors = [CliError, ParameterError, ScenarioError]
-    for mod, name in (("maglev_log.mcap_log", "LogError"), ("maglev_core.study.robust", "UncertaintyError"),
-                      ("maglev_core.ride.guideway", "GuidewayError"), ("maglev_bringup.runner", "RunError"),
-                      ("maglev_core.study.engine", "MissingExtra")):
-        try:
-            errors.append(getattr(importlib.import_module(mod), name))
-        except (ImportError, AttributeError):
-            pass          # that part is not installed here: its errors cannot occur
-    return tuple(errors)
-
-
 def main(argv=None) -> int:
     parser = _build_parser()
     args = None
@@ -467,24 +292,28 @@ def main(argv=None) -> int:
         return func(args) or 0
     except CliError as exc:
         print(f"{exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return exc.exit_code
     except KeyboardInterrupt:
         return 130
-    except Exception as exc:  # noqa: BLE001 - sorted below: user error or bug, never silent
-        cmd = f"maglev {getattr(args, 'command', '') or ''}".strip()
-        if isinstance(exc, user_errors()):
-            print(f"{cmd}: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
-        if isinstance(exc, FileNotFoundError) or isinstance(exc, PermissionError):
-            print(f"{cmd}: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
+    except MaglevError as exc:      # bad input (a file, a key, a value): the message names it
+        print(f"{_command(args)}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except (FileNotFoundError, PermissionError) as exc:
+        print(f"{_command(args)}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except Exception as exc:  # noqa: BLE001 - anything else is a bug: exit 1, never silent
         if args is not None and getattr(args, "debug", False):
             import traceback
             traceback.print_exc()
-        print(f"{cmd}: internal error: {type(exc).__name__}: {exc}"
+        print(f"{_command(args)}: internal error: {type(exc).__name__}: {exc}"
               + ("" if getattr(args, "debug", False) else " (run with --debug for the traceback)"),
               file=sys.stderr)
         return EXIT_ERROR
+
+
+def _command(args) -> str:
+    """``maglev CMD`` of the parsed ``args`` (``maglev`` before a command is known)."""
+    return f"maglev {getattr(args, 'command', '') or ''}".strip()
 
 
 if __name__ == "__main__":

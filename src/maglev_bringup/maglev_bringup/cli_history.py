@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 
-from maglev_bringup import cli
+from maglev_bringup.cli_common import CliError
 
 
 def register(sub):
@@ -27,11 +27,11 @@ def _history(args):
     try:
         if args.recover:
             if recover(args.file) is None:
-                raise cli.CliError(f"maglev history: {stream_path(args.file)}: no stream to recover "
-                                   "(the plant closed its history, or never started)")
+                raise CliError(f"maglev history: {stream_path(args.file)}: no stream to recover "
+                               "(the plant closed its history, or never started)")
         arrays, meta = read_history(args.file)
     except HistoryError as exc:
-        raise cli.CliError(f"maglev history: {exc}") from None
+        raise CliError(f"maglev history: {exc}") from None
     t = arrays["t"]
     out = {"file": str(args.file), "rows": int(len(t)),
            "t_first_s": float(t[0]) if len(t) else None, "t_last_s": float(t[-1]) if len(t) else None,

@@ -16,7 +16,9 @@ import argparse
 import json
 import math
 
-from maglev_bringup import cli
+from maglev_bringup.cli_common import (CliError, add_common, add_load_and_gains, check_delay,
+                                       gains_from_args, number, number_range, positive, save_plot,
+                                       vehicle_params, write_rows)
 
 
 def _pair(name, positive_first=True):
@@ -45,9 +47,9 @@ def register(sub):
     p = sub.add_parser("ride", help="ride quality (W_z, ISO 2631 a_w, acceleration RMS) over a "
                                     "random guideway, against speed, beside the critical speed")
     sp = p.add_mutually_exclusive_group()
-    sp.add_argument("--speeds", type=cli._range("--speeds"), default=None, metavar="START:STOP:STEP",
+    sp.add_argument("--speeds", type=number_range("--speeds"), default=None, metavar="START:STOP:STEP",
                     help="speeds in km/h (default 100:600:25)")
-    sp.add_argument("--speed", type=cli._positive("--speed"), default=None, metavar="KMH",
+    sp.add_argument("--speed", type=positive("--speed"), default=None, metavar="KMH",
                     help="one speed (with --json: the numbers of that speed)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--spectrum", choices=("german_low", "german_high"), default=None,
@@ -58,15 +60,15 @@ def register(sub):
                      help="one guideway sinusoid instead of a spectrum: steady-state amplitudes")
     p.add_argument("--band", type=_band, default=(1.0, 200.0), metavar="MIN_M:MAX_M",
                    help="wavelength band of the spectrum, m (default 1:200)")
-    p.add_argument("--scale", type=cli._number("--scale"), default=1.0,
+    p.add_argument("--scale", type=number("--scale"), default=1.0,
                    help="amplitude scale of the spectrum (PSD x scale^2)")
     p.add_argument("--lines", type=int, default=2000, help="spectral lines over the band (default 2000)")
-    p.add_argument("--record-s", type=cli._positive("--record-s"), default=5.0, metavar="S",
+    p.add_argument("--record-s", type=positive("--record-s"), default=5.0, metavar="S",
                    help="analysis record of the Sperling index (harmonics every 1/S Hz; default 5)")
     p.add_argument("--point", choices=("centre", "front", "rear"), default="centre",
                    help="car-body point of the plots (default centre)")
-    cli._add_load_and_gains(p)
-    cli._add_common(p)
+    add_load_and_gains(p)
+    add_common(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--out", metavar="FILE", help="write the table as .csv or .json")
     p.add_argument("--plot", metavar="FILE.png", help="W_z against speed, critical speed marked")
@@ -83,11 +85,11 @@ def _loop_dict(args, gains):
 def cmd_ride(args):
     from maglev_core.ride import guideway as gw
     from maglev_core.ride import quality as ride
-    cli._check_delay(args)
+    check_delay(args)
     if args.lines < 1 or args.lines > 100000:
-        raise cli.CliError(f"maglev ride: --lines expects 1..100000, got {args.lines}")
-    params = cli._params(args)
-    gains = cli._gains(args)
+        raise CliError(f"maglev ride: --lines expects 1..100000, got {args.lines}")
+    params = vehicle_params(args)
+    gains = gains_from_args(args)
     rate, d = args.control_rate, args.delay_samples
     try:
         if args.sine:
@@ -106,26 +108,26 @@ def cmd_ride(args):
             else:
                 _print_rows([r], None)
             if args.plot_psd:
-                cli._save_plot(r.plot(), args.plot_psd)
+                save_plot(r.plot(), args.plot_psd)
             if args.out:
-                cli._write_rows(args.out, [r.to_dict()])
+                write_rows(args.out, [r.to_dict()])
             return 0
         speeds = args.speeds or [100.0 + 25.0 * i for i in range(21)]
         table = ride.ride_table(params, speeds, args.cl, args.cth, gains, spectrum, args.band, args.lines,
                                 args.scale, rate, d, record_s=args.record_s)
     except gw.GuidewayError as exc:
-        raise cli.CliError(f"maglev ride: {exc}") from None
+        raise CliError(f"maglev ride: {exc}") from None
     if args.json:
         print(json.dumps({**table.to_dict(), "scale": args.scale, "lines": args.lines,
                           **_loop_dict(args, gains)}, indent=1, default=_jd))
     else:
         _print_rows(table.rows, table)
     if args.out:
-        cli._write_rows(args.out, table.to_rows())
+        write_rows(args.out, table.to_rows())
     if args.plot:
-        cli._save_plot(table.plot(point=args.point), args.plot)
+        save_plot(table.plot(point=args.point), args.plot)
     if args.plot_psd:
-        cli._save_plot(table.plot_psd(point=args.point), args.plot_psd)
+        save_plot(table.plot_psd(point=args.point), args.plot_psd)
     return 0
 
 
@@ -170,7 +172,7 @@ def _sine(args, params, gains, ride):
             print(f"{r.speed_kmh:7.1f} {r.freq_hz:7.3f} {_fmt(a['centre']):>9} {_fmt(a['front']):>9} "
                   f"{_fmt(a['rear']):>9}")
     if args.out:
-        cli._write_rows(args.out, rows)
+        write_rows(args.out, rows)
     if args.plot or args.plot_psd:
-        raise cli.CliError("maglev ride: --plot/--plot-psd need a spectrum (not --sine)")
+        raise CliError("maglev ride: --plot/--plot-psd need a spectrum (not --sine)")
     return 0

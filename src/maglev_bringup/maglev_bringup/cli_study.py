@@ -9,20 +9,21 @@ import argparse
 import json
 import math
 
-from maglev_bringup import cli
-from maglev_bringup.cli import CliError
+from maglev_controller.controller_params import CONTROLLER
+from maglev_bringup.cli_common import (CliError, add_common, frame_gains, number, number_range,
+                                       positive, save_plot, vehicle_params, write_rows)
 
 #: map flag -> dimension name (maglev_core.study.maps.MAP_AXES), in dimension order
 MAP_FLAGS = (("kp", "--kp"), ("kd", "--kd"), ("ki", "--ki"), ("control_rate", "--control-rate"),
              ("delay_samples", "--delay-samples"), ("cl", "--cl"), ("cth", "--cth"))
-MAP_DEFAULTS = {"kp": 1800.0, "kd": 200.0, "ki": 0.0, "control_rate": None, "delay_samples": 0,
+MAP_DEFAULTS = {"kp": CONTROLLER.default("kp"), "kd": CONTROLLER.default("kd"), "ki": 0.0, "control_rate": None, "delay_samples": 0,
                 "cl": 0.0, "cth": 0.0}
 
 
 def _value_or_range(name):
     """A number (fixed) or START:STOP:STEP / a comma list (swept): -> ('fixed'|'swept', value)."""
-    rng = cli._range(name)
-    num = cli._number(name)
+    rng = number_range(name)
+    num = number(name)
 
     def parse(text):
         if ":" in text or "," in text:
@@ -97,15 +98,15 @@ def register(sub):
                        metavar="V|START:STOP:STEP",
                        help=f"{dim} {kind}: a number (fixed) or START:STOP:STEP / a,b,c (swept); "
                             f"default {MAP_DEFAULTS[dim] if MAP_DEFAULTS[dim] is not None else 'continuous'}")
-    p.add_argument("--frame-gains", type=cli._frame_gains, default=None,
+    p.add_argument("--frame-gains", type=frame_gains, default=None,
                    metavar="KP/KD[/KI],x4", help="fixed gains of frames 1 to 4 (then sweep load or rate)")
     p.add_argument("--load-case", action="append", type=_load_case, default=None, metavar="CL,CTH",
                    help="a load case (repeat for several: a load_case dimension and a worst-case plot)")
-    p.add_argument("--operating-speed", type=cli._positive("--operating-speed"), default=None,
+    p.add_argument("--operating-speed", type=positive("--operating-speed"), default=None,
                    metavar="KMH", help="add margin_kmh = critical speed - this, and its contour")
-    p.add_argument("--max-speed", type=cli._positive("--max-speed"), default=5000.0, metavar="KMH",
+    p.add_argument("--max-speed", type=positive("--max-speed"), default=5000.0, metavar="KMH",
                    help="top of the search when no magnet can lock (km/h)")
-    cli._add_common(p)
+    add_common(p)
     p.add_argument("--out", metavar="FILE.nc", help="write the map (.nc netCDF3, or .zarr)")
     p.add_argument("--table", metavar="FILE", help="write the map as a table (.csv or .json)")
     p.add_argument("--plot", metavar="FILE.png", help="mode regions and critical-speed contours")
@@ -128,13 +129,13 @@ def register(sub):
                    help="Monte-Carlo samples (default 1000)")
     p.add_argument("--seed", type=_count("--seed", 0), default=0, metavar="S",
                    help="random seed (same seed, same numbers on any engine and chunking)")
-    p.add_argument("--operating-speed", type=cli._positive("--operating-speed"), default=None,
+    p.add_argument("--operating-speed", type=positive("--operating-speed"), default=None,
                    metavar="KMH", help="override the file's operating_speed_kmh")
     p.add_argument("--sobol-samples", type=_count("--sobol-samples", 8), default=None, metavar="B",
                    help="base size of the Sobol (Saltelli) design, a power of 2 (B (D+2) runs; "
                         "default about N / (4 (D+2)))")
     p.add_argument("--no-sobol", action="store_true", help="skip the Sobol indices")
-    cli._add_common(p)
+    add_common(p)
     p.add_argument("--out", metavar="FILE", help="write the samples (.csv or .json)")
     p.add_argument("--plot", metavar="FILE.png", help="CDF of the critical speed by failure mode")
     p.add_argument("--sobol-plot", metavar="FILE.png", help="bar plot of the Sobol indices")
@@ -205,7 +206,7 @@ def cmd_map(args):
             import xarray  # noqa: F401
         except ImportError:
             raise CliError("maglev map: --out needs xarray: pip install 'maglev_core[study]'") from None
-    params = cli._params(args)
+    params = vehicle_params(args)
     partial = None
     if args.out:
         partial = partial_dir_for(args.out)
@@ -223,15 +224,15 @@ def cmd_map(args):
     if args.out:
         m.save(args.out)
     if args.table:
-        cli._write_rows(args.table, m.to_rows())
+        write_rows(args.table, m.to_rows())
     if args.plot:
-        cli._save_plot(m.plot(), args.plot)
+        save_plot(m.plot(), args.plot)
     if args.cut_plot:
         try:
             c = m.cut(**dict(args.cut))
         except ValueError as exc:
             raise CliError(f"--cut: {exc}") from None
-        cli._save_plot(c.plot(), args.cut_plot)
+        save_plot(c.plot(), args.cut_plot)
     summary = _map_summary(m, args)
     if args.json:
         print(json.dumps(summary, indent=1))
@@ -283,7 +284,7 @@ def cmd_robust(args):
 
     from maglev_core.study.engine import MissingExtra
     from maglev_core.study.robust import UncertaintyError, load_uncertainty, robust_study
-    params = cli._params(args)
+    params = vehicle_params(args)
     for flag in ("plot", "sobol_plot", "tornado_plot"):
         path = getattr(args, flag)
         if path and not path.endswith(".png"):
@@ -312,13 +313,13 @@ def cmd_robust(args):
         except ValueError as exc:
             raise CliError(f"maglev robust: {exc}") from None
     if args.out:
-        cli._write_rows(args.out, r.to_rows())
+        write_rows(args.out, r.to_rows())
     if args.plot:
-        cli._save_plot(r.plot("cdf"), args.plot)
+        save_plot(r.plot("cdf"), args.plot)
     if args.sobol_plot:
-        cli._save_plot(r.plot("sobol"), args.sobol_plot)
+        save_plot(r.plot("sobol"), args.sobol_plot)
     if args.tornado_plot:
-        cli._save_plot(r.plot("tornado"), args.tornado_plot)
+        save_plot(r.plot("tornado"), args.tornado_plot)
     d = r.to_dict()
     if args.json:
         print(json.dumps(d, indent=1, default=_json_default))

@@ -19,19 +19,21 @@ from __future__ import annotations
 import sys
 
 from maglev_controller.controller_node import composed
+from maglev_core.errors import MaglevError
 from maglev_sim import plant_node
 
 
 def make_loop():
-    """The plant node with the four controller nodes co-hosted: ``(plant, [controllers])``."""
+    """The plant node with the four controller nodes co-hosted (their parameter services are
+    served beside the plant's; they are destroyed with it)."""
     plant = plant_node.PlantNode()
     try:
         ctl = composed()
-    except ValueError as exc:          # a controller parameter (law, frame, gains)
+    except MaglevError as exc:         # a controller parameter (law, frame, gains)
         plant.destroy_node()
         raise plant_node.PlantError(f"controllers: {exc}") from None
-    plant.cohost(ctl.subscriptions, ctl.poll, ctl.voltage_subscribers)
-    return plant, [ctl]
+    plant.cohost(ctl)
+    return plant
 
 
 def main(args=None):

@@ -22,7 +22,7 @@ import numpy as np
 
 from maglev_core.analysis.observe import judge_record
 from maglev_core.model.params import load_vehicle_params
-from maglev_core.scenario import Scenario, load_scenario
+from maglev_bringup.scenario import Scenario, load_scenario
 from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_sim.history import read_history, recover as recover_history
 
@@ -251,7 +251,7 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None) -> dict:
                 group.start(name, argv, prio)
         if "recorder" in cmds:
             # controllers in the plant's process: they start with it, and the plant waits for the
-            # recorder's match of their voltage publishers itself (min_voltage_subscribers)
+            # recorder's match of their voltage publishers itself (readiness by participant name)
             if sc.controller_type == "external":
                 ctl = []
             elif "controllers" in cmds:

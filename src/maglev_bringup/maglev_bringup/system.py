@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from maglev_core.model.params import default_config_dir
-from maglev_core.scenario import Scenario
+from maglev_bringup.scenario import Scenario
 
 #: Where each node lives: (package, executable).
 EXECUTABLES = {
@@ -18,7 +18,7 @@ EXECUTABLES = {
     "controllers": ("maglev_controller", "controllers"),
     "loop": ("maglev_bringup", "loop"),
     "monitor": ("maglev_monitor", "monitor"),
-    "recorder": ("maglev_monitor", "recorder"),
+    "recorder": ("maglev_log", "recorder"),
 }
 #: Fallback module entry points when no install space is found (development trees).
 MODULES = {
@@ -29,7 +29,7 @@ MODULES = {
     "controllers": ("maglev_controller.controller_node", "main_controllers"),
     "loop": ("maglev_bringup.loop_node", "main"),
     "monitor": ("maglev_monitor.monitor_node", "main"),
-    "recorder": ("maglev_monitor.recorder_node", "main"),
+    "recorder": ("maglev_log.nodes.recorder_node", "main"),
 }
 
 
@@ -69,7 +69,7 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
         nodes["recorder"] = ("recorder", "maglev_recorder", {k: v for k, v in rec.items() if v})
     sp = sc.speed
     aero = {"profile": sp.profile, "cl": float(sc.cl), "cth": float(sc.cth),
-            "publish_rate_hz": float(sc.aero_rate_hz), "vehicle_file": vehicle_file}
+            "publish_rate_hz": float(sc.aero_rate_hz)}
     if sp.profile == "constant":
         aero["kmh"] = float(sp.kmh)
     elif sp.profile == "ramp":
@@ -84,8 +84,7 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     if sc.controller_type != "external":
         for j in range(1, 5):
             kp, kd, ki = (sc.kp, sc.kd, sc.ki) if not frame_gains else tuple(frame_gains[j - 1])[:3]
-            p = {"frame": j, "kp": float(kp), "kd": float(kd), "vehicle_file": vehicle_file,
-                 "control_rate_hz": float(sc.control_rate_hz), "delay_samples": delay}
+            p = {"frame": j, "kp": float(kp), "kd": float(kd)}
             if sc.controller_type == "pid":
                 p["ki"] = float(ki)
             nodes[f"controller{j}"] = (sc.controller_type, f"maglev_{sc.controller_type}_frame{j}", p)
@@ -103,19 +102,15 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
         plant["guideway_json"] = guideway.spec_to_json(sc.guideway)
         plant["guideway_max_speed_mps"] = _max_speed_kmh(sp) / 3.6
         plant["guideway_duration_s"] = float(sc.duration_s)
-    # lossless by design: the plant runs at most ack_window_steps ahead of the recorder and
-    # the monitor (their /maglev/progress acknowledgements)
+    # lossless by design: the plant starts once the recorder and the monitor (named
+    # participants) are on the graph and matched, and runs at most ack_window_steps ahead of
+    # them (their /maglev/progress acknowledgements). The control rate, delay and vehicle file
+    # are the plant's alone: the other nodes learn them from its /maglev/loop declaration.
     ack_from = (["maglev_recorder"] if sc.record else []) + (["maglev_monitor"] if sc.monitor_enabled else [])
     if ack_from:
         plant["ack_from"] = ack_from
-    if sc.record:
-        # the log must not miss a step: wait for the recorder's subscriptions too
-        n_ctrl = 4 if sc.controller_type != "external" else 1
-        plant["min_gap_subscribers"] = n_ctrl + int(sc.monitor_enabled) + 1
-        plant["min_stream_subscribers"] = 1
     if sc.monitor_enabled:
-        mon = {"control_rate_hz": float(sc.control_rate_hz), "vehicle_file": vehicle_file,
-               "result_file": files("monitor_result.json"), **sc.monitor_params}
+        mon = {"result_file": files("monitor_result.json"), **sc.monitor_params}
         nodes["monitor"] = ("monitor", "maglev_monitor", mon)
     nodes["plant"] = ("plant", "maglev_plant", plant)
     return nodes
@@ -138,10 +133,6 @@ def composed_controllers(nodes: dict) -> dict:
                 sections.update({node_name: params for _, node_name, params in ctl.values()})
                 out["controllers"] = ("controllers", None, sections)
             continue
-        if name == "plant" and "min_gap_subscribers" in v[2]:
-            # one gaps subscription serves the four frames of the composed process
-            params = dict(v[2], min_gap_subscribers=v[2]["min_gap_subscribers"] - len(ctl) + 1)
-            v = (v[0], v[1], params)
         out[name] = v
     return out
 
@@ -155,8 +146,6 @@ def composed_loop(nodes: dict) -> dict:
         return dict(nodes)
     _, _, sections = nodes["controllers"]
     _, plant_name, plant = nodes["plant"]
-    # the recorder must have matched every frame's voltage publisher before step 0
-    plant = dict(plant, min_voltage_subscribers=1 + int("recorder" in nodes))
     out = {n: v for n, v in nodes.items() if n not in ("controllers", "plant")}
     out["plant"] = ("loop", None, {plant_name: plant, **sections})
     return out

@@ -19,10 +19,11 @@ advancing the law (the PID's integral advances by the stamp difference only).
 
 Gains are ROS parameters (kp, kd, and ki for pid), changeable at runtime
 (``ros2 param set /maglev_pd_frame1 kp 1500.0``); a non-finite or non-numeric value is
-refused with a reason. ``frame``, ``control_rate_hz``, ``delay_samples`` and
-``vehicle_file`` are read-only. The node declares its gains, latched, on
-``/maglev/frame{j}/gains`` (std_msgs/String, JSON: frame, law, kp, kd, ki,
-control_rate_hz, delay_samples, node) so a monitor can follow them.
+refused with a reason (the table :data:`maglev_controller.controller_params.CONTROLLER` gives
+types and ranges); ``frame`` is read-only. The vehicle (for the feedforward) is the one the
+plant declares on ``/maglev/loop``: gaps are held until that declaration is there. The node
+declares its gains, latched, on ``/maglev/frame{j}/gains`` (std_msgs/String, JSON: frame, law,
+kp, kd, ki, node) so a monitor can follow them.
 
 Malformed gaps messages (wrong length, unknown names, NaN/inf, stale stamp) are
 rejected, counted and logged (rate-limited); the node keeps running and reports the
@@ -43,11 +44,17 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from maglev_interfaces import contract
-from maglev_interfaces import ros_io
 from maglev_core import model as core_model
+from maglev_core.errors import MaglevError
 from maglev_core.model import AeroLoad, Gains
-from maglev_core.model.params import ParameterError, load_vehicle_params
+from maglev_core.model.params import load_vehicle_params
+from maglev_interfaces import contract, lockstep
+from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
+from maglev_interfaces.qos import qos_for
+from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
+                                        diagnostic_status, io_node, run_node)
+from maglev_interfaces.wait import WaitLoop, take_all, take_raw
+from maglev_controller.controller_params import COMPOSED, CONTROLLER, PD
 
 from .laws import ControlLaw, make_law
 
@@ -56,34 +63,30 @@ class ControllerNode(Node):
     """One frame's controller: parameters, gain declaration, diagnostics and the law. The
     data path (gaps in, voltages out) is driven by :class:`ControllerIO`."""
 
-    def __init__(self, law_kind: str, node_name: str | None = None, frame: int = 1):
+    def __init__(self, law_kind: str, node_name: str | None = None,
+                 frame: int = CONTROLLER.default("frame")):
         super().__init__(node_name or f"maglev_{law_kind}")
-        D = lambda name, default, desc, **kw: ros_io.declare(self, name, default, desc, **kw)  # noqa: E731
-        frame = D("frame", int(frame), "maglev frame j this node controls (1 = front)", lo=1, hi=4)
-        if not isinstance(frame, int) or not 1 <= frame <= 4:
-            raise ValueError(f"parameter frame: expected an integer 1..4, got {frame!r}")
-        self.frame = frame
+        self.table = CONTROLLER if law_kind == "pid" else PD
+        # a composed process gives each node its frame as the default (a params file may still
+        # set it)
+        P = declare_table(self, self.table if frame == CONTROLLER.default("frame")
+                          else self._with_frame(frame))
+        self.frame = P["frame"]
         self.law_kind = law_kind
-        self.params = load_vehicle_params(D("vehicle_file", "", "vehicle parameter file (\"\" = TR08)") or None)
-        kp = float(D("kp", 1800.0, "proportional gain (V/m)", read_only=False))
-        kd = float(D("kd", 200.0, "derivative gain (V s/m)", read_only=False))
-        ki = float(D("ki", 50.0, "integral gain (V/(m s))", read_only=False)) if law_kind == "pid" else 0.0
-        self.control_rate = float(D("control_rate_hz", 1000.0, "control rate the gains are meant for (Hz)",
-                                    lo=1e-3, hi=1e6))
-        self.delay_samples = int(D("delay_samples", 0, "computation delay d of the loop (samples): "
-                                   "the plant applies the answer to step k from step k + d", lo=0, hi=10**6))
-        self.law = make_law(law_kind, self.params, frame, Gains(kp, kd, ki))
+        self.gains = Gains(P["kp"], P["kd"], P.get("ki", 0.0))
+        self.params = None          # the vehicle the plant declares on /maglev/loop
+        self.law = None
         self.add_on_set_parameters_callback(self._on_params)
-        self.sl = slice(4 * (frame - 1), 4 * frame)
-        self.pub_v = self.create_publisher(JointState, contract.local(contract.voltage_topic(frame)),
-                                           ros_io.source_qos())
-        self.pub_gains = self.create_publisher(String, contract.local(contract.gains_topic(frame)),
-                                               ros_io.latched_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.source_qos())
+        self.sl = slice(4 * (self.frame - 1), 4 * self.frame)
+        vt, gt = contract.voltage_topic(self.frame), contract.gains_topic(self.frame)
+        self.pub_v = self.create_publisher(JointState, contract.local(vt), qos_for(vt, "publisher"))
+        self.pub_gains = self.create_publisher(String, contract.local(gt), qos_for(gt, "publisher"))
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos_for(contract.DIAGNOSTICS, "publisher"))
         self._publish_raw = self.pub_v.handle.publish_raw   # skip rclpy's type dispatch
-        self.rejects = ros_io.Rejects(self.get_logger())
-        self.c_v = ros_io.JointStateCodec(contract.frame_magnet_names(frame), fields=("effort",))
-        self.last_ns = None
+        self.rejects = Rejects(self.get_logger())
+        self.c_v = JointStateCodec(contract.frame_magnet_names(self.frame), fields=("effort",))
+        self.stamps = lockstep.AnswerStamps()
         self._last_v = None
         self.load_stamp = None
         self.waiting_for_load = 0
@@ -91,34 +94,44 @@ class ControllerNode(Node):
         self.create_timer(1.0, self._diagnostics)
         self._publish_gains()
 
+    def _with_frame(self, frame):
+        """The table with ``frame`` as this node's default frame (a composed process)."""
+        from dataclasses import replace
+        from maglev_interfaces.parameters import ParameterTable
+        rows = [replace(p, default=frame) if p.name == "frame" else p for p in self.table]
+        return ParameterTable(self.table.node, rows, self.table.summary)
+
+    def set_vehicle(self, params):
+        """The vehicle of the loop (from the plant's declaration): the law's feedforward needs it."""
+        self.params = params
+        self.law = make_law(self.law_kind, params, self.frame, self.gains)
+        self.load_stamp = None
+
+    @property
+    def last_ns(self):
+        return self.stamps.last_ns
+
     # ---- parameters ---------------------------------------------------
     def _on_params(self, params):
-        g = {"kp": self.law.gains.kp, "kd": self.law.gains.kd, "ki": self.law.gains.ki}
+        result = check_parameter_changes(self.table, params)
+        if not result.successful:
+            return result
+        g = {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki}
         for p in params:
             if p.name in ("kp", "kd", "ki"):
-                if p.name == "ki" and self.law_kind == "pd":
-                    return SetParametersResult(successful=False,
-                                               reason="ki: a pd controller has no integral gain")
-                v = p.value
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    return SetParametersResult(successful=False,
-                                               reason=f"{p.name}: expected a number, got {v!r}")
-                if not math.isfinite(float(v)):
-                    return SetParametersResult(successful=False,
-                                               reason=f"{p.name}: must be finite, got {v!r}")
-                g[p.name] = float(v)
-            elif p.name in ("frame", "vehicle_file", "control_rate_hz", "delay_samples"):
-                return SetParametersResult(successful=False,
-                                           reason=f"{p.name} cannot change at runtime")
-        self.law.set_gains(Gains(**g))
+                g[p.name] = float(p.value)
+            elif p.name == "frame":
+                return SetParametersResult(successful=False, reason="frame cannot change at runtime")
+        self.gains = Gains(**g)
+        if self.law is not None:
+            self.law.set_gains(self.gains)
         self.get_logger().info(f"gains now kp={g['kp']:g} kd={g['kd']:g} ki={g['ki']:g}")
         self._publish_gains(g)
-        return SetParametersResult(successful=True)
+        return result
 
     def declaration(self, g=None) -> dict:
-        g = g or {"kp": self.law.gains.kp, "kd": self.law.gains.kd, "ki": self.law.gains.ki}
-        return {"frame": self.frame, "law": self.law_kind, **g, "control_rate_hz": self.control_rate,
-                "delay_samples": self.delay_samples, "node": self.get_fully_qualified_name()}
+        g = g or {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki}
+        return {"frame": self.frame, "law": self.law_kind, **g, "node": self.get_fully_qualified_name()}
 
     def _publish_gains(self, g=None):
         self.pub_gains.publish(String(data=json.dumps(self.declaration(g))))
@@ -127,20 +140,22 @@ class ControllerNode(Node):
     def answer(self, ns, pos, vel, load_stamp, load, eq=None):
         """Answer the gaps stamped ``ns`` with the load stamped ``load_stamp`` (<= ns); ``eq``: the
         equilibrium of that load, computed once for every frame of the process."""
-        if self.last_ns is not None and ns <= self.last_ns:
-            if ns < self.last_ns:   # the plant restarted or the message is old
-                self.rejects.reject(contract.GAPS, "stale stamp",
-                                    f"{ns * 1e-9:.6f} s after {self.last_ns * 1e-9:.6f} s")
-                if self.last_ns - ns < 10**9:
-                    return
-                self.law.reset()    # clock jumped back by > 1 s: a new run
-                self.last_ns = None
-            else:
-                # the plant said step k again (its first sample may not have got through):
-                # answer it again with the same voltages, without advancing the law
-                if self._last_v is not None:
-                    self._publish_raw(self._last_v)
-                return
+        kind = self.stamps.classify(ns)
+        if kind == lockstep.AnswerStamps.AGAIN:
+            # the plant said step k again (its first sample may not have got through): answer
+            # it again with the same voltages, without advancing the law
+            if self._last_v is not None:
+                self._publish_raw(self._last_v)
+            return
+        if kind == lockstep.AnswerStamps.STALE:      # the message is old
+            self.rejects.reject(contract.GAPS, "stale stamp",
+                                f"{ns * 1e-9:.6f} s after {self.stamps.last_ns * 1e-9:.6f} s")
+            return
+        if kind == lockstep.AnswerStamps.RESTART:    # clock jumped back by > 1 s: a new run
+            self.rejects.reject(contract.GAPS, "stale stamp",
+                                f"{ns * 1e-9:.6f} s after {self.stamps.last_ns * 1e-9:.6f} s")
+            self.law.reset()
+            self.stamps.reset()
         if load_stamp != self.load_stamp:
             if eq is not None and type(self.law).set_load is ControlLaw.set_load:
                 # what ControlLaw.set_load computes, from the equilibrium shared by the frames
@@ -148,8 +163,7 @@ class ControllerNode(Node):
             else:
                 self.law.set_load(load)
             self.load_stamp = load_stamp
-        dt = 0.0 if self.last_ns is None else (ns - self.last_ns) * 1e-9
-        self.last_ns = ns
+        dt = self.stamps.dt(ns)
         v = self.law.voltages(pos[self.sl], vel[self.sl], dt)
         self._last_v = self.c_v.encode(ns, effort=v)
         self._publish_raw(self._last_v)
@@ -161,15 +175,15 @@ class ControllerNode(Node):
         if self.rejects.total:
             msg += f", rejected {self.rejects.total}"
         vals = {"frame": self.frame, "law": self.law_kind, "have_aero_load": self.load_stamp is not None,
-                "gaps_held_waiting_for_load": self.waiting_for_load, "kp": self.law.gains.kp,
-                "kd": self.law.gains.kd, "ki": self.law.gains.ki, "answered": self.n_answered,
-                "delay_samples": self.delay_samples, "rejected_total": self.rejects.total}
+                "gaps_held_waiting_for_load": self.waiting_for_load, "kp": self.gains.kp,
+                "kd": self.gains.kd, "ki": self.gains.ki, "answered": self.n_answered,
+                "have_loop_declaration": self.params is not None, "rejected_total": self.rejects.total}
         for (topic, reason), n in list(self.rejects.counts.items()):
             vals[f"rejected {topic} {reason}"] = n
         arr = DiagnosticArray()
         if self.last_ns is not None:
-            ros_io.set_stamp(arr.header.stamp, self.last_ns)
-        arr.status = [ros_io.diagnostic_status(f"maglev controller frame {self.frame}",
+            set_stamp(arr.header.stamp, self.last_ns)
+        arr.status = [diagnostic_status(f"maglev controller frame {self.frame}",
                                                self.get_name(), level, msg, vals)]
         if self.context.ok():
             self.pub_diag.publish(arr)
@@ -185,15 +199,16 @@ class ControllerIO:
     def __init__(self, controllers, io_suffix="_io"):
         self.controllers = list(controllers)
         first = self.controllers[0]
-        self.io = ros_io.io_node(first, io_suffix)
-        q = ros_io.sensor_qos()
-        self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS),
-                                                    lambda m: None, q, raw=True)
+        self.io = io_node(first, io_suffix)
+        self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS), lambda m: None,
+                                                    qos_for(contract.GAPS, "lockstep"), raw=True)
         self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO),
-                                                    lambda m: None, ros_io.state_qos())
+                                                    lambda m: None, qos_for(contract.AERO, "lockstep"))
+        self.loop_decl = lockstep.LoopListener(self.io, first.rejects)
+        self.params = None        # the vehicle of the plant's loop declaration
         self.names = contract.magnet_names()
         self.index = {n: i for i, n in enumerate(self.names)}
-        self.c_gaps = ros_io.JointStateCodec(self.names, fields=("position", "velocity"))
+        self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"))
         self.load_t = []          # stamps (ns), increasing
         self.loads = []           # AeroLoad at each stamp
         self.pending = []         # raw gaps waiting for their load
@@ -207,7 +222,7 @@ class ControllerIO:
             for c in self.controllers:
                 c.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
             return
-        t = ros_io.stamp_to_ns(m.header.stamp)
+        t = stamp_to_ns(m.header.stamp)
         if self.load_t and t <= self.load_t[-1]:
             if t == self.load_t[-1]:
                 return                      # the same sample again (a late-joiner replay)
@@ -227,6 +242,8 @@ class ControllerIO:
         if why:
             self.rejects.reject(contract.GAPS, why.split(":")[0], why)
             return True
+        if self.params is None:
+            return False            # no loop declaration yet: no feedforward, hold the gaps
         if not self.load_t or self.load_t[-1] < ns:
             return False            # the load for t_k has not arrived: hold the gaps
         i = bisect.bisect_right(self.load_t, ns) - 1
@@ -235,7 +252,7 @@ class ControllerIO:
         pos, vel = vals["position"], vals["velocity"]
         if self._eq_stamp != self.load_t[i]:
             self._eq_stamp = self.load_t[i]
-            self._eq = core_model.equilibrium(self.controllers[0].params, self.loads[i])
+            self._eq = core_model.equilibrium(self.params, self.loads[i])
         for c in self.controllers:
             c.answer(ns, pos, vel, self.load_t[i], self.loads[i], self._eq)
         return True
@@ -243,16 +260,31 @@ class ControllerIO:
     @property
     def subscriptions(self) -> list:
         """What :meth:`poll` takes from (for a wait set that serves it: :meth:`spin`, or a host's)."""
-        return [self.sub_gaps, self.sub_aero]
+        return [self.sub_gaps, self.sub_aero, self.loop_decl.sub]
+
+    def _on_loop(self):
+        """The plant declared its loop: the vehicle of the feedforward."""
+        decl = self.loop_decl.declaration
+        try:
+            params = load_vehicle_params(decl.vehicle_file or None)
+        except MaglevError as exc:
+            self.rejects.reject(contract.LOOP, "unreadable vehicle file", str(exc))
+            return
+        self.params = params
+        self._eq_stamp = None
+        for c in self.controllers:
+            c.set_vehicle(params)
 
     def poll(self, ready=None):
         """One pass without waiting: take the stamped loads and the gaps waiting now and answer
         every gaps message whose load is there (``ready``: the wait set's ready pointers; None:
         look at both subscriptions)."""
+        if (ready is None or self.loop_decl.sub.handle.pointer in ready) and self.loop_decl.poll():
+            self._on_loop()
         if ready is None or self._p_aero in ready:
-            for m in ros_io.take_all(self.sub_aero, WrenchStamped):
+            for m in take_all(self.sub_aero, WrenchStamped):
                 self._on_aero(m)
-        new = ros_io.take_raw(self.sub_gaps, JointState)
+        new = take_raw(self.sub_gaps, JointState)
         if self.pending:
             new = self.pending + new
             self.pending = []
@@ -265,12 +297,12 @@ class ControllerIO:
                     c.waiting_for_load += 1
                 break
 
-    def voltage_subscribers(self) -> dict:
-        """Frame j -> subscriptions matched by its voltage publisher (start-up of a host)."""
-        return {c.frame: c.pub_v.get_subscription_count() for c in self.controllers}
+    def voltage_publishers(self) -> dict:
+        """Frame j -> its voltage publisher (readiness of a host: who has matched it)."""
+        return {c.frame: c.pub_v for c in self.controllers}
 
     def spin(self):
-        loop = ros_io.WaitLoop(self.io, self.subscriptions)
+        loop = WaitLoop(self.io, self.subscriptions)
         import gc
         gc.collect()
         gc.freeze()
@@ -282,7 +314,7 @@ class ControllerIO:
         finally:
             loop.destroy()
 
-    # ---- ros_io.run_node protocol ---------------------------------------------
+    # ---- run_node protocol -----------------------------------------------------
     @property
     def service_nodes(self):
         return self.controllers
@@ -304,19 +336,15 @@ def composed() -> ControllerIO:
     import rclpy.node
     probe = rclpy.node.Node("maglev_controllers", start_parameter_services=False, enable_rosout=False)
     try:
-        law = ros_io.declare(probe, "law", "pd", "control law of the four frame nodes: pd | pid")
-        ns = probe.get_namespace()
+        law = declare_table(probe, COMPOSED)["law"]
     finally:
         probe.destroy_node()
-    if law not in ("pd", "pid"):
-        raise ValueError(f"parameter law: expected pd or pid, got {law!r}")
     nodes = [ControllerNode(law, f"maglev_{law}_frame{j}", frame=j) for j in range(1, 5)]
-    del ns
     return ControllerIO(nodes, io_suffix="_group_io")
 
 
 def _main(make, args=None, name="controller"):
-    return ros_io.run_node(name, make, ControllerIO.spin, (ValueError, ParameterError), args)
+    return run_node(name, make, ControllerIO.spin, args)
 
 
 def main_pd(args=None):

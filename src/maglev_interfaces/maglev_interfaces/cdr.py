@@ -7,7 +7,7 @@ std_msgs/Float64MultiArray, geometry_msgs/WrenchStamped and
 diagnostic_msgs/DiagnosticArray. Each ``parse_*`` takes the serialized bytes
 (with the 4-byte encapsulation header) and raises :class:`CdrError` on a
 malformed buffer. The JointState layout walk is shared with the raw codecs
-of :mod:`maglev_interfaces.ros_io`.
+of :mod:`maglev_interfaces.codecs`.
 """
 from __future__ import annotations
 

@@ -60,6 +60,11 @@ CAR_BODY_NAMES = ("z_c", "theta_c")
 #: "control_rate_hz"}: how a controller declares its gains to the monitor
 GAINS_TEMPLATE = "/maglev/frame{j}/gains"
 
+#: latched (transient local) std_msgs/String, JSON {"control_rate_hz", "delay_samples",
+#: "vehicle_file", "model", "node"}: the plant's declaration of the loop's run-wide facts, which
+#: every other node learns from here (maglev_interfaces.lockstep.LoopDeclaration)
+LOOP = "/maglev/loop"
+
 #: std_msgs/Header acknowledgements of consumers that must not lose a sample (a recorder, the
 #: monitor): frame_id = the consumer's node name, stamp = the last sim time whose messages it
 #: has fully taken. A plant with ``ack_from`` listing that name does not publish step k until
@@ -82,6 +87,7 @@ TYPES = {
     PROGRESS: "std_msgs/msg/Header",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     MONITOR_EIGENVALUES: "std_msgs/msg/Float64MultiArray",
+    LOOP: "std_msgs/msg/String",
 }
 
 #: Queue depth (KEEP_LAST) of every topic's publisher: deeper than the plant's acknowledgement
@@ -97,7 +103,7 @@ ACK_WINDOW_STEPS = 50
 #: the plant and the controllers hold the input for t_k before they reach step k
 AERO_LEAD_PERIODS = 5
 
-#: QoS class of each topic (see :mod:`maglev_interfaces.ros_io` for the profiles):
+#: QoS class of each topic (:func:`maglev_interfaces.qos.qos_for` builds the profiles):
 #: ``sensor``  published RELIABLE, KEEP_LAST(100), VOLATILE (REP 2003: a data source offers
 #:             the system default); the lock-step consumers subscribe BEST_EFFORT (sensor-data
 #:             QoS; a lost sample is covered by the plant's stall re-publish), a recorder
@@ -119,11 +125,12 @@ QOS_CLASS = {
     "/diagnostics": "reliable",
     "/maglev/progress": "reliable",
     "/maglev/monitor/eigenvalues": "state",
+    "/maglev/loop": "latched",
 }
 
 
 #: What a publisher of each QoS class offers, (reliability, durability, depth): the one table of
-#: the system's QoS. The nodes build their rclpy profiles from it (maglev_interfaces.ros_io), the
+#: the system's QoS. The nodes build their rclpy profiles from it (maglev_interfaces.qos), the
 #: recorder records with its durability, synthetic logs carry it as the offered profile.
 OFFERED_QOS = {
     "sensor": ("reliable", "volatile", QOS_DEPTH),

@@ -35,7 +35,10 @@ class LogData:
     t_speed, speed_mps : vehicle speed samples
     t_aero, lift_n, moment_nm : aerodynamic lift F_Az (N) and pitching moment (N m)
     t_eig, eigenvalues : the monitor's eigenvalue track (list of complex arrays, 1/s)
-    gains : frame -> the controller's declaration (kp, kd, ki, law, control_rate_hz)
+    gains : frame -> the controller's declaration (kp, kd, ki, law; a log recorded before
+        /maglev/loop also has control_rate_hz and delay_samples there)
+    loop : the plant's declaration of the loop (control_rate_hz, delay_samples, vehicle_file,
+        model), {} in a log recorded before /maglev/loop
     monitor : the monitor's /diagnostics entries, (t, level, message, values) each
     plant : the plant's last /diagnostics values
     counts : messages per topic in the log
@@ -60,6 +63,7 @@ class LogData:
     t_eig: np.ndarray
     eigenvalues: list
     gains: dict = field(default_factory=dict)
+    loop: dict = field(default_factory=dict)
     monitor: list = field(default_factory=list)
     plant: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
@@ -159,7 +163,7 @@ def load_log(path, progress=None, namespace=None) -> LogData:
     names = contract.magnet_names()
     ns = None if namespace is None else ("/" + namespace.strip("/") if namespace.strip("/") else "")
     want = [contract.GAPS, contract.CURRENTS, contract.SPEED, contract.AERO, contract.MONITOR_EIGENVALUES,
-            contract.DIAGNOSTICS, contract.GUIDEWAY, contract.CAR_BODY] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)]
+            contract.DIAGNOSTICS, contract.GUIDEWAY, contract.CAR_BODY, contract.LOOP] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)]
 
     def needed(ch):   # the voltages and /clock are counted, not decoded
         return any(ch.topic == w or ch.topic.endswith(w) for w in want)
@@ -276,6 +280,13 @@ def load_log(path, progress=None, namespace=None) -> LogData:
                 gains[j] = json.loads(cdr.parse_string(gdat[-1]))
             except ValueError:           # CdrError is one too
                 bad_count[0] += 1
+    loop = {}
+    _, ldat, _ = topic(contract.LOOP, "std_msgs/msg/String")
+    if ldat:
+        try:
+            loop = json.loads(cdr.parse_string(ldat[-1]))
+        except ValueError:               # CdrError is one too
+            bad_count[0] += 1
     monitor, plant = [], {}
     dl, dd, _ = topic(contract.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray")
     dts = sim_time(dl)
@@ -300,7 +311,7 @@ def load_log(path, progress=None, namespace=None) -> LogData:
                    t_currents=cs * 1e-9, currents=cur, t_speed=t_speed, speed_mps=speed,
                    t_aero=t_aero, lift_n=np.array([w["force"][2] for w in wr]),
                    moment_nm=np.array([w["torque"][1] for w in wr]), t_eig=sim_time(el),
-                   eigenvalues=eig, gains=gains, monitor=monitor, plant=plant, counts=counts,
+                   eigenvalues=eig, gains=gains, loop=loop, monitor=monitor, plant=plant, counts=counts,
                    truncated=reader.truncated, duplicates_dropped=int(dup), bad_messages=bad_count[0],
                    namespace=ns, damaged=reader.damaged, t_guideway=t_gw, guideway_r=gw_r,
                    guideway_rate=gw_rate, t_body=t_body, body_position=b_pos, body_rate=b_rate,

@@ -118,8 +118,11 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
     if body is not None:
         t_gw, t_body = topic(contract.GUIDEWAY), topic(contract.CAR_BODY)
         body_names = list(contract.CAR_BODY_NAMES)
-    decl = {"law": "pid" if gains.has_integral else "pd", "kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
-            "control_rate_hz": control_rate_hz}
+    # what the plant and the controllers declare (latched) at start-up
+    loop = {"control_rate_hz": control_rate_hz, "delay_samples": 0, "vehicle_file": "",
+            "model": "linear", "node": "/maglev_plant"}
+    w.write(topic(contract.LOOP), start_wall_ns, cdr.encode_string(json.dumps(loop, sort_keys=True)))
+    decl = {"law": "pid" if gains.has_integral else "pd", "kp": gains.kp, "kd": gains.kd, "ki": gains.ki}
     for j in range(1, 5):
         w.write(topic(contract.gains_topic(j)), start_wall_ns, cdr.encode_string(json.dumps({"frame": j, **decl})))
     pred = CriticalSpeedSolver(params).critical_speed(cl, cth, gains, control_rate_hz)

@@ -23,6 +23,7 @@ from maglev_core.model.params import VehicleParams
 from maglev_core.modes import MAGNET_LOCK, STABLE
 from maglev_core.analysis.eigen import eigen_analysis
 from maglev_core.analysis.search import CriticalSpeedSolver
+from maglev_monitor.monitor_params import MONITOR
 
 OK, WARN, ERROR = "OK", "WARN", "ERROR"
 #: the speed counts as steady over a window when it varies less than this (m/s)
@@ -72,9 +73,10 @@ class StabilityMonitor:
     min_amplitude_m : a measured growing mode counts once the gap deviation exceeds this
     """
 
-    def __init__(self, params: VehicleParams, control_rate_hz: float | None = 1000.0,
-                 update_rate_hz: float = 50.0, warn_margin_kmh: float = 20.0,
-                 window_s: float = 4.0, judge_period_s: float = 0.5,
+    def __init__(self, params: VehicleParams, control_rate_hz: float | None,
+                 update_rate_hz: float = MONITOR.default("update_rate_hz"),
+                 warn_margin_kmh: float = MONITOR.default("warn_margin_kmh"),
+                 window_s: float = MONITOR.default("window_s"), judge_period_s: float = 0.5,
                  min_amplitude_m: float = MIN_AMPLITUDE_M):
         self.params = params
         self.control_period = 1.0 / control_rate_hz if control_rate_hz else None

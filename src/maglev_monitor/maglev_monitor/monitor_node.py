@@ -10,13 +10,11 @@ failure) and ``/maglev/monitor/eigenvalues`` (std_msgs/Float64MultiArray:
 real and imaginary parts interleaved, continuous equivalents of the sampled
 loop).
 
-With no gain declaration the monitor judges from the measurements only and
-says so (WARN). Parameters: vehicle_file, control_rate_hz (used when a
-declaration gives none), update_rate_hz (50), warn_margin_kmh (20),
-window_s (4), stale_after_s (1.0 wall), diagnostics_period_s (0.2 wall),
-result_file (JSON written at exit), ack_period_steps (10), batch_period_s (0.005: after
-taking gaps it naps this long, at most a quarter of the acknowledgement window at the
-measured step rate, so it wakes once per batch, not once per step).
+The loop's control rate, computation delay and vehicle come from the plant's latched
+declaration ``/maglev/loop`` (for a log recorded before it existed: the rate and delay the
+controllers declared with their gains); until one arrives the monitor predicts the continuous
+loop of the installed vehicle. With no gain declaration it judges from the measurements only
+and says so (WARN). Parameters: :data:`maglev_monitor.monitor_params.MONITOR`.
 
 Sim time comes only from the gaps stamps: the aero load and speed samples (stamped with
 the sim time they apply from, published ahead by the aero node) take effect when the
@@ -38,15 +36,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension, String
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
-from maglev_interfaces import contract
-from maglev_interfaces import ros_io
 from maglev_core import model as core_model
+from maglev_core.errors import MaglevError
 from maglev_core.model import AeroLoad, Gains
-from maglev_core.model.params import ParameterError, load_vehicle_params
+from maglev_core.model.params import load_vehicle_params
+from maglev_interfaces import contract, lockstep
+from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
+from maglev_interfaces.qos import qos_for
+from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
+                                        diagnostic_status, io_node, run_node)
+from maglev_interfaces.wait import Batcher, WaitLoop, take_all, take_raw
 
 from .monitor_core import ERROR, OK, WARN, StabilityMonitor
+from .monitor_params import MONITOR
 
 EIGENVALUES_TOPIC = contract.MONITOR_EIGENVALUES
 STATUS_NAME = "maglev stability monitor"
@@ -56,55 +60,40 @@ _LEVEL = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: Diagnosti
 class MonitorNode(Node):
     def __init__(self):
         super().__init__("maglev_monitor")
-        D = lambda name, default, desc, **kw: ros_io.declare(self, name, default, desc, **kw)  # noqa: E731
-        self.params = load_vehicle_params(D("vehicle_file", "", "vehicle parameter file (\"\" = TR08)") or None)
-        self.default_rate = float(D("control_rate_hz", 1000.0, "control rate when no declaration gives one (Hz)",
-                                    lo=1e-3, hi=1e6))
-        self.core = StabilityMonitor(self.params, self.default_rate,
-                                     update_rate_hz=float(D("update_rate_hz", 50.0, "eigen updates per s of "
-                                                            "sim time, at most", lo=1e-3, hi=1e6)),
-                                     warn_margin_kmh=float(D("warn_margin_kmh", 20.0, "WARN below this margin "
-                                                             "to the predicted critical speed (km/h)", lo=0.0)),
-                                     window_s=float(D("window_s", 4.0, "sliding window of the measured "
-                                                      "verdict (s of sim time)", lo=1e-3)))
-        self.stale_after = float(D("stale_after_s", 1.0, "inputs stale after this wall time (s)", lo=1e-3,
-                                   read_only=False))
-        self.diag_period = float(D("diagnostics_period_s", 0.2, "period of /diagnostics (wall s)", lo=1e-3,
-                                   read_only=False))
-        self.result_file = D("result_file", "", "JSON written at exit (\"\" = none)")
-        self.ack_period = int(D("ack_period_steps", 10, "acknowledge on /maglev/progress every this many "
-                                "gaps", lo=1, hi=contract.ACK_WINDOW_STEPS))
-        self.batch = ros_io.Batcher(float(D("batch_period_s", 0.005, "nap after taking gaps, to take "
-                                            "them in batches (wall s; never more than a quarter of "
-                                            "the acknowledgement window at the measured rate)",
-                                            lo=0.0, hi=1.0)), contract.ACK_WINDOW_STEPS)
+        P = declare_table(self, MONITOR)
+        self._core_options = dict(update_rate_hz=P["update_rate_hz"], warn_margin_kmh=P["warn_margin_kmh"],
+                                  window_s=P["window_s"])
+        self.vehicle_file = None        # the loop's, once declared ("" = the installed TR08)
+        self.params = load_vehicle_params(None)
+        self.core = StabilityMonitor(self.params, None, **self._core_options)
+        self.stale_after, self.diag_period = P["stale_after_s"], P["diagnostics_period_s"]
+        self.result_file = P["result_file"]
+        # the plant never runs more than its window ahead: at most a quarter of it per nap
+        self.batch = Batcher(P["batch_period_s"], contract.ACK_WINDOW_STEPS)
         self.add_on_set_parameters_callback(self._on_params)
-        self.delay_samples = 0
+        self.io = io_node(self)
+        reader = lambda t, msg_type, **kw: self.io.create_subscription(  # noqa: E731
+            msg_type, contract.local(t), lambda m: None, qos_for(t, "reader", **kw), **(
+                {"raw": True} if msg_type is JointState else {}))
         # the gaps RELIABLE with a deep queue: the plant waits for our acknowledgements, so
         # nothing is overwritten; the queue covers the acknowledgement window many times
-        rq, st = ros_io.source_qos(depth=1000), ros_io.state_qos()
-        self.io = ros_io.io_node(self)
-        self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS),
-                                                    lambda m: None, rq, raw=True)
-        self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO),
-                                                    lambda m: None, st)
-        self.sub_speed = self.io.create_subscription(Float64, contract.local(contract.SPEED),
-                                                     lambda m: None, st)
-        self.sub_gains = {j: self.io.create_subscription(String, contract.local(contract.gains_topic(j)),
-                                                         lambda m: None, ros_io.latched_qos())
-                          for j in range(1, 5)}
-        self.sub_diag = self.io.create_subscription(DiagnosticArray, "/diagnostics", lambda m: None,
-                                                    ros_io.stream_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.source_qos())
-        self.pub_progress = self.create_publisher(Header, contract.local(contract.PROGRESS), ros_io.source_qos())
+        self.sub_gaps = reader(contract.GAPS, JointState, depth=1000)
+        self.sub_aero = reader(contract.AERO, WrenchStamped)
+        self.sub_speed = reader(contract.SPEED, Float64)
+        self.sub_gains = {j: reader(contract.gains_topic(j), String) for j in range(1, 5)}
+        self.sub_diag = reader(contract.DIAGNOSTICS, DiagnosticArray)
+        self.rejects = Rejects(self.get_logger())
+        self.loop_decl = lockstep.LoopListener(self.io, self.rejects)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos_for(contract.DIAGNOSTICS, "publisher"))
+        self.ack = lockstep.Acknowledger(self, period_steps=P["ack_period_steps"])
         # latched history: a recorder or plot tool joining late still gets the track
         self.pub_eig = self.create_publisher(Float64MultiArray, contract.local(EIGENVALUES_TOPIC),
-                                             ros_io.state_qos())
-        self.loop = ros_io.WaitLoop(self.io, [self.sub_gaps, self.sub_aero, self.sub_speed,
-                                              self.sub_diag, *self.sub_gains.values()])
-        self.c_gaps = ros_io.JointStateCodec(contract.magnet_names())
+                                             qos_for(EIGENVALUES_TOPIC, "publisher"))
+        self.loop = WaitLoop(self.io, [self.sub_gaps, self.sub_aero, self.sub_speed, self.sub_diag,
+                                       self.loop_decl.sub, *self.sub_gains.values()])
+        self.c_gaps = JointStateCodec(contract.magnet_names())
         self.index = {n: i for i, n in enumerate(contract.magnet_names())}
-        self.rejects = ros_io.Rejects(self.get_logger())
         self.declared = {}
         self.others_rejected = {}
         self.sim_t = 0.0
@@ -115,21 +104,19 @@ class MonitorNode(Node):
         self._q_aero, self._q_speed = collections.deque(), collections.deque()
         self.in_t, self.in_load, self.in_speed = [], [], []
         self._in_i = -1
-        self._acked_ns = -1
-        self._since_ack = 0
-        self.m_ack = Header(frame_id=self.get_name())
         self._last_diag = -math.inf
         self._reported_first = False
         self._t_start = time.monotonic()
 
     def _on_params(self, params):
-        from rcl_interfaces.msg import SetParametersResult
-        for p in params:
-            if p.name == "stale_after_s":
-                self.stale_after = float(p.value)
-            elif p.name == "diagnostics_period_s":
-                self.diag_period = float(p.value)
-        return SetParametersResult(successful=True)
+        result = check_parameter_changes(MONITOR, params)
+        if result.successful:
+            for p in params:
+                if p.name == "stale_after_s":
+                    self.stale_after = float(p.value)
+                elif p.name == "diagnostics_period_s":
+                    self.diag_period = float(p.value)
+        return result
 
     # ---- inputs -------------------------------------------------------------
     def _on_gains(self, j, m):
@@ -140,16 +127,43 @@ class MonitorNode(Node):
         except (ValueError, KeyError, TypeError) as exc:
             self.rejects.reject(contract.gains_topic(j), "malformed declaration", str(exc))
             return
+        # a log recorded before /maglev/loop: the controllers declared the rate and delay
         self.declared[j] = (g, d.get("control_rate_hz"), delay)
-        first = self.declared.get(1) or next(iter(self.declared.values()))
-        rate = first[1] or self.default_rate
-        # every frame's declaration (a frame not declared yet takes frame 1's, or the first one's)
-        frames = [self.declared.get(i, first)[0] for i in range(1, 5)]
-        timing = {(v[1] or self.default_rate, v[2]) for v in self.declared.values()}
-        if len(timing) > 1:
-            self.get_logger().warning(f"frames declare different control rates or delays {sorted(timing)}; "
-                                      "the model uses frame 1's", throttle_duration_sec=5.0)
-        self.core.set_loop(core_model.LoopGains.per_frame(frames), rate, first[2])
+        self._apply_loop()
+
+    def _on_loop(self):
+        """The plant declared its loop: its vehicle, rate and delay."""
+        decl = self.loop_decl.declaration
+        if decl.vehicle_file != self.vehicle_file:
+            try:
+                params = load_vehicle_params(decl.vehicle_file or None)
+            except MaglevError as exc:
+                self.rejects.reject(contract.LOOP, "unreadable vehicle file", str(exc))
+                return
+            self.vehicle_file, self.params = decl.vehicle_file, params
+            load, speed = self.core.load, self.core.speed_mps
+            self.core = StabilityMonitor(params, decl.control_rate_hz, **self._core_options)
+            self.core.set_load(load)
+            self.core.set_speed(speed)
+        self._apply_loop()
+
+    def _apply_loop(self):
+        """The model of the loop that runs: the declared gains of every frame (a frame not
+        declared yet takes frame 1's, or the first one's), at the plant's rate and delay."""
+        decl = self.loop_decl.declaration
+        if not self.declared:
+            gains = None
+        else:
+            first = self.declared.get(1) or next(iter(self.declared.values()))
+            gains = core_model.LoopGains.per_frame([self.declared.get(i, first)[0] for i in range(1, 5)])
+        if decl is not None:
+            rate, delay = decl.control_rate_hz, decl.delay_samples
+        elif self.declared:
+            first = self.declared.get(1) or next(iter(self.declared.values()))
+            rate, delay = first[1], first[2]
+        else:
+            rate, delay = self.core.control_rate_hz, self.core.delay_samples
+        self.core.set_loop(gains, rate, delay)
 
     def _on_diag(self, arr):
         for s in arr.status:
@@ -160,7 +174,8 @@ class MonitorNode(Node):
                     try:
                         self.others_rejected[s.name] = int(kv.value)
                     except ValueError:
-                        pass
+                        self.rejects.reject(contract.DIAGNOSTICS, "malformed rejected_total",
+                                            f"{s.name}: {kv.value!r}")
 
     def _apply_inputs(self, t_ns):
         """The aero load and speed stamped at or before t_ns (the gaps' sim time)."""
@@ -170,7 +185,7 @@ class MonitorNode(Node):
             if not (math.isfinite(lift) and math.isfinite(mom)):
                 self.rejects.reject(contract.AERO, "non-finite value")
                 continue
-            t = ros_io.stamp_to_ns(m.header.stamp)
+            t = stamp_to_ns(m.header.stamp)
             if self.in_t and t <= self.in_t[-1]:
                 if self.in_t[-1] - t <= 10**9:
                     continue                          # a sample again
@@ -188,32 +203,25 @@ class MonitorNode(Node):
             del self.in_t[:i], self.in_load[:i], self.in_speed[:i]
             self._in_i = 0
 
-    def _ack(self, force=False):
-        """Acknowledge the gaps taken so far (every ack_period_steps, or when caught up)."""
-        if self.sim_ns > self._acked_ns and (force or self._since_ack >= self.ack_period):
-            ros_io.set_stamp(self.m_ack.stamp, self.sim_ns)
-            if self.context.ok():
-                self.pub_progress.publish(self.m_ack)
-            self._acked_ns = self.sim_ns
-            self._since_ack = 0
-
     def _drain(self, ready):
         ptr = lambda s: s.handle.pointer  # noqa: E731
+        if ptr(self.loop_decl.sub) in ready and self.loop_decl.poll():
+            self._on_loop()
         if ptr(self.sub_speed) in ready:
-            for m in ros_io.take_all(self.sub_speed, Float64):
+            for m in take_all(self.sub_speed, Float64):
                 self._q_speed.append(float(m.data))
         if ptr(self.sub_aero) in ready:
-            self._q_aero.extend(ros_io.take_all(self.sub_aero, WrenchStamped))
+            self._q_aero.extend(take_all(self.sub_aero, WrenchStamped))
         self._apply_inputs(self.sim_ns)
         for j, sub in self.sub_gains.items():
             if ptr(sub) in ready:
-                for m in ros_io.take_all(sub, String):
+                for m in take_all(sub, String):
                     self._on_gains(j, m)
         if ptr(self.sub_diag) in ready:
-            for m in ros_io.take_all(self.sub_diag, DiagnosticArray):
+            for m in take_all(self.sub_diag, DiagnosticArray):
                 self._on_diag(m)
         if ptr(self.sub_gaps) in ready:
-            for raw in ros_io.take_raw(self.sub_gaps, JointState):
+            for raw in take_raw(self.sub_gaps, JointState):
                 ns, vals, why = self.c_gaps.decode(raw, fields=("position",), index=self.index)
                 if why:
                     self.rejects.reject(contract.GAPS, why.split(":")[0], why)
@@ -225,8 +233,7 @@ class MonitorNode(Node):
                 self.core.add_gaps(self.sim_t, vals["position"])
                 self.last_gaps_wall = time.monotonic()
                 self.n_gaps += 1
-                self._since_ack += 1
-                self._ack()
+                self.ack.took(ns)
 
     # ---- outputs ------------------------------------------------------------
     def _publish_eigenvalues(self):
@@ -255,8 +262,8 @@ class MonitorNode(Node):
                 "rejected_total": self.rejects.total,
                 "rejected_by_other_nodes": json.dumps(self.others_rejected, sort_keys=True)}
         arr = DiagnosticArray()
-        ros_io.set_stamp(arr.header.stamp, int(self.sim_t * 1e9))
-        arr.status = [ros_io.diagnostic_status(STATUS_NAME, "maglev_monitor", level, message, vals)]
+        set_stamp(arr.header.stamp, int(self.sim_t * 1e9))
+        arr.status = [diagnostic_status(STATUS_NAME, "maglev_monitor", level, message, vals)]
         if self.context.ok():
             self.pub_diag.publish(arr)
 
@@ -279,7 +286,7 @@ class MonitorNode(Node):
                                           f"t = {f.sim_time_s:.3f} s ({f.source})")
                 self._diagnostics(force=True)
             self._diagnostics()
-            self._ack(force=True)           # all that was taken, before a nap or when caught up
+            self.ack.flush()                # all that was taken, before a nap or when caught up
             if ready and self.sub_gaps.handle.pointer in ready:
                 self.batch.nap(self.n_gaps)
 
@@ -303,7 +310,7 @@ class MonitorNode(Node):
 
 
 def main(args=None):
-    return ros_io.run_node("monitor", MonitorNode, MonitorNode.spin, (ValueError, ParameterError), args)
+    return run_node("monitor", MonitorNode, MonitorNode.spin, args)
 
 
 if __name__ == "__main__":

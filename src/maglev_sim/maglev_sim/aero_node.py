@@ -10,11 +10,11 @@ sample stamped at or before t_k, and the plant does not step before it holds a s
 stamped at or after t_k: the load takes effect at a stated sim time, not on arrival, and
 two runs of a scenario are identical.
 
-Parameters: profile (constant|ramp|table), kmh, from_kmh, to_kmh,
-rate_kmh_per_s, start_s, table_t_s, table_kmh, cl, cth, publish_rate_hz,
-lead_periods, vehicle_file (all read-only), batch_period_s (0.005: after reading /clock the
-node naps this long, at most a quarter of the lead at the measured sim-time rate, so it
-wakes once per batch of steps, not once per step).
+Parameters: :data:`maglev_sim.aero_params.AERO` (the profile, the coefficients, the rate
+and lead of the samples; after reading /clock the node naps ``batch_period_s``, at most a
+quarter of the lead at the measured sim-time rate, so it wakes once per batch of steps). The
+vehicle (air density, reference area and length of Eq. 4) is the one the plant declares on
+``/maglev/loop``: the node publishes nothing before that declaration.
 """
 from __future__ import annotations
 
@@ -27,72 +27,60 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from maglev_interfaces import contract
-from maglev_interfaces import ros_io
+from maglev_core.errors import MaglevError
 from maglev_core.model import aero_load
-from maglev_core.model.params import ParameterError, load_vehicle_params
-from maglev_core.scenario import ScenarioError, scenario_from_dict
+from maglev_core.model.params import load_vehicle_params
+from maglev_core.speed import speed_profile
+from maglev_interfaces import contract, lockstep
+from maglev_interfaces.codecs import ClockCodec, set_stamp
+from maglev_interfaces.qos import qos_for
+from maglev_interfaces.ros_node import Rejects, declare_table, diagnostic_status, io_node, run_node
+from maglev_interfaces.wait import Batcher, WaitLoop, take_raw
+from maglev_sim.aero_params import AERO
 
 
 class AeroNode(Node):
     def __init__(self):
         super().__init__("maglev_aero")
-        D = lambda name, default, desc, **kw: ros_io.declare(self, name, default, desc, **kw)  # noqa: E731
-        prof = D("profile", "constant", "speed profile: constant | ramp | table")
-        speed = {"profile": prof}
-        if prof == "constant":
-            speed["kmh"] = D("kmh", 0.0, "constant speed (km/h)", lo=0.0)
-        elif prof == "ramp":
-            speed.update(from_kmh=D("from_kmh", 0.0, "ramp start speed (km/h)", lo=0.0),
-                         to_kmh=D("to_kmh", 0.0, "ramp end speed (km/h)", lo=0.0),
-                         rate_kmh_per_s=D("rate_kmh_per_s", 1.0, "ramp rate (km/h per s of sim time)"),
-                         start_s=D("start_s", 0.0, "sim time the ramp starts (s)", lo=0.0))
-        else:
-            ts = list(D("table_t_s", [0.0, 1.0], "table: sim times (s), increasing"))
-            vs = list(D("table_kmh", [0.0, 0.0], "table: speeds (km/h) at table_t_s"))
-            if len(ts) != len(vs):
-                raise ScenarioError(f"parameters table_t_s and table_kmh: lengths differ ({len(ts)} vs {len(vs)})")
-            speed["points"] = [[float(a), float(b)] for a, b in zip(ts, vs)]
-        cl = D("cl", 0.0, "lift coefficient C_L (up +)")
-        cth = D("cth", 0.0, "pitching-moment coefficient C_theta")
-        rate = D("publish_rate_hz", 100.0, "samples per second of sim time", lo=1e-3, hi=1e5)
-        self.lead = int(D("lead_periods", contract.AERO_LEAD_PERIODS,
-                          "samples published ahead of the latest /clock", lo=1, hi=100000))
-        # validate through the scenario schema so errors read the same
-        sc = scenario_from_dict({"duration_s": 1.0, "speed": speed,
-                                 "aero": {"cl": cl, "cth": cth, "publish_rate_hz": rate}},
-                                source="aero parameters")
-        self.profile = sc.speed
-        self.cl, self.cth = sc.cl, sc.cth
-        self.period_ns = int(round(1e9 / sc.aero_rate_hz))
-        self.params = load_vehicle_params(D("vehicle_file", "", "vehicle parameter file (\"\" = TR08)") or None)
-        lq = ros_io.state_qos()
-        self.pub_speed = self.create_publisher(Float64, contract.local(contract.SPEED), lq)
-        self.pub_aero = self.create_publisher(WrenchStamped, contract.local(contract.AERO), lq)
-        self.io = ros_io.io_node(self)
+        P = declare_table(self, AERO)
+        if len(P["table_t_s"]) != len(P["table_kmh"]):
+            raise MaglevError(f"parameters table_t_s and table_kmh: lengths differ "
+                              f"({len(P['table_t_s'])} vs {len(P['table_kmh'])})")
+        self.profile = speed_profile(P["profile"], P["kmh"], P["from_kmh"], P["to_kmh"], P["rate_kmh_per_s"],
+                                     P["start_s"], list(zip(P["table_t_s"], P["table_kmh"])),
+                                     where="aero parameters")
+        self.cl, self.cth = P["cl"], P["cth"]
+        self.period_ns = int(round(1e9 / P["publish_rate_hz"]))
+        self.lead = lockstep.Lead(self.period_ns, P["lead_periods"])
+        self.params = None        # the vehicle of the plant's /maglev/loop declaration
+        pub = lambda t, m: self.create_publisher(m, contract.local(t), qos_for(t, "publisher"))  # noqa: E731
+        self.pub_speed, self.pub_aero = pub(contract.SPEED, Float64), pub(contract.AERO, WrenchStamped)
+        self.pub_diag = pub(contract.DIAGNOSTICS, DiagnosticArray)
+        self.io = io_node(self)
+        self.rejects = Rejects(self.get_logger())
         self.sub_clock = self.io.create_subscription(Clock, contract.local(contract.CLOCK), lambda m: None,
-                                                     ros_io.sensor_qos(), raw=True)
-        self.loop = ros_io.WaitLoop(self.io, [self.sub_clock])
+                                                     qos_for(contract.CLOCK, "lockstep"), raw=True)
+        self.loop_decl = lockstep.LoopListener(self.io, self.rejects)
+        self.loop = WaitLoop(self.io, [self.sub_clock, self.loop_decl.sub])
         # /clock comes every step; the samples go out lead_periods ahead, so the node can read
         # the clock in batches (at most a quarter of the lead at the measured sim-time rate)
-        self.batch = ros_io.Batcher(float(D("batch_period_s", 0.005, "nap after reading /clock (wall s; "
-                                            "at most a quarter of the lead at the measured rate)",
-                                            lo=0.0, hi=1.0)), self.lead * self.period_ns * 1e-9)
-        self.next_m = 0           # index of the next sample to publish (stamp next_m * period)
+        self.batch = Batcher(P["batch_period_s"], self.lead.lead * self.period_ns * 1e-9)
         self.m_speed = Float64()
         self.m_aero = WrenchStamped()
         self.m_aero.header.frame_id = "car_body"
-        self.rejects = ros_io.Rejects(self.get_logger())
         self.last_clock_ns = None
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.source_qos())
         self.create_timer(1.0, self._diagnostics)       # served by the parameter-service thread
+
+    @property
+    def next_m(self) -> int:
+        return self.lead.next_m
 
     def publish_at(self, t_ns: int):
         t = t_ns * 1e-9
         v = self.profile.speed_mps(t)
         load = aero_load(self.params, v, self.cl, self.cth)
         self.m_speed.data = v
-        ros_io.set_stamp(self.m_aero.header.stamp, t_ns)
+        set_stamp(self.m_aero.header.stamp, t_ns)
         self.m_aero.wrench.force.z = load.lift
         self.m_aero.wrench.torque.y = load.moment
         self.pub_speed.publish(self.m_speed)     # first: the plant pairs it with the next load
@@ -100,29 +88,37 @@ class AeroNode(Node):
 
     def publish_until(self, t_ns: int):
         """Every sample stamped up to ``t_ns`` + the lead not sent yet, in stamp order."""
-        last_m = t_ns // self.period_ns + self.lead
-        while self.next_m <= last_m:
-            self.publish_at(self.next_m * self.period_ns)
-            self.next_m += 1
+        for m in self.lead.due(t_ns):
+            self.publish_at(m * self.period_ns)
+
+    def _on_loop(self) -> bool:
+        """The plant declared its loop: the vehicle of Eq. 4. True once there is one."""
+        try:
+            self.params = load_vehicle_params(self.loop_decl.declaration.vehicle_file or None)
+        except MaglevError as exc:
+            self.rejects.reject(contract.LOOP, "unreadable vehicle file", str(exc))
+        return self.params is not None
 
     def spin(self):
+        while self.params is None:      # nothing to publish before the plant says which vehicle
+            if self.loop.wait(0.5) and self.loop_decl.poll():
+                self._on_loop()
         self.publish_until(0)          # t_0 .. t_lead before any clock (latched for late joiners)
         while True:
             got = self.loop.wait(0.5)
             last = None
             if got:
-                for raw in ros_io.take_raw(self.sub_clock, Clock):
+                if self.loop_decl.sub.handle.pointer in got and self.loop_decl.poll():
+                    self._on_loop()
+                for raw in take_raw(self.sub_clock, Clock):
                     try:
-                        last = ros_io.ClockCodec.decode(raw)
+                        last = ClockCodec.decode(raw)
                     except struct.error as exc:       # a truncated message
                         self.rejects.reject(contract.CLOCK, "malformed message",
                                             f"{len(raw)} bytes: {type(exc).__name__}")
             if last is None:
                 continue
             self.last_clock_ns = last
-            if last < (self.next_m - self.lead - 1) * self.period_ns - 10**9:
-                # the clock jumped back by more than a second: a new run, start the samples again
-                self.next_m = 0
             self.publish_until(last)
             self.batch.nap(last * 1e-9)
 
@@ -131,15 +127,16 @@ class AeroNode(Node):
         msg = f"published {self.next_m} samples (up to t = {max(self.next_m - 1, 0) * self.period_ns * 1e-9:.3f} s)"
         if self.rejects.total:
             msg += f"; rejected {self.rejects.total} messages"
-        vals = {"samples_published": self.next_m, "lead_periods": self.lead,
+        vals = {"samples_published": self.next_m, "lead_periods": self.lead.lead,
+                "have_loop_declaration": self.params is not None,
                 "last_clock_s": None if self.last_clock_ns is None else self.last_clock_ns * 1e-9,
                 "rejected_total": self.rejects.total}
         for (topic, reason), n in list(self.rejects.counts.items()):
             vals[f"rejected {topic} {reason}"] = n
         arr = DiagnosticArray()
         if self.last_clock_ns is not None:
-            ros_io.set_stamp(arr.header.stamp, self.last_clock_ns)
-        arr.status = [ros_io.diagnostic_status("maglev aero", self.get_name(), level, msg, vals)]
+            set_stamp(arr.header.stamp, self.last_clock_ns)
+        arr.status = [diagnostic_status("maglev aero", self.get_name(), level, msg, vals)]
         if self.context.ok():
             self.pub_diag.publish(arr)
 
@@ -150,7 +147,7 @@ class AeroNode(Node):
 
 
 def main(args=None):
-    return ros_io.run_node("aero", AeroNode, AeroNode.spin, (ScenarioError, ParameterError), args)
+    return run_node("aero", AeroNode, AeroNode.spin, args)
 
 
 if __name__ == "__main__":

@@ -396,43 +396,6 @@ def read_history(path) -> tuple:
     return arrays, meta
 
 
-class RecentStamps:
-    """The last ``maxlen`` stamps added (a set with bounded memory), and how many in all.
-
-    The plant keeps the stamps of steps it published twice so that a late second answer
-    is not counted as an error; only recent ones can still be answered.
-    """
-
-    def __init__(self, maxlen: int = 1000, keep_first: int = 200):
-        from collections import deque
-        self._order = deque()
-        self._set = set()
-        self.maxlen = int(maxlen)
-        self.first = []               # the first ``keep_first`` stamps, for the metadata
-        self._keep_first = int(keep_first)
-        self.count = 0
-
-    def add(self, x):
-        if x in self._set:
-            return
-        self.count += 1
-        if len(self.first) < self._keep_first:
-            self.first.append(x)
-        self._set.add(x)
-        self._order.append(x)
-        if len(self._order) > self.maxlen:
-            self._set.discard(self._order.popleft())
-
-    def __contains__(self, x):
-        return x in self._set
-
-    def __len__(self):
-        return self.count
-
-    def __iter__(self):
-        return iter(self.first)
-
-
 def stream_rows(path) -> int:
     """Samples flushed so far to the stream of ``history_file`` ``path`` (block headers
     only, no CRC check: cheap enough to poll while the plant runs); 0 if there is none."""

@@ -72,6 +72,9 @@ class LogReport:
     #: ride indices when the log carries a guideway: {"window_s", "guideway_rms_m", "points": {
     #: name: {"x_m", "accel_rms_mps2", "sperling_wz", "iso_aw_mps2"}}}, else None
     ride: dict | None = None
+    #: the plant's loop declaration (control rate, delay, vehicle file, model); {} in a log
+    #: recorded before it existed
+    loop: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -111,8 +114,9 @@ class LogReport:
                          f" ({(p.get('predicted_mode') or '').replace('_', ' ')}) |")
         if self.gains:
             g = next(iter(self.gains.values()))
+            rate = (self.loop or g).get("control_rate_hz")
             lines.append(f"| declared gains (frame 1) | {g.get('law', '')} kp = {g.get('kp')}, kd = {g.get('kd')}"
-                         f"{', ki = ' + str(g.get('ki')) if g.get('ki') else ''}, {g.get('control_rate_hz')} Hz |")
+                         f"{', ki = ' + str(g.get('ki')) if g.get('ki') else ''}, {rate} Hz |")
         if self.ride:
             lines += ["", "## Ride (car body, vertical)", "",
                       f"Over {self.ride['window_s'][0]:.2f}–{self.ride['window_s'][1]:.2f} s; guideway RMS "
@@ -296,7 +300,7 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
         max_gap_deviation_m=float(np.max(np.abs(dev))), min_gap_m=float(np.min(g)),
         locked_magnets=list(v.locked_magnets), contact_time_s=v.contact_time_s,
         judged_window_s=None if v.window_s is None else list(v.window_s),
-        monitor_first_failure=first, monitor_prediction=pred, gains=dict(data.gains),
+        monitor_first_failure=first, monitor_prediction=pred, gains=dict(data.gains), loop=dict(getattr(data, "loop", {}) or {}),
         counts=dict(data.counts), truncated=bool(data.truncated), missing_samples=int(missing),
         bad_messages=int(getattr(data, "bad_messages", 0)), notes=notes,
         ride=ride)

@@ -167,10 +167,19 @@ class NonlinearPlant:
         self._Bq = -self._Minv[:, None] * np.hstack([self._Ks, self._Cs])   # (10, 20)
         self._Bf = -self._Minv[:, None] * self._HT                           # (10, 16)
 
-    def _deriv(self, y, V):
+    def _deriv(self, y, V, r=None, rd=None):
+        """dy/dt of the packed state with the coil voltages ``V`` held.
+
+        ``r``, ``rd``: the guideway displacement (m, positive down) and its rate under each
+        magnet, or None on a flat guideway; the gap is delta0 + s - r and its rate
+        ds/dt - dr/dt (the module docstring).
+        """
         gr = self._H2 @ y[:20]
         gap = self.p.delta0 + gr[:16]
         rate = gr[16:]
+        if r is not None:
+            gap = gap - r
+            rate = rate - rd
         geff = np.maximum(gap - self.stop_gap, FORCE_GAP_FLOOR)
         I = y[20:]
         ratio = I / geff
@@ -186,25 +195,6 @@ class NonlinearPlant:
         dy[20:] = (V - self.p.R * I) * geff * self._inv_2Cf + ratio * rate
         return dy
 
-    def _deriv_gw(self, y, V, r, rd):
-        """:meth:`_deriv` with the gap delta0 + s - r and its rate ds/dt - dr/dt."""
-        gr = self._H2 @ y[:20]
-        gap = self.p.delta0 + gr[:16] - r
-        rate = gr[16:] - rd
-        geff = np.maximum(gap - self.stop_gap, FORCE_GAP_FLOOR)
-        I = y[20:]
-        ratio = I / geff
-        force = self._Cf * ratio * ratio
-        if gap.min() < self.stop_gap:
-            pen = self.stop_gap - gap
-            contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * rate, 0.0)
-            force = force - np.maximum(contact, 0.0)
-        dy = np.empty(36)
-        dy[:10] = y[10:20]
-        dy[10:20] = self._ext_acc + self._Bq @ y[:20] + self._Bf @ force
-        dy[20:] = (V - self.p.R * I) * geff * self._inv_2Cf + ratio * rate
-        return dy
-
     def step(self, voltages, dt: float):
         """Advance by ``dt`` with the 16 coil voltages held (V)."""
         V = np.asarray(voltages, dtype=float)
@@ -213,28 +203,15 @@ class NonlinearPlant:
         if self.min_gap() < self.stop_gap + CONTACT_ZONE:
             n = max(n, CONTACT_SUBSTEPS)   # the stiff stop needs short steps
         h = dt / n
+        gw = self._gw
+        if gw is None:
+            R = RD = (None,) * (2 * n + 1)
+        else:
+            v = self._gw_v
+            # r, dr/dt at every half substep: stage times a, a + h/2, a + h
+            R, RD = gw.series(self._gw_X + v * (0.5 * h) * np.arange(2 * n + 1), v)
         y = self._y
-        if self._gw is not None:
-            self._step_gw(V, dt, n, h)
-            return
         f = self._deriv
-        for _ in range(n):
-            k1 = f(y, V)
-            k2 = f(y + (0.5 * h) * k1, V)
-            k3 = f(y + (0.5 * h) * k2, V)
-            k4 = f(y + h * k3, V)
-            y = y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-            if self.unipolar_current:
-                np.maximum(y[20:], 0.0, out=y[20:])
-        self._y = y
-        self.time += dt
-
-    def _step_gw(self, V, dt, n, h):
-        v = self._gw_v
-        # r, dr/dt at every half substep: stage times a, a + h/2, a + h
-        R, RD = self._gw.series(self._gw_X + v * (0.5 * h) * np.arange(2 * n + 1), v)
-        y = self._y
-        f = self._deriv_gw
         for i in range(n):
             r0, r1, r2 = R[2 * i], R[2 * i + 1], R[2 * i + 2]
             d0, d1, d2 = RD[2 * i], RD[2 * i + 1], RD[2 * i + 2]
@@ -247,8 +224,9 @@ class NonlinearPlant:
                 np.maximum(y[20:], 0.0, out=y[20:])
         self._y = y
         self.time += dt
-        self._gw_X += v * dt
-        self._gw_r, self._gw_rd = R[-1], RD[-1]
+        if gw is not None:
+            self._gw_X += v * dt
+            self._gw_r, self._gw_rd = R[-1], RD[-1]
 
     def car_body_state(self):
         """((z_c, theta_c), their rates, their accelerations), arrays of 2: what the plant node
@@ -261,7 +239,7 @@ class NonlinearPlant:
         V = self._V if self._V is not None else self.p.R * self._y[20:]
         if self._gw is None:
             return self._deriv(self._y, V)[10:20]
-        return self._deriv_gw(self._y, V, self._gw_r, self._gw_rd)[10:20]
+        return self._deriv(self._y, V, self._gw_r, self._gw_rd)[10:20]
 
     # views of the packed state
     @property

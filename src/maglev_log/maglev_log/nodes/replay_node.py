@@ -21,19 +21,20 @@ progress_period_s (2.0 wall: a progress line and /diagnostics).
 from __future__ import annotations
 
 import importlib
-import math
 import re
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from maglev_interfaces import contract
-from maglev_log import mcap_log
-from maglev_interfaces import ros_io
 from maglev_core.errors import MaglevError
+from maglev_interfaces import contract
+from maglev_interfaces.codecs import ClockCodec, set_stamp
+from maglev_interfaces.qos import profile, qos_for
+from maglev_interfaces.ros_node import declare_table, diagnostic_status, run_node
+from maglev_log import mcap_log
+from maglev_log.nodes.replay_params import REPLAY
 
 STATUS_NAME = "maglev replay"
 
@@ -48,33 +49,30 @@ def _qos_from_profiles(profiles):
     p = profiles[0] if profiles else {}
     rel = "best_effort" if p.get("reliability") == "best_effort" else "reliable"
     dur = "transient_local" if p.get("durability") == "transient_local" else "volatile"
-    return ros_io.profile(rel, dur, max(int(p.get("depth") or 0), contract.QOS_DEPTH))
+    return profile(rel, dur, max(int(p.get("depth") or 0), contract.QOS_DEPTH))
 
 
 class ReplayNode(Node):
     def __init__(self):
         super().__init__("maglev_replay")
-        P = self.declare_parameter
-        path = P("input", "").value
+        P = declare_table(self, REPLAY)
+        path = P["input"]
         if not path:
             raise ReplayError("parameter input: give the log to replay (a .mcap file or bag directory)")
-        self.rate = float(P("rate", 1.0).value)
-        if not (math.isfinite(self.rate) and self.rate > 0):
-            raise ReplayError(f"parameter rate: expected a positive factor, got {self.rate!r}")
-        self.include = [self._re("include", v) for v in (P("include", Parameter.Type.STRING_ARRAY).value or [])
-                        if v]
-        self.exclude = [self._re("exclude", v) for v in (P("exclude", Parameter.Type.STRING_ARRAY).value or [])
-                        if v]
-        self.start_delay = float(P("start_delay_s", 1.0).value)
-        self.wait_for = [t for t in (P("wait_for_subscribers", Parameter.Type.STRING_ARRAY).value or []) if t]
-        self.start_timeout = float(P("start_timeout_s", 30.0).value)
-        self.clock_rate = float(P("clock_rate_hz", 100.0).value)
-        self.progress_period = float(P("progress_period_s", 2.0).value)
+        self.rate = P["rate"]
+        self.include = [self._re("include", v) for v in P["include"] if v]
+        self.exclude = [self._re("exclude", v) for v in P["exclude"] if v]
+        self.start_delay = P["start_delay_s"]
+        self.wait_for = [t for t in P["wait_for_subscribers"] if t]
+        self.start_timeout = P["start_timeout_s"]
+        self.clock_rate = P["clock_rate_hz"]
+        self.progress_period = P["progress_period_s"]
         try:
             self.reader = mcap_log.LogReader(path)
         except mcap_log.LogError as exc:
             raise ReplayError(f"parameter input: {exc}") from exc
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.stream_qos())
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos_for(contract.DIAGNOSTICS, "publisher"))
         self.pubs = {}           # channel id -> publisher (None: not replayed)
         self.counts = {}
         self.sent = 0
@@ -116,8 +114,8 @@ class ReplayNode(Node):
             self._publisher(ch)
         has_clock = any(ch.topic == contract.CLOCK and self.pubs.get(ch.id) for ch in self.reader.channels.values())
         if not has_clock and self.clock_rate > 0:
-            self.clock_pub = self.create_publisher(Clock, contract.CLOCK, ros_io.sensor_qos())
-            self._clock_codec = ros_io.ClockCodec()
+            self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos_for(contract.CLOCK, "lockstep"))
+            self._clock_codec = ClockCodec()
         topics = sorted(ch.topic for ch in self.reader.channels.values() if self.pubs.get(ch.id))
         self.get_logger().info(f"replaying {self.total} messages on {len(topics)} topics from "
                                f"{self.reader.path} at rate {self.rate:g}"
@@ -205,16 +203,16 @@ class ReplayNode(Node):
                f"({100 * frac:.0f} %) from {self.reader.path.name}")
         print(f"replay: {msg}", flush=True)
         arr = DiagnosticArray()
-        ros_io.set_stamp(arr.header.stamp, time.time_ns())
+        set_stamp(arr.header.stamp, time.time_ns())
         vals = {"input": str(self.reader.path), "sent": self.sent, "total": self.total, "rate": self.rate,
                 **{f"count {k}": v for k, v in sorted(self.counts.items())}}
-        arr.status = [ros_io.diagnostic_status(STATUS_NAME, "maglev_replay", DiagnosticStatus.OK, msg, vals)]
+        arr.status = [diagnostic_status(STATUS_NAME, "maglev_replay", DiagnosticStatus.OK, msg, vals)]
         if self.context.ok():
             self.pub_diag.publish(arr)
 
 
 def main(args=None):
-    return ros_io.run_node("replay", ReplayNode, ReplayNode.spin, (ReplayError, mcap_log.LogError), args)
+    return run_node("replay", ReplayNode, ReplayNode.spin, args)
 
 
 if __name__ == "__main__":

@@ -50,20 +50,22 @@ from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 import struct as _struct
 
-from std_msgs.msg import Header as _Header
 
 from maglev_interfaces import contract
 from maglev_log import mcap_log
-from maglev_interfaces import ros_io
+from maglev_interfaces import lockstep
+from maglev_interfaces.codecs import set_stamp
+from maglev_interfaces.qos import is_keep_all, policy_names, profile, qos_for
+from maglev_interfaces.ros_node import (Rejects, declare_table, diagnostic_status, io_node, run_node,
+                                        stop_requested)
+from maglev_interfaces.wait import Batcher, WaitLoop
+from maglev_log.nodes.recorder_params import RECORDER
 from maglev_core.errors import MaglevError
 
 STATUS_NAME = "maglev recorder"
-DEFAULT_INCLUDE = [r"(/.+)?/maglev/.*", r"/diagnostics", r"/clock"]
-
 #: the reader depth per contract class (the recorder's lag allowance; None: sensor_depth). It
 #: records RELIABLE with the durability its publishers offer (contract.OFFERED_QOS).
 _RECORD_DEPTH = {"sensor": None, "state": 1000, "latched": 10, "reliable": 1000}
@@ -73,13 +75,6 @@ class RecorderError(MaglevError, ValueError):
     pass
 
 
-class _Value:
-    """``.value`` of a declared parameter (keeps the ``P(...).value`` spelling below)."""
-
-    def __init__(self, v):
-        self.value = v
-
-
 def _message_class(type_name: str):
     pkg, kind, name = type_name.split("/")
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
@@ -87,8 +82,8 @@ def _message_class(type_name: str):
 
 def _offered_profile(qos) -> dict:
     """An rclpy QoSProfile (as offered by a publisher) in rosbag2's YAML spelling."""
-    rel, dur = ros_io.policy_names(qos)
-    hist = "keep_all" if ros_io.is_keep_all(qos) else "keep_last"
+    rel, dur = policy_names(qos)
+    hist = "keep_all" if is_keep_all(qos) else "keep_last"
     p = mcap_log.qos_profile(rel, dur, int(qos.depth or 0), hist)
     for key in ("deadline", "lifespan", "liveliness_lease_duration"):
         d = getattr(qos, key, None)
@@ -118,44 +113,31 @@ class _Topic:
 class RecorderNode(Node):
     def __init__(self):
         super().__init__("maglev_recorder")
-        P = lambda name, default, desc="", **kw: _Value(  # noqa: E731
-            ros_io.declare(self, name, default, desc or name, **kw))
-        out = P("output", "", "bag directory or .mcap path (\"\" or DIR/: a new maglev_<date-time>)").value
+        P = declare_table(self, RECORDER)
+        out = P["output"]
         if not out or out.endswith("/"):      # "" or "DIR/": a new bag named by the date-time
             out = str(Path(out or ".") / mcap_log.default_output())
-        self.include = self._patterns("include", P("include", DEFAULT_INCLUDE).value)
-        self.exclude = self._patterns("exclude", P("exclude", None, "regexes of topics not recorded",
-                                                   ptype=Parameter.Type.STRING_ARRAY).value or [])
-        compression = P("compression", "zstd").value
-        chunk = int(P("chunk_size_bytes", 1024 * 1024).value)
-        self.flush_period = self._positive("flush_period_s", float(P("flush_period_s", 1.0).value))
-        self.discovery_period = self._positive("discovery_period_s",
-                                               float(P("discovery_period_s", 0.5).value))
+        self.include = self._patterns("include", P["include"])
+        self.exclude = self._patterns("exclude", P["exclude"])
+        compression, chunk = P["compression"], P["chunk_size_bytes"]
+        self.flush_period, self.discovery_period = P["flush_period_s"], P["discovery_period_s"]
         # take in batches: one wake-up per batch_period_s instead of one per message burst
-        # (the wait set costs more than the takes at 1 kHz); the queues hold 10 s
-        self.batch_period = float(P("batch_period_s", 0.01).value)
-        if not (math.isfinite(self.batch_period) and 0 <= self.batch_period <= 1.0):
-            raise RecorderError(f"parameter batch_period_s: expected 0..1 s, got {self.batch_period!r}")
-        # never more than a quarter of the plant's acknowledgement window at the measured rate
-        self.batch = ros_io.Batcher(self.batch_period, contract.ACK_WINDOW_STEPS)
-        self.sensor_depth = int(P("sensor_depth", 10000).value)
-        if self.sensor_depth < 1:
-            raise RecorderError(f"parameter sensor_depth: expected >= 1, got {self.sensor_depth}")
-        self.stats_file = P("stats_file", "").value
-        self.ack_period = float(P("ack_period_s", 0.0, "at most one acknowledgement per this wall time "
-                                  "(0: after every batch); the last batch is always acknowledged", lo=0.0).value)
-        self.diag_period = self._positive("diagnostics_period_s", float(P("diagnostics_period_s", 1.0).value))
+        # (the wait set costs more than the takes at 1 kHz); the queues hold 10 s; never more
+        # than a quarter of the plant's acknowledgement window at the measured rate
+        self.batch_period = P["batch_period_s"]
+        self.batch = Batcher(self.batch_period, contract.ACK_WINDOW_STEPS)
+        self.sensor_depth = P["sensor_depth"]
+        self.stats_file = P["stats_file"]
+        self.diag_period = P["diagnostics_period_s"]
         try:
             self.writer = mcap_log.BagWriter(out, compression=compression, chunk_size=chunk)
         except (mcap_log.LogError, OSError) as exc:
             raise RecorderError(f"parameter output/compression/chunk_size_bytes: {exc}") from exc
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", ros_io.source_qos())
-        self.pub_progress = self.create_publisher(_Header, contract.local(contract.PROGRESS), ros_io.source_qos())
-        self.m_ack = _Header(frame_id=self.get_name())
-        self._acked = -1
-        self._last_ack_wall = -math.inf
-        self.io = ros_io.io_node(self)
-        self.rejects = ros_io.Rejects(self.get_logger())
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos_for(contract.DIAGNOSTICS, "publisher"))
+        self.ack = lockstep.Acknowledger(self, period_s=P["ack_period_s"])
+        self.io = io_node(self)
+        self.rejects = Rejects(self.get_logger())
         self.topics = {}          # fully qualified name -> _Topic
         self._by_ptr = {}
         self._loop = None
@@ -202,12 +184,6 @@ class RecorderNode(Node):
                 raise RecorderError(f"parameter {key}: bad regular expression {v!r}: {exc}") from exc
         return out
 
-    @staticmethod
-    def _positive(key, v):
-        if not (math.isfinite(v) and v > 0):
-            raise RecorderError(f"parameter {key}: expected a positive number, got {v!r}")
-        return v
-
     def _wanted(self, name: str) -> bool:
         return (any(p.fullmatch(name) for p in self.include)
                 and not any(p.fullmatch(name) for p in self.exclude))
@@ -227,7 +203,7 @@ class RecorderNode(Node):
                 self._skipped[name] = f"no Python type support for {type_name}: {exc}"
                 self.get_logger().warning(f"cannot record {name}: {self._skipped[name]}")
             return
-        qos = ros_io.profile(request["reliability"], request["durability"], request["depth"])
+        qos = profile(request["reliability"], request["durability"], request["depth"])
         t = _Topic(name, type_name, msg_class, qos_class, request)
         t.sub = self.io.create_subscription(msg_class, name, lambda m: None, qos, raw=True)
         self.topics[name] = t
@@ -236,7 +212,7 @@ class RecorderNode(Node):
     def _rebuild_loop(self):
         if self._loop is not None:
             self._loop.destroy()
-        self._loop = ros_io.WaitLoop(self.io, [t.sub for t in self.topics.values()])
+        self._loop = WaitLoop(self.io, [t.sub for t in self.topics.values()])
 
     def _adapt(self):
         """A contract stream read RELIABLE whose publisher offers BEST_EFFORT (a controller may
@@ -249,14 +225,14 @@ class RecorderNode(Node):
                 infos = self.io.get_publishers_info_by_topic(t.name)
             except Exception:  # noqa: BLE001
                 continue
-            if any(ros_io.policy_names(i.qos_profile)[0] == "best_effort" for i in infos):
+            if any(policy_names(i.qos_profile)[0] == "best_effort" for i in infos):
                 batch = []
                 self._take(t, batch)
                 self._write(batch)
                 self._by_ptr.pop(t.sub.handle.pointer, None)
                 self.io.destroy_subscription(t.sub)
                 t.request = dict(t.request, reliability="best_effort")
-                qos = ros_io.profile("best_effort", t.request["durability"], t.request["depth"])
+                qos = profile("best_effort", t.request["durability"], t.request["depth"])
                 t.sub = self.io.create_subscription(t.msg_class, t.name, lambda m: None, qos, raw=True)
                 self._by_ptr[t.sub.handle.pointer] = t
                 self.get_logger().info(f"{t.name}: a publisher offers BEST_EFFORT; recording it best effort")
@@ -275,7 +251,7 @@ class RecorderNode(Node):
             pubs = self.get_publishers_info_by_topic(name)
             if not pubs:
                 continue
-            offers = [ros_io.policy_names(p.qos_profile) for p in pubs]
+            offers = [policy_names(p.qos_profile) for p in pubs]
             rel = all(r == "reliable" for r, _ in offers)
             dur = all(d == "transient_local" for _, d in offers)
             request = {"reliability": "reliable" if rel else "best_effort",
@@ -335,16 +311,8 @@ class RecorderNode(Node):
     def _ack(self, force=False):
         """Acknowledge the oldest latest stamp over the lock-step streams taken so far."""
         stamps = [t.last_stamp for t in self.topics.values() if t.stamped and t.last_stamp >= 0]
-        if not stamps:
-            return
-        ns = min(stamps)
-        now = time.monotonic()
-        if ns > self._acked and (force or now - self._last_ack_wall >= self.ack_period):
-            ros_io.set_stamp(self.m_ack.stamp, ns)
-            if self.context.ok():
-                self.pub_progress.publish(self.m_ack)
-            self._acked = ns
-            self._last_ack_wall = now
+        if stamps:
+            self.ack.flush(min(stamps), force=force)
 
     def _write(self, batch: list):
         """Write a batch in receive order (the file is then in time order but for messages
@@ -371,7 +339,7 @@ class RecorderNode(Node):
             self._rebuild_loop()
 
     def spin(self):
-        while not ros_io.stop_requested():
+        while not stop_requested():
             now = time.monotonic()
             timeout = max(0.0, min(self._next_flush, self._next_discovery, self._last_diag + self.diag_period)
                           - now)
@@ -384,7 +352,7 @@ class RecorderNode(Node):
                         self._take(t, batch)
                 self._write(batch)
                 self._ack(force=False)
-            elif self._acked >= 0:
+            elif self.ack.acked_ns >= 0:
                 self._ack(force=True)       # idle: whatever was taken is acknowledged
             now = time.monotonic()
             if now >= self._next_flush:
@@ -420,7 +388,7 @@ class RecorderNode(Node):
                            for n, t in sorted(self.topics.items()) if t.count},
                 "lost": {n: t.lost for n, t in sorted(self.topics.items()) if t.lost},
                 "drain_error": self.drain_error, "rejected": self.rejects.as_dict(),
-                "acknowledged_s": self._acked * 1e-9 if self._acked >= 0 else None,
+                "acknowledged_s": self.ack.acked_ns * 1e-9 if self.ack.acked_ns >= 0 else None,
                 "subscribed": sorted(self.topics), "not_recorded": dict(self._skipped),
                 "publishers": self._publisher_counts(),
                 "closed": self.writer.closed, "wall_time_s": time.monotonic() - self.t_start}
@@ -457,8 +425,8 @@ class RecorderNode(Node):
                 **{f"lost {n}": v for n, v in st["lost"].items()},
                 **{f"count {n}": v["count"] for n, v in st["topics"].items()}}
         arr = DiagnosticArray()
-        ros_io.set_stamp(arr.header.stamp, time.time_ns())
-        arr.status = [ros_io.diagnostic_status(STATUS_NAME, "maglev_recorder", level, msg, vals)]
+        set_stamp(arr.header.stamp, time.time_ns())
+        arr.status = [diagnostic_status(STATUS_NAME, "maglev_recorder", level, msg, vals)]
         if self.context.ok():
             self.pub_diag.publish(arr)
 
@@ -512,8 +480,7 @@ class RecorderNode(Node):
 def main(args=None):
     # SIGINT/SIGTERM only set a flag: the loop ends between batches and the file is closed
     # with everything taken (never interrupted in the middle of a chunk)
-    return ros_io.run_node("recorder", RecorderNode, RecorderNode.spin,
-                           (RecorderError, mcap_log.LogError), args, own_signals=True)
+    return run_node("recorder", RecorderNode, RecorderNode.spin, args, own_signals=True)
 
 
 if __name__ == "__main__":

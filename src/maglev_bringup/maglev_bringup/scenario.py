@@ -20,36 +20,18 @@ what was expected.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from maglev_core.errors import ScenarioError  # noqa: F401 (raised here; importable from here)
+from maglev_core.speed import SPEED_PROFILES, SpeedProfile, speed_profile
+from maglev_interfaces.parameters import Param, ParameterTable
+from maglev_controller.controller_params import CONTROLLER
+from maglev_monitor.monitor_params import MONITOR
+from maglev_sim.aero_params import AERO
+from maglev_sim.plant_params import PLANT
 
-
-
-
-SPEED_PROFILES = ("constant", "ramp", "table")
-PLANT_MODELS = ("nonlinear", "linear")
-PLANT_MODES = ("lockstep", "freerun")
 CONTROLLER_TYPES = ("pd", "pid", "external")
-
-#: The defaults of a run's options: the scenario schema and the plant node's ROS parameters
-#: (maglev_sim.plant_node) both take them from here.
-RUN_DEFAULTS = {
-    "control_rate_hz": 1000.0,
-    "model": "nonlinear",
-    "mode": "lockstep",
-    "substeps": 1,
-    "stop_on_lock_s": 0.5,          # < 0 (node) or null (scenario): never stop on a lock
-    "startup_timeout_s": 60.0,
-    "voltage_timeout_s": 2.0,
-    "real_time_factor": 1.0,        # 0: as fast as possible
-    "realtime_priority": 0,         # 0: normal scheduling
-    "disturbance_frame": 1,
-    "disturbance_dz_m": 1.0e-4,     # the paper's z_b1 = 0.1 mm (Section 5)
-    "controller_process": "with_plant",
-}
 #: ``controller.process``: where ``maglev run`` hosts the four frame nodes of a pd/pid
 #: controller. ``with_plant``: in the plant's process (``maglev_bringup loop``, ROS 2
 #: composition: the step's gaps and voltages pass in one thread, no wake-up of another
@@ -57,70 +39,34 @@ RUN_DEFAULTS = {
 #: The topics, node names and parameters are the same either way.
 CONTROLLER_PROCESSES = ("with_plant", "own")
 
+#: the options of ``maglev run`` itself (not of a node): one table like the nodes'
+RUNNER = ParameterTable("maglev run", [
+    Param("realtime_priority", "integer", 0, "SCHED_FIFO priority of the node processes (needs "
+          "CAP_SYS_NICE); 0 = normal scheduling", range=(0, 99)),
+    Param("controller_process", "string", "with_plant", "where the four frame nodes run",
+          choices=CONTROLLER_PROCESSES),
+], summary="the options of a run that are no node's parameters")
 
-@dataclass(frozen=True)
-class SpeedProfile:
-    """Vehicle speed versus sim time (km/h in, m/s out)."""
-
-    profile: str
-    kmh: float = 0.0
-    from_kmh: float = 0.0
-    to_kmh: float = 0.0
-    rate_kmh_per_s: float = 0.0
-    start_s: float = 0.0
-    points: tuple = ()           # ((t_s, kmh), ...) for 'table'
-
-    def speed_kmh(self, t: float) -> float:
-        if self.profile == "constant":
-            return self.kmh
-        if self.profile == "ramp":
-            if t <= self.start_s:
-                return self.from_kmh
-            dv = self.rate_kmh_per_s * (t - self.start_s)
-            if self.to_kmh >= self.from_kmh:
-                return min(self.from_kmh + dv, self.to_kmh)
-            return max(self.from_kmh - dv, self.to_kmh)
-        ts = [p[0] for p in self.points]
-        vs = [p[1] for p in self.points]
-        if t <= ts[0]:
-            return vs[0]
-        if t >= ts[-1]:
-            return vs[-1]
-        for i in range(1, len(ts)):
-            if t <= ts[i]:
-                f = (t - ts[i - 1]) / (ts[i] - ts[i - 1])
-                return vs[i - 1] + f * (vs[i] - vs[i - 1])
-        return vs[-1]
-
-    def speed_mps(self, t: float) -> float:
-        return self.speed_kmh(t) / 3.6
-
-    def time_at_kmh(self, kmh: float):
-        """First sim time at which the profile reaches ``kmh`` (None if never)."""
-        if self.profile == "constant":
-            return 0.0 if self.kmh >= kmh else None
-        if self.profile == "ramp":
-            lo, hi = sorted((self.from_kmh, self.to_kmh))
-            if not lo <= kmh <= hi:
-                return None
-            if self.rate_kmh_per_s == 0:
-                return None
-            return self.start_s + abs(kmh - self.from_kmh) / self.rate_kmh_per_s
-        for (t0, v0), (t1, v1) in zip(self.points, self.points[1:]):
-            if (v0 - kmh) * (v1 - kmh) <= 0 and v0 != v1:
-                return t0 + (kmh - v0) / (v1 - v0) * (t1 - t0)
-        return None
-
-    def to_dict(self):
-        d = {"profile": self.profile}
-        if self.profile == "constant":
-            d["kmh"] = self.kmh
-        elif self.profile == "ramp":
-            d.update(from_kmh=self.from_kmh, to_kmh=self.to_kmh,
-                     rate_kmh_per_s=self.rate_kmh_per_s, start_s=self.start_s)
-        else:
-            d["points"] = [list(p) for p in self.points]
-        return d
+#: scenario key -> (table, parameter) for every scenario value a node or the runner takes
+SCENARIO_PARAMETERS = {
+    "control_rate_hz": (PLANT, "control_rate_hz"), "duration_s": (PLANT, "duration_s"),
+    "plant.model": (PLANT, "model"), "plant.mode": (PLANT, "mode"),
+    "plant.substeps": (PLANT, "substeps"), "plant.stop_on_lock_s": (PLANT, "stop_on_lock_s"),
+    "plant.startup_timeout_s": (PLANT, "startup_timeout_s"),
+    "plant.voltage_timeout_s": (PLANT, "voltage_timeout_s"),
+    "plant.real_time_factor": (PLANT, "real_time_factor"),
+    "plant.realtime_priority": (RUNNER, "realtime_priority"),
+    "disturbance.frame": (PLANT, "disturbance_frame"), "disturbance.dz_m": (PLANT, "disturbance_dz_m"),
+    "speed.kmh": (AERO, "kmh"), "speed.from_kmh": (AERO, "from_kmh"), "speed.to_kmh": (AERO, "to_kmh"),
+    "speed.rate_kmh_per_s": (AERO, "rate_kmh_per_s"), "speed.start_s": (AERO, "start_s"),
+    "aero.cl": (AERO, "cl"), "aero.cth": (AERO, "cth"), "aero.publish_rate_hz": (AERO, "publish_rate_hz"),
+    "controller.kp": (CONTROLLER, "kp"), "controller.kd": (CONTROLLER, "kd"),
+    "controller.ki": (CONTROLLER, "ki"), "controller.delay_samples": (PLANT, "delay_samples"),
+    "controller.process": (RUNNER, "controller_process"),
+    "monitor.update_rate_hz": (MONITOR, "update_rate_hz"),
+    "monitor.warn_margin_kmh": (MONITOR, "warn_margin_kmh"), "monitor.window_s": (MONITOR, "window_s"),
+}
+_REQUIRED = object()
 
 
 @dataclass(frozen=True)
@@ -171,7 +117,7 @@ class Scenario:
     @property
     def gains(self):
         """The loop's gains for the model core: a ``Gains`` (uniform) or a ``LoopGains``."""
-        from .model import Gains, LoopGains, simplify_gains
+        from maglev_core.model import Gains, LoopGains, simplify_gains
         if self.frame_gains is None:
             return Gains(self.kp, self.kd, self.ki)
         return simplify_gains(LoopGains.per_frame([Gains(*g) for g in self.frame_gains]))
@@ -181,25 +127,19 @@ def _err(src, key, msg):
     return ScenarioError(f"{src}: {key}: {msg}")
 
 
-def _num(d, key, src, path, default=None, positive=False, nonneg=False, integer=False):
+def _param(d, key, src, path, default=None):
+    """The value of scenario key ``path + key`` checked by the node parameter it sets
+    (SCENARIO_PARAMETERS): its table's type, range and default. ``default``: _REQUIRED, or a
+    default other than the table's (None: the table's)."""
+    table, name = SCENARIO_PARAMETERS[path + key]
+    p = table[name]
     if key not in d:
-        if default is None:
+        if default is _REQUIRED:
             raise _err(src, f"{path}{key}", "missing (required)")
-        return default
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise _err(src, f"{path}{key}", f"expected a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise _err(src, f"{path}{key}", f"expected a finite number, got {d[key]!r}")
-    if positive and v <= 0:
-        raise _err(src, f"{path}{key}", f"must be positive, got {d[key]!r}")
-    if nonneg and v < 0:
-        raise _err(src, f"{path}{key}", f"must be non-negative, got {d[key]!r}")
-    if integer:
-        if v != int(v):
-            raise _err(src, f"{path}{key}", f"expected a whole number, got {d[key]!r}")
-        return int(v)
+        return p.default if default is None else default
+    v, why = p.problem(d[key])
+    if why:
+        raise _err(src, f"{path}{key}", why)
     return v
 
 
@@ -236,76 +176,55 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(f"{src}: expected a mapping at the top level, got {type(data).__name__}")
     _check_keys(data, TOP_KEYS, src, "")
-    duration = _num(data, "duration_s", src, "", positive=True)
-    rate = _num(data, "control_rate_hz", src, "", default=RUN_DEFAULTS["control_rate_hz"], positive=True)
-    if rate > 20000:
-        raise _err(src, "control_rate_hz", f"at most 20000 Hz supported, got {rate:g}")
+    d = data.get("duration_s")
+    if isinstance(d, (int, float)) and not isinstance(d, bool) and d <= 0:
+        raise _err(src, "duration_s", f"must be positive, got {d!r}")      # a run has a length
+    duration = _param(data, "duration_s", src, "", default=_REQUIRED)
+    rate = _param(data, "control_rate_hz", src, "")
 
     plant = _section(data, "plant", src)
     _check_keys(plant, {"model", "mode", "substeps", "stop_on_lock_s", "startup_timeout_s",
                         "voltage_timeout_s", "real_time_factor", "realtime_priority"}, src, "plant.")
-    rt_prio = _num(plant, "realtime_priority", src, "plant.", default=RUN_DEFAULTS["realtime_priority"],
-                   nonneg=True, integer=True)
-    if rt_prio > 99:
-        raise _err(src, "plant.realtime_priority", f"expected 0 (off) .. 99, got {rt_prio}")
-    rtf = _num(plant, "real_time_factor", src, "plant.", default=RUN_DEFAULTS["real_time_factor"], nonneg=True)
-    startup_timeout = _num(plant, "startup_timeout_s", src, "plant.", default=RUN_DEFAULTS["startup_timeout_s"],
-                           positive=True)
-    voltage_timeout = _num(plant, "voltage_timeout_s", src, "plant.", default=RUN_DEFAULTS["voltage_timeout_s"],
-                           positive=True)
-    model = _choice(plant, "model", PLANT_MODELS, src, "plant.", RUN_DEFAULTS["model"])
-    mode = _choice(plant, "mode", PLANT_MODES, src, "plant.", RUN_DEFAULTS["mode"])
-    substeps = _num(plant, "substeps", src, "plant.", default=RUN_DEFAULTS["substeps"], positive=True,
-                    integer=True)
-    stop_on_lock = RUN_DEFAULTS["stop_on_lock_s"]
-    if "stop_on_lock_s" in plant:
-        stop_on_lock = (None if plant["stop_on_lock_s"] is None
-                        else _num(plant, "stop_on_lock_s", src, "plant.", nonneg=True))
+    rt_prio = _param(plant, "realtime_priority", src, "plant.")
+    rtf = _param(plant, "real_time_factor", src, "plant.")
+    startup_timeout = _param(plant, "startup_timeout_s", src, "plant.")
+    voltage_timeout = _param(plant, "voltage_timeout_s", src, "plant.")
+    model = _choice(plant, "model", PLANT["model"].choices, src, "plant.", PLANT.default("model"))
+    mode = _choice(plant, "mode", PLANT["mode"].choices, src, "plant.", PLANT.default("mode"))
+    substeps = _param(plant, "substeps", src, "plant.")
+    stop_on_lock = PLANT.default("stop_on_lock_s")
+    if "stop_on_lock_s" in plant:        # null: never stop on a lock (the node's < 0)
+        stop_on_lock = None if plant["stop_on_lock_s"] is None else _param(plant, "stop_on_lock_s", src, "plant.")
+        if stop_on_lock is not None and stop_on_lock < 0:
+            raise _err(src, "plant.stop_on_lock_s", f"must be non-negative (null: never), got {stop_on_lock!r}")
 
     speed = _section(data, "speed", src, required=True)
     prof = _choice(speed, "profile", SPEED_PROFILES, src, "speed.", None)
-    if prof == "constant":
-        _check_keys(speed, {"profile", "kmh"}, src, "speed.")
-        sp = SpeedProfile("constant", kmh=_num(speed, "kmh", src, "speed.", nonneg=True))
-    elif prof == "ramp":
-        _check_keys(speed, {"profile", "from_kmh", "to_kmh", "rate_kmh_per_s", "start_s"}, src, "speed.")
-        sp = SpeedProfile("ramp", from_kmh=_num(speed, "from_kmh", src, "speed.", nonneg=True),
-                          to_kmh=_num(speed, "to_kmh", src, "speed.", nonneg=True),
-                          rate_kmh_per_s=_num(speed, "rate_kmh_per_s", src, "speed.", positive=True),
-                          start_s=_num(speed, "start_s", src, "speed.", default=0.0, nonneg=True))
-    else:
-        _check_keys(speed, {"profile", "points"}, src, "speed.")
-        pts = speed.get("points")
-        if not isinstance(pts, list) or len(pts) < 2:
-            raise _err(src, "speed.points", "expected a list of at least two [t_s, kmh] pairs")
-        clean = []
-        for i, pt in enumerate(pts):
-            if (not isinstance(pt, (list, tuple)) or len(pt) != 2
-                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in pt)):
-                raise _err(src, f"speed.points[{i}]", f"expected [t_s, kmh], got {pt!r}")
-            if pt[1] < 0:
-                raise _err(src, f"speed.points[{i}]", f"speed must be non-negative, got {pt[1]!r}")
-            if clean and pt[0] <= clean[-1][0]:
-                raise _err(src, f"speed.points[{i}]", "times must increase")
-            clean.append((float(pt[0]), float(pt[1])))
-        sp = SpeedProfile("table", points=tuple(clean))
+    keys = {"constant": {"kmh"}, "ramp": {"from_kmh", "to_kmh", "rate_kmh_per_s", "start_s"},
+            "table": {"points"}}[prof]
+    _check_keys(speed, {"profile"} | keys, src, "speed.")
+    required = {"kmh", "from_kmh", "to_kmh", "rate_kmh_per_s"}
+    values = {k: _param(speed, k, src, "speed.", default=_REQUIRED if k in required else None)
+              for k in keys if k != "points"}
+    sp = speed_profile(prof, points=speed.get("points") or (), where=f"{src}: speed", **values)
 
     aero = _section(data, "aero", src)
     _check_keys(aero, {"cl", "cth", "publish_rate_hz"}, src, "aero.")
-    cl = _num(aero, "cl", src, "aero.", default=0.0)
-    cth = _num(aero, "cth", src, "aero.", default=0.0)
-    aero_rate = _num(aero, "publish_rate_hz", src, "aero.", default=100.0, positive=True)
+    cl = _param(aero, "cl", src, "aero.")
+    cth = _param(aero, "cth", src, "aero.")
+    aero_rate = _param(aero, "publish_rate_hz", src, "aero.")
 
     ctl = _section(data, "controller", src)
     _check_keys(ctl, {"type", "kp", "kd", "ki", "delay_samples", "frames", "process"}, src, "controller.")
     ctype = _choice(ctl, "type", CONTROLLER_TYPES, src, "controller.", "pd")
-    cprocess = _choice(ctl, "process", CONTROLLER_PROCESSES, src, "controller.", RUN_DEFAULTS["controller_process"])
-    kp = _num(ctl, "kp", src, "controller.", default=1800.0)
-    kd = _num(ctl, "kd", src, "controller.", default=200.0)
-    ki = _num(ctl, "ki", src, "controller.", default=50.0 if ctype == "pid" else 0.0)
+    cprocess = _choice(ctl, "process", CONTROLLER_PROCESSES, src, "controller.",
+                       RUNNER.default("controller_process"))
+    kp = _param(ctl, "kp", src, "controller.")
+    kd = _param(ctl, "kd", src, "controller.")
+    ki = _param(ctl, "ki", src, "controller.", default=None if ctype == "pid" else 0.0)
     if ctype == "pd" and ki != 0.0:
         raise _err(src, "controller.ki", "a pd controller has no integral gain; use type: pid")
-    delay = _num(ctl, "delay_samples", src, "controller.", default=0, nonneg=True, integer=True)
+    delay = _param(ctl, "delay_samples", src, "controller.")
     frame_gains = None
     if "frames" in ctl:
         frames = ctl["frames"]
@@ -319,20 +238,21 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                 raise _err(src, f"controller.frames[{j - 1}]",
                            f"expected a mapping {{kp, kd, ki}} for frame {j}, got {f!r}")
             _check_keys(f, {"kp", "kd", "ki"}, src, path)
-            fki = _num(f, "ki", src, path, default=ki)
-            if ctype == "pd" and fki != 0.0:
+            g = {}
+            for k, dflt in (("kp", kp), ("kd", kd), ("ki", ki)):
+                v, why = CONTROLLER[k].problem(f.get(k, dflt))
+                if why:
+                    raise _err(src, f"{path}{k}", why)
+                g[k] = v
+            if ctype == "pd" and g["ki"] != 0.0:
                 raise _err(src, f"{path}ki", "a pd controller has no integral gain; use type: pid")
-            fg.append((_num(f, "kp", src, path, default=kp), _num(f, "kd", src, path, default=kd), fki))
+            fg.append((g["kp"], g["kd"], g["ki"]))
         frame_gains = tuple(fg)
 
     dist = _section(data, "disturbance", src)
     _check_keys(dist, {"frame", "dz_m"}, src, "disturbance.")
-    frame = _num(dist, "frame", src, "disturbance.", default=RUN_DEFAULTS["disturbance_frame"], integer=True)
-    if not 1 <= frame <= 4:
-        raise _err(src, "disturbance.frame", f"expected a frame 1..4, got {dist['frame']!r}")
-    dz = _num(dist, "dz_m", src, "disturbance.", default=RUN_DEFAULTS["disturbance_dz_m"])
-    if abs(dz) >= 0.009:
-        raise _err(src, "disturbance.dz_m", f"must be smaller than the 10 mm gap, got {dz!r} m")
+    frame = _param(dist, "frame", src, "disturbance.")
+    dz = _param(dist, "dz_m", src, "disturbance.")
 
     guideway_spec = None
     if "guideway" in data:
@@ -353,7 +273,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     mon_enabled = monitor.get("enabled", True)
     if not isinstance(mon_enabled, bool):
         raise _err(src, "monitor.enabled", f"expected true or false, got {mon_enabled!r}")
-    mon_params = {k: _num(monitor, k, src, "monitor.", positive=True)
+    mon_params = {k: _param(monitor, k, src, "monitor.")
                   for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
     return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,

@@ -1,0 +1,563 @@
+"""The lock-step protocol: how the plant and the other nodes take step k together.
+
+One module for both sides (``docs/interfaces.md`` describes the protocol from it):
+
+**The step server** (:class:`StepServer`, the plant). Step k at t_k = k T:
+
+1. *window*: the plant holds step k until every acknowledging participant (``ack_from``: node
+   names, e.g. ``maglev_recorder``, ``maglev_monitor``) has acknowledged t_(k - W) on
+   ``/maglev/progress`` (W = ``ack_window_steps``), and until its own inputs for t_k are there;
+2. *call*: it publishes the gaps stamped t_k (then ``/clock`` and the rest of the step);
+3. *answers*: it waits (``voltage_timeout_s``) for every frame's voltages stamped t_k; when the
+   step is not complete after ``stall_republish_s`` it says the gaps again (an answering
+   participant answers a stamp it has answered before with the same voltages, without
+   advancing its law: :class:`AnswerStamps`); an answer stamped before t_k is stale, one ahead
+   of it unknown: both are rejected and counted, a late second answer to a re-published step is
+   counted apart;
+4. at the end it gives the acknowledging participants the time to acknowledge the last step.
+
+Readiness is by participant name, not by counted subscribers: before step 0 every frame has a
+voltage publisher, and every named participant is on the graph (its acknowledgement publisher
+and its subscription of the gaps) and matched by every step publisher it subscribes to.
+
+**The participants.** *Answering* ones (the frame controllers: :class:`AnswerStamps`) answer each
+gaps stamp once; *acknowledging* ones (the recorder, the monitor, a logger of yours:
+:class:`Acknowledger`) say what they have fully taken; the *leading* one (aero: :class:`Lead`)
+publishes its stamped samples ahead of ``/clock``. The run-wide facts of the loop (control rate,
+delay, vehicle file, model) are the plant's: it declares them, latched, on ``/maglev/loop``
+(:class:`LoopDeclaration`), and every other node learns them from there.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from maglev_core.errors import MaglevError
+from maglev_interfaces import contract
+from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
+from maglev_interfaces.qos import qos_for
+from maglev_interfaces.ros_node import COMPANION_SUFFIXES
+from maglev_interfaces.wait import WaitLoop, take_all, take_raw
+
+#: the protocol's constants live with the topic contract (no ROS import), so that the nodes'
+#: parameter tables can name them: the default window and the aero lead
+ACK_WINDOW_STEPS = contract.ACK_WINDOW_STEPS
+AERO_LEAD_PERIODS = contract.AERO_LEAD_PERIODS
+#: the plant may run this far ahead of the wall clock before it sleeps (s)
+PACE_SLACK_S = 0.005
+
+
+class StepTimeout(MaglevError, RuntimeError):
+    """A participant did not answer or acknowledge in time (the message names it)."""
+
+
+# --------------------------------------------------------------------------
+# the loop declaration (the plant's run-wide facts)
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LoopDeclaration:
+    """What the plant declares, latched, on ``/maglev/loop`` (std_msgs/String, JSON)."""
+
+    control_rate_hz: float
+    delay_samples: int
+    vehicle_file: str
+    model: str
+    node: str = ""
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> "LoopDeclaration":
+        """Parse a declaration; ValueError names what is wrong."""
+        try:
+            d = json.loads(text)
+            rate, delay = float(d["control_rate_hz"]), d["delay_samples"]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"malformed loop declaration: {type(exc).__name__}: {exc}") from None
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"loop declaration: control_rate_hz must be > 0, got {rate!r}")
+        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+            raise ValueError(f"loop declaration: delay_samples must be a whole number >= 0, got {delay!r}")
+        return cls(rate, delay, str(d.get("vehicle_file", "")), str(d.get("model", "")),
+                   str(d.get("node", "")))
+
+
+def loop_publisher(node):
+    """The plant's latched publisher of its :class:`LoopDeclaration`."""
+    from std_msgs.msg import String
+    return node.create_publisher(String, contract.local(contract.LOOP), qos_for(contract.LOOP, "publisher"))
+
+
+def publish_loop(publisher, decl: LoopDeclaration):
+    from std_msgs.msg import String
+    publisher.publish(String(data=decl.to_json()))
+
+
+class LoopListener:
+    """A participant's subscription of ``/maglev/loop`` (on its data-path node): the latest valid
+    declaration, malformed ones rejected and counted."""
+
+    def __init__(self, io, rejects):
+        from std_msgs.msg import String
+        self._String = String
+        self.sub = io.create_subscription(String, contract.local(contract.LOOP), lambda m: None,
+                                          qos_for(contract.LOOP, "reader"))
+        self.rejects = rejects
+        self.declaration = None
+
+    def poll(self) -> bool:
+        """Take what waits; True when the declaration changed."""
+        changed = False
+        for m in take_all(self.sub, self._String):
+            try:
+                d = LoopDeclaration.from_json(m.data)
+            except ValueError as exc:
+                self.rejects.reject(contract.LOOP, "malformed declaration", str(exc))
+                continue
+            if d != self.declaration:
+                self.declaration, changed = d, True
+        return changed
+
+
+# --------------------------------------------------------------------------
+# participants
+# --------------------------------------------------------------------------
+class AnswerStamps:
+    """An answering participant's view of the gaps stamps: each stamp is answered once, a stamp
+    said again is answered again with the same answer, a stamp older than the last answered is
+    stale (a jump back by more than ``restart_ns`` is a new run)."""
+
+    NEW, AGAIN, STALE, RESTART = "new", "again", "stale", "restart"
+
+    def __init__(self, restart_ns: int = 10**9):
+        self.last_ns = None
+        self.restart_ns = restart_ns
+
+    def classify(self, ns: int) -> str:
+        last = self.last_ns
+        if last is None or ns > last:
+            return self.NEW
+        if ns == last:
+            return self.AGAIN
+        return self.RESTART if last - ns >= self.restart_ns else self.STALE
+
+    def dt(self, ns: int) -> float:
+        """Seconds since the last answered stamp (0 for the first), and take ``ns`` as answered."""
+        d = 0.0 if self.last_ns is None else (ns - self.last_ns) * 1e-9
+        self.last_ns = ns
+        return d
+
+    def reset(self):
+        self.last_ns = None
+
+
+class Acknowledger:
+    """An acknowledging participant: says on ``/maglev/progress`` the last sim time whose
+    messages it has fully taken (``frame_id`` = its node name), every ``period_steps`` takes
+    (or at most once per ``period_s`` of wall time), and on :meth:`flush`."""
+
+    def __init__(self, node, period_steps: int = 1, period_s: float = 0.0):
+        from std_msgs.msg import Header
+        self.pub = node.create_publisher(Header, contract.local(contract.PROGRESS),
+                                         qos_for(contract.PROGRESS, "publisher"))
+        self.msg = Header(frame_id=node.get_name())
+        self._context = node.context
+        self.period_steps = max(1, int(period_steps))
+        self.period_s = float(period_s)
+        self.acked_ns = -1
+        self.taken_ns = -1
+        self._since = 0
+        self._last_wall = -math.inf
+
+    def took(self, ns: int):
+        """One more message of the step stamped ``ns`` fully taken."""
+        if ns > self.taken_ns:
+            self.taken_ns = ns
+        self._since += 1
+        if self._since >= self.period_steps:
+            self.flush(force=False)
+
+    def flush(self, ns: int | None = None, force: bool = True):
+        """Acknowledge ``ns`` (default: everything taken) if it is new (and, unless ``force``,
+        the wall-time period has passed)."""
+        ns = self.taken_ns if ns is None else ns
+        now = time.monotonic()
+        if ns > self.acked_ns and (force or now - self._last_wall >= self.period_s):
+            set_stamp(self.msg.stamp, ns)
+            if self._context.ok():
+                self.pub.publish(self.msg)
+            self.acked_ns = ns
+            self._since = 0
+            self._last_wall = now
+
+
+class Lead:
+    """The leading participant's schedule: samples stamped t_m = m P published up to ``lead``
+    periods beyond the latest ``/clock`` (and t_0 .. t_lead before any clock); a clock that
+    jumps back by more than a second is a new run."""
+
+    def __init__(self, period_ns: int, lead: int = AERO_LEAD_PERIODS):
+        self.period_ns = int(period_ns)
+        self.lead = int(lead)
+        self.next_m = 0
+
+    def due(self, clock_ns: int) -> range:
+        """The sample indices m to publish now that the clock reads ``clock_ns``."""
+        if clock_ns < (self.next_m - self.lead - 1) * self.period_ns - 10**9:
+            self.next_m = 0
+        last_m = clock_ns // self.period_ns + self.lead
+        out = range(self.next_m, max(self.next_m, last_m + 1))
+        self.next_m = out.stop
+        return out
+
+
+# --------------------------------------------------------------------------
+# the server (the plant)
+# --------------------------------------------------------------------------
+def owner_name(node_name: str) -> str:
+    """The participant a graph endpoint belongs to (a data-path companion node carries its
+    main node's name plus a suffix)."""
+    for suffix in COMPANION_SUFFIXES:
+        if node_name.endswith(suffix):
+            return node_name[: -len(suffix)]
+    return node_name
+
+
+class RecentStamps:
+    """The last ``maxlen`` stamps added (a set with bounded memory), and how many in all.
+
+    The plant keeps the stamps of steps it published twice so that a late second answer
+    is not counted as an error; only recent ones can still be answered.
+    """
+
+    def __init__(self, maxlen: int = 1000, keep_first: int = 200):
+        from collections import deque
+        self._order = deque()
+        self._set = set()
+        self.maxlen = int(maxlen)
+        self.first = []               # the first ``keep_first`` stamps, for the metadata
+        self._keep_first = int(keep_first)
+        self.count = 0
+
+    def add(self, x):
+        if x in self._set:
+            return
+        self.count += 1
+        if len(self.first) < self._keep_first:
+            self.first.append(x)
+        self._set.add(x)
+        self._order.append(x)
+        if len(self._order) > self.maxlen:
+            self._set.discard(self._order.popleft())
+
+    def __contains__(self, x):
+        return x in self._set
+
+    def __len__(self):
+        return self.count
+
+    def __iter__(self):
+        return iter(self.first)
+
+
+class StepServer:
+    """The plant's side of the protocol, over its data-path node ``io``.
+
+    Parameters
+    ----------
+    node : the plant node (logger, graph of the main node)
+    io : its data-path companion node (subscriptions taken by this server's wait loop)
+    pub_gaps : the publisher of the step's call (``/maglev/gaps``)
+    rate_hz : the step rate
+    ack_from : names of the acknowledging participants
+    ack_window : W, steps
+    stall_s, voltage_timeout_s, startup_timeout_s : wall-clock times (s)
+    rejects : the node's reject counter
+    extra_subscriptions : the plant's own inputs, served by the same wait set
+    """
+
+    def __init__(self, node, io, pub_gaps, rate_hz: float, ack_from, ack_window: int,
+                 stall_s: float, voltage_timeout_s: float, startup_timeout_s: float, rejects,
+                 extra_subscriptions=()):
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Header
+        self._JointState, self._Header = JointState, Header
+        self.node, self.io, self.pub_gaps = node, io, pub_gaps
+        self.T_ns = int(round(1e9 / rate_hz))
+        self.ack_from = list(ack_from)
+        self.ack_window = int(ack_window)
+        self.stall_s = float(stall_s)
+        self.voltage_timeout = float(voltage_timeout_s)
+        self.startup_timeout = float(startup_timeout_s)
+        self.rejects = rejects
+        self.frames = range(1, contract.N_FRAMES + 1)
+        self.frame_names = {j: contract.frame_magnet_names(j) for j in self.frames}
+        self.frame_index = {j: {n: i for i, n in enumerate(v)} for j, v in self.frame_names.items()}
+        self.v_topics = {j: contract.voltage_topic(j) for j in self.frames}
+        self.sub_v = {j: io.create_subscription(JointState, contract.local(self.v_topics[j]), lambda m: None,
+                                                qos_for(self.v_topics[j], "lockstep"), raw=True)
+                      for j in self.frames}
+        self.sub_progress = io.create_subscription(Header, contract.local(contract.PROGRESS), lambda m: None,
+                                                   qos_for(contract.PROGRESS, "lockstep"))
+        self.c_volt = {j: JointStateCodec(self.frame_names[j], fields=("effort",)) for j in self.frames}
+        self._ptr = {j: s.handle.pointer for j, s in self.sub_v.items()}
+        self._extra = list(extra_subscriptions)
+        self._input_ptrs = {s.handle.pointer for s in self._extra} | {self.sub_progress.handle.pointer}
+        self._cohost_poll = None
+        self._cohost_voltage_pubs = None
+        self.loop = WaitLoop(io, self._subscriptions())
+        self.voltages = np.zeros(contract.N_FRAMES * contract.MAGNETS_PER_FRAME)
+        self.got = {}
+        self.acked = {}            # participant -> last acknowledged sim time (ns)
+        self.published_ns = -1     # the last step called
+        self.stale_acks = 0        # acknowledgements of steps not called (another run's)
+        self.republished = RecentStamps()
+        self.republish_count = 0   # every call said again
+        self.late_duplicates = 0
+        self.ack_wait_s = 0.0
+        self.ack_waits = []        # the first waits longer than PACE_SLACK_S: (sim t, wall s)
+        self.graph_errors = 0
+        self._gaps_bytes = None
+        self.on_inputs = None      # the plant's drain of its own inputs (called with progress)
+
+    def _subscriptions(self, cohosted=()):
+        return list(self.sub_v.values()) + [self.sub_progress] + self._extra + list(cohosted)
+
+    def cohost(self, subscriptions, poll, voltage_publishers=None):
+        """Serve other nodes' data path from this loop, in this thread (ROS 2 composition):
+        ``poll(ready)`` takes what waits on ``subscriptions`` and answers without waiting; it is
+        called right after each call and after every wake-up of the wait set. DDS hands a message
+        to a subscriber of the same process inside ``publish``, so a step's gaps and voltages pass
+        without waking another thread. ``voltage_publishers()`` -> {frame j: its publisher}
+        (readiness: a named participant that subscribes to a frame's voltages is matched)."""
+        self.loop.destroy()
+        self.loop = WaitLoop(self.io, self._subscriptions(subscriptions))
+        self._cohost_poll = poll
+        self._cohost_voltage_pubs = voltage_publishers
+
+    # ---- acknowledgements ---------------------------------------------------
+    def take_progress(self):
+        for m in take_all(self.sub_progress, self._Header):
+            if not m.frame_id:
+                continue
+            ns = stamp_to_ns(m.stamp)
+            if ns > self.published_ns:        # not a step of this run (one still closing)
+                self.stale_acks += 1
+                continue
+            if ns > self.acked.get(m.frame_id, -1):
+                self.acked[m.frame_id] = ns
+
+    def window_open(self, k: int) -> bool:
+        if not self.ack_from or k < self.ack_window:
+            return True
+        need = (k - self.ack_window) * self.T_ns
+        return all(self.acked.get(a, -1) >= need for a in self.ack_from)
+
+    def _graph_names(self, query, topic) -> set | None:
+        try:
+            return {owner_name(i.node_name) for i in query(self.io.resolve_topic_name(contract.local(topic)))}
+        except Exception as exc:  # noqa: BLE001 - counted and said, never read as "nobody there"
+            self.graph_errors += 1
+            self.node.get_logger().warning(f"graph query on {topic} failed: {type(exc).__name__}: {exc}",
+                                           throttle_duration_sec=5.0)
+            return None
+
+    def participants_gone(self) -> list:
+        """Acknowledging participants without a publisher on /maglev/progress (a process that
+        ended). A graph query that fails says nothing is gone (and is counted)."""
+        names = self._graph_names(self.io.get_publishers_info_by_topic, contract.PROGRESS)
+        if names is None:
+            return []
+        return [a for a in self.ack_from if a not in names]
+
+    def wait_window(self, k: int, inputs_ready, limit_s: float, pace=None):
+        """Before step k: the acknowledgements of step k - W, and ``inputs_ready()`` (the plant's
+        own inputs for t_k; its drain is :attr:`on_inputs`). A participant gone ends the run
+        (:class:`StepTimeout`); so do inputs missing for ``limit_s``."""
+        t_ns = k * self.T_ns
+        if inputs_ready() and self.window_open(k):
+            return 0.0
+        self._drain_inputs()
+        if inputs_ready() and self.window_open(k):
+            return 0.0
+        t0 = time.monotonic()
+        next_check = t0 + 0.5
+        warned = False
+        while True:
+            self._drain_inputs()
+            ok_in, ok_ack = inputs_ready(), self.window_open(k)
+            if ok_in and ok_ack:
+                break
+            now = time.monotonic()
+            if not ok_in and now - t0 > limit_s:
+                raise StepTimeout(f"no {contract.AERO} sample stamped at or after t = {t_ns * 1e-9:.3f} s "
+                                  f"within {limit_s:g} s (step {k}; the aero node publishes them ahead of "
+                                  f"/clock)")
+            if now >= next_check:
+                next_check = now + 0.5
+                need = (k - self.ack_window) * self.T_ns
+                gone = [a for a in self.participants_gone() if self.acked.get(a, -1) < need]
+                if gone:
+                    raise StepTimeout(f"acknowledging consumer gone: {', '.join(gone)} no longer "
+                                      f"publishes on {contract.PROGRESS} (step {k}, t = {t_ns * 1e-9:.3f} s)")
+                if not warned and now - t0 > 1.0 and not ok_ack:
+                    warned = True
+                    late = [a for a in self.ack_from if self.acked.get(a, -1) < need]
+                    self.node.get_logger().warning(f"step {k} waits for {', '.join(late)} to acknowledge "
+                                                   f"t = {need * 1e-9:.3f} s on {contract.PROGRESS}")
+            self.loop.wait(0.05)
+        waited = time.monotonic() - t0
+        self.ack_wait_s += waited
+        if waited > PACE_SLACK_S and len(self.ack_waits) < 20:
+            self.ack_waits.append((round(t_ns * 1e-9, 6), round(waited, 4)))
+        return waited
+
+    def final_acks(self, t_ns: int, limit_s: float = 10.0):
+        """At the end: give the acknowledging participants the time to acknowledge the last step
+        (at most ``limit_s``), so what they recorded is complete when the run ends."""
+        t0 = time.monotonic()
+        while self.ack_from and time.monotonic() - t0 < limit_s:
+            self._drain_inputs()
+            late = [a for a in self.ack_from if self.acked.get(a, -1) < t_ns]
+            if not late or all(a in self.participants_gone() for a in late):
+                return
+            self.loop.wait(0.05)
+
+    def _drain_inputs(self):
+        self.take_progress()
+        if self.on_inputs is not None:
+            self.on_inputs()
+
+    # ---- a step -------------------------------------------------------------
+    def call(self, t_ns: int, gaps_bytes: bytes):
+        """Publish the step's gaps (first: the answering participants start at once)."""
+        self._gaps_bytes = gaps_bytes
+        self.pub_gaps.publish(gaps_bytes)
+        self.published_ns = max(self.published_ns, t_ns)
+        self.got = {}
+
+    def serve_cohosted(self, t_ns=None, ready=None):
+        """Let co-hosted participants answer what waits for them, and take their answers."""
+        if self._cohost_poll is not None:
+            self._cohost_poll(ready)
+            self.take_answers(t_ns)
+
+    def collect(self, k: int, t_ns: int) -> np.ndarray:
+        """Wait for every frame's voltages stamped t_k (the call said again on a stall) and
+        return the 16 voltages; :class:`StepTimeout` names the frames that did not answer.
+        Step 0 may also wait for late discovery (up to the start-up timeout)."""
+        if self._cohost_poll is not None:
+            self.serve_cohosted(t_ns)
+        now = time.monotonic()
+        deadline = now + (self.voltage_timeout if k > 0 else max(self.voltage_timeout, self.startup_timeout))
+        stall = now + self.stall_s
+        n = len(self.frames)
+        while len(self.got) < n:
+            now = time.monotonic()
+            if now >= stall:
+                # discovery can match before the first sample gets through: say it again (the
+                # stamp makes the participants answer the same step, idempotently)
+                self.pub_gaps.publish(self._gaps_bytes)
+                self.republished.add(t_ns)
+                self.republish_count += 1
+                stall = now + self.stall_s
+                if self._cohost_poll is not None:
+                    self.serve_cohosted(t_ns)
+                    continue
+            remaining = deadline - now
+            if remaining <= 0:
+                missing = [self.v_topics[j] for j in self.frames if j not in self.got]
+                raise StepTimeout(f"no voltage for step {k} (t = {t_ns * 1e-9:.3f} s) within "
+                                  f"{self.voltage_timeout:g} s on {', '.join(missing)}")
+            ready = self.loop.wait(min(remaining, max(stall - now, 0.001)))
+            if not ready:
+                continue
+            if self._cohost_poll is not None:
+                self.serve_cohosted(t_ns, ready)
+            else:
+                self.take_answers(t_ns, ready)
+            if not ready.isdisjoint(self._input_ptrs):
+                self._drain_inputs()
+        return self.voltages
+
+    def take_answers(self, stamp_ns=None, ready=None):
+        """Take the voltages waiting; with ``stamp_ns`` only answers to that step count (free-run:
+        None, the latest good voltages of each frame are held)."""
+        for j, sub in self.sub_v.items():
+            if ready is not None and self._ptr[j] not in ready:
+                continue
+            topic, codec = self.v_topics[j], self.c_volt[j]
+            for raw in take_raw(sub, self._JointState):
+                ns, vals, why = codec.decode(raw, index=self.frame_index[j])
+                if why:
+                    self.rejects.reject(topic, why.split(":")[0], why)
+                    continue
+                if stamp_ns is not None:
+                    if ns < stamp_ns and ns in self.republished:
+                        self.late_duplicates += 1
+                        continue
+                    if ns < stamp_ns:
+                        self.rejects.reject(topic, "stale stamp",
+                                            f"stamp {ns * 1e-9:.6f} s, expected {stamp_ns * 1e-9:.6f} s")
+                        continue
+                    if ns > stamp_ns:
+                        self.rejects.reject(topic, "unknown stamp",
+                                            f"stamp {ns * 1e-9:.6f} s is ahead of step {stamp_ns * 1e-9:.6f} s")
+                        continue
+                else:
+                    last = self.got.get(j)
+                    if last is not None and ns < last:
+                        self.rejects.reject(topic, "stale stamp", f"{ns} < {last}")
+                        continue
+                self.voltages[4 * (j - 1):4 * j] = vals["effort"]
+                self.got[j] = ns
+
+    # ---- readiness ----------------------------------------------------------
+    def unready(self, step_publishers: dict) -> list:
+        """What keeps step 0 from starting, in words (empty: ready). ``step_publishers``: topic ->
+        publisher of every stream of a step. Ready when every frame has a voltage publisher and
+        every named participant is on the graph (its acknowledgement publisher, its subscription
+        of the gaps) and matched by each step publisher (and co-hosted voltage publisher) it
+        subscribes to."""
+        if self._cohost_poll is not None:
+            self._cohost_poll(None)
+        out = []
+        missing = [j for j in self.frames if self.sub_v[j].get_publisher_count() < 1]
+        if missing:
+            out.append("no voltage publisher on " + ", ".join(self.v_topics[j] for j in missing))
+        if not self.ack_from:
+            if step_publishers[contract.GAPS].get_subscription_count() < 1:
+                out.append(f"no subscriber of {contract.GAPS}")
+            return out
+        acking = self._graph_names(self.io.get_publishers_info_by_topic, contract.PROGRESS)
+        if acking is None:
+            return out + ["the graph could not be read"]
+        absent = [a for a in self.ack_from if a not in acking]
+        if absent:
+            out.append(f"no acknowledgement publisher on {contract.PROGRESS} from " + ", ".join(absent))
+        pubs = dict(step_publishers)
+        if self._cohost_voltage_pubs is not None:
+            pubs.update({self.v_topics[j]: p for j, p in self._cohost_voltage_pubs().items()})
+        for topic, pub in pubs.items():
+            subs = self._graph_names(self.io.get_subscriptions_info_by_topic, topic)
+            if subs is None:
+                return out + ["the graph could not be read"]
+            named = [a for a in self.ack_from if a in subs]
+            if topic == contract.GAPS:
+                not_there = [a for a in self.ack_from if a not in subs]
+                if not_there:
+                    out.append(f"{', '.join(not_there)} not subscribed to {contract.GAPS}")
+            need = len(named) + (1 if topic == contract.GAPS or topic in self.v_topics.values() else 0)
+            have = pub.get_subscription_count()
+            if have < need:
+                out.append(f"{topic}: {have} matched subscriptions, expected {need} "
+                           f"({', '.join(named) or 'an answering participant'})")
+        return out
+
+    def destroy(self):
+        self.loop.destroy()

@@ -1,0 +1,330 @@
+"""What every node process shares: its ``main`` (:func:`run_node`), the parameter-service
+thread, the companion node of the data path, declaration of a node's parameter table,
+rejected-message accounting, diagnostics, and graph queries."""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+
+from maglev_core.blas import one_blas_thread
+from maglev_core.errors import MaglevError
+from maglev_interfaces.parameters import ParameterTable
+from maglev_interfaces.qos import qos_text
+
+_STOP = {"requested": False}
+#: limits held for the life of the process (run_node: one BLAS thread)
+
+
+_LIMITS = {}
+
+
+def stop_requested() -> bool:
+    """With ``run_node(own_signals=True)``: whether SIGINT or SIGTERM has arrived."""
+    return _STOP["requested"]
+
+
+def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=None) -> int:
+    """The ``main()`` of every node executable: init, build, spin, clean shutdown.
+
+    ``make_node()`` builds the node (or a host of nodes with ``service_nodes``: their parameter
+    services are served by one :class:`ServiceThread`); ``spin(node)`` runs it and may return
+    the exit status. A :class:`~maglev_core.errors.MaglevError` (a configuration error naming
+    its file, parameter or value) or an rclpy parameter error prints one line and returns its
+    exit code (2); SIGINT/SIGTERM (also when it interrupts a publish) end the node quietly with
+    0, after ``on_interrupt(node)``. ``own_signals``: rclpy installs no signal handlers; SIGINT
+    and SIGTERM only set :func:`stop_requested`, which ``spin`` must poll (the context stays
+    valid for the shutdown work of ``destroy_node``). ``destroy_node()`` runs last, always.
+    """
+    import signal
+    import sys
+
+    import rclpy
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+    prepare_process()
+    if own_signals:
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+
+        def _request_stop(signum, frame):
+            _STOP["requested"] = True
+        signal.signal(signal.SIGINT, _request_stop)
+        signal.signal(signal.SIGTERM, _request_stop)
+    else:
+        rclpy.init(args=args)
+    node = None
+    services = None
+    code = 0
+    try:
+        node = make_node()
+        services = ServiceThread(*getattr(node, "service_nodes", [node]))
+        result = spin(node)
+        code = result if isinstance(result, int) else 0
+    except MaglevError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        code = exc.exit_code
+    except (InvalidParameterTypeException, ParameterException) as exc:
+        print(f"{name}: parameter: {exc}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, SystemExit):
+        if node is not None and on_interrupt is not None:
+            on_interrupt(node)
+    except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
+        if rclpy.ok():
+            raise
+        if node is not None and on_interrupt is not None:
+            on_interrupt(node)
+    finally:
+        if services is not None:
+            services.stop()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+class ServiceThread:
+    """Spins the given nodes (parameter services, timers, graph events) with a
+    SingleThreadedExecutor in a daemon thread, while the data path runs its own wait loop on a
+    companion node (:func:`io_node`) that no executor spins. The executor sleeps in its wait set
+    (GIL released) until a request arrives, so the 1 kHz path pays nothing for it."""
+
+    def __init__(self, *nodes):
+        import threading
+        from rclpy.executors import SingleThreadedExecutor
+        self.executor = SingleThreadedExecutor(context=nodes[0].context)
+        for n in nodes:
+            self.executor.add_node(n)
+        self._context = nodes[0].context
+        self._stop = threading.Event()
+        self.error = None           # what ended the thread, if it was not a shutdown
+        self.thread = threading.Thread(target=self._spin, daemon=True, name="ros-services")
+        self.thread.start()
+
+    def _spin(self):
+        # spin_once with a short timeout rather than spin(): the thread ends within 0.1 s of
+        # stop(), before the nodes are destroyed, whatever state the context is in
+        try:
+            while not self._stop.is_set() and self._context.ok():
+                self.executor.spin_once(timeout_sec=0.1)
+        except Exception as exc:  # noqa: BLE001 - sorted below
+            if self._stop.is_set() or not self._context.ok():
+                return              # a shutdown race: the node is going anyway
+            self.error = exc        # a real failure: the parameter services are gone; say so
+            import traceback
+            print(f"parameter services stopped: {type(exc).__name__}: {exc}", file=sys.stderr)
+            traceback.print_exc()
+
+    def stop(self):
+        self._stop.set()
+        self.thread.join(timeout=5.0)
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+        except Exception as exc:  # noqa: BLE001 - at shutdown: kept for whoever asks
+            self.error = self.error or exc
+
+
+#: the name suffixes of the data-path companion nodes (:func:`io_node`): a graph endpoint of
+#: ``maglev_monitor_io`` belongs to the participant ``maglev_monitor``
+COMPANION_SUFFIXES = ("_group_io", "_io")
+
+
+def io_node(node, suffix: str = "_io"):
+    """The companion node that carries a node's hot-path subscriptions.
+
+    It is created without the global command-line arguments (a ``-r __node:=NAME`` remap would
+    otherwise give it the main node's name: duplicate names in ``ros2 node list``), in the
+    main node's namespace, without parameter services and rosout; nothing spins it, the node's
+    own wait loop (:class:`WaitLoop`) takes its messages."""
+    import rclpy
+    if suffix not in COMPANION_SUFFIXES:
+        raise ValueError(f"companion suffix must be one of {COMPANION_SUFFIXES}, got {suffix!r}")
+    return rclpy.create_node(f"{node.get_name()}{suffix}", namespace=node.get_namespace(),
+                             context=node.context, use_global_arguments=False,
+                             start_parameter_services=False, enable_rosout=False)
+
+
+def declare(node, name, default, description, read_only=True, lo=None, hi=None, ptype=None):
+    """Declare a parameter with a descriptor (description, range, read-only) and return its
+    value. ``lo``/``hi`` give a FloatingPointRange for floats, an IntegerRange for ints (a value
+    outside it is refused by rclpy, at start-up and on ``ros2 param set``)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    d = ParameterDescriptor(name=name, description=description, read_only=read_only)
+    if lo is not None or hi is not None:
+        if isinstance(default, bool):
+            pass
+        elif isinstance(default, int):
+            d.integer_range = [IntegerRange(from_value=int(lo if lo is not None else -2**31),
+                                            to_value=int(hi if hi is not None else 2**31 - 1), step=0)]
+        elif isinstance(default, float):
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(lo if lo is not None else -1e308),
+                to_value=float(hi if hi is not None else 1e308), step=0.0)]
+    return node.declare_parameter(name, default if ptype is None else ptype, d).value
+
+
+def declare_table(node, table: ParameterTable, skip=()) -> dict:
+    """Declare every parameter of ``table`` on ``node`` (descriptor: description with the unit,
+    the range as an rclpy range so ``ros2 param set`` refuses a value outside it, the choices in
+    ``additional_constraints``, read-only) and return the values, each validated by the table
+    (:class:`~maglev_interfaces.parameters.ParameterValueError` names the node and parameter).
+    ``skip``: names not declared (a PD node has no ``ki``)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+    types = {"double": ParameterType.PARAMETER_DOUBLE, "integer": ParameterType.PARAMETER_INTEGER,
+             "string": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL,
+             "string_array": ParameterType.PARAMETER_STRING_ARRAY,
+             "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY}
+    values = {}
+    for p in table:
+        if p.name in skip:
+            continue
+        desc = p.description + (f" ({p.unit})" if p.unit else "")
+        d = ParameterDescriptor(name=p.name, description=desc, read_only=p.read_only, type=types[p.type])
+        if p.choices:
+            d.additional_constraints = "one of: " + ", ".join(str(c) for c in p.choices)
+        if p.range is not None and p.type == "integer":
+            d.integer_range = [IntegerRange(from_value=int(p.range[0]) + int(p.exclusive_low),
+                                            to_value=int(p.range[1]), step=0)]
+        elif p.range is not None and p.type == "double":
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.range[0]),
+                                                         to_value=float(p.range[1]), step=0.0)]
+        default = p.default
+        if p.type == "string_array" and not default:
+            from rclpy.parameter import Parameter
+            default = Parameter.Type.STRING_ARRAY     # an empty list has no type of its own
+        elif p.type == "double_array" and not default:
+            from rclpy.parameter import Parameter
+            default = Parameter.Type.DOUBLE_ARRAY
+        value = node.declare_parameter(p.name, default, d).value
+        if value is None:                           # a typed empty array declared without a value
+            value = []
+        values[p.name] = p.check(list(value) if p.type.endswith("_array") else value,
+                                 node.get_fully_qualified_name())
+    return values
+
+
+def check_parameter_changes(table: ParameterTable, params):
+    """An ``add_on_set_parameters_callback`` result for ``params`` against the table: refused,
+    with the table's reason, when one is outside its type, range or choices."""
+    from rcl_interfaces.msg import SetParametersResult
+    for p in params:
+        if p.name in table:
+            try:
+                table.check(p.name, p.value)
+            except MaglevError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+    return SetParametersResult(successful=True)
+
+
+def default_env():
+    """Keep DDS on this machine unless the user chose otherwise (and pick no domain)."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def prepare_process():
+    """What every node process does first: :func:`default_env`, and one BLAS thread (the
+    nodes' matrices are small; OpenBLAS's spinning idle threads would take a core from the
+    loop; the variables cover a BLAS loaded later, e.g. scipy.linalg on first use)."""
+    default_env()
+    _LIMITS["blas"] = one_blas_thread(environ=True)
+
+
+def ros_domain() -> str:
+    """The domain and discovery range this process uses, for messages."""
+    return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID') or '0 (unset)'}, "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'SUBNET (unset)'}")
+
+
+#: rclpy policies by the names the contract (and rosbag2's YAML) spells them
+
+
+def unmatched(node, subscriptions=(), publishers=()) -> list:
+    """Sentences about topics that lack a match: for each ``(topic, subscription)`` with no
+    matched publisher, whether the graph knows publishers there and which QoS they offer
+    (incompatible with ours, e.g. a BEST_EFFORT writer for a RELIABLE reader); likewise each
+    ``(topic, publisher)`` with no matched subscriber. Read from the graph, so it needs no
+    executor (rclpy's incompatible-QoS events fire only through one)."""
+    out = []
+    for topic, sub in subscriptions:
+        if sub.get_publisher_count() >= 1:
+            continue
+        try:
+            infos = node.get_publishers_info_by_topic(sub.topic_name)
+        except Exception as exc:  # noqa: BLE001 - said, not read as "nobody there"
+            out.append(f"{topic}: the graph query failed ({type(exc).__name__}: {exc})")
+            continue
+        if infos:
+            offers = "; ".join(f"{i.node_name} offers {qos_text(i.qos_profile)}" for i in infos)
+            out.append(f"{topic}: publishers with incompatible QoS ({offers}; "
+                       f"requested {qos_text(sub.qos_profile)})")
+        else:
+            out.append(f"{topic}: no publisher")
+    for topic, pub in publishers:
+        if pub.get_subscription_count() >= 1:
+            continue
+        try:
+            infos = node.get_subscriptions_info_by_topic(pub.topic_name)
+        except Exception as exc:  # noqa: BLE001 - said, not read as "nobody there"
+            out.append(f"{topic}: the graph query failed ({type(exc).__name__}: {exc})")
+            continue
+        if infos:
+            req = "; ".join(f"{i.node_name} requests {qos_text(i.qos_profile)}" for i in infos)
+            out.append(f"{topic}: subscribers with incompatible QoS ({req}; "
+                       f"offered {qos_text(pub.qos_profile)})")
+        else:
+            out.append(f"{topic}: no subscriber")
+    return out
+
+
+class Rejects:
+    """Counts of rejected messages per topic and reason, with rate-limited logging."""
+
+    def __init__(self, logger, log_period_s: float = 2.0):
+        self._logger = logger
+        self._period = log_period_s
+        self._last = {}
+        self.counts = {}
+
+    def reject(self, topic: str, reason: str, detail: str = ""):
+        key = (topic, reason)
+        self.counts[key] = self.counts.get(key, 0) + 1
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self._period:
+            self._last[key] = now
+            n = self.counts[key]
+            self._logger.warning(f"rejected message on {topic}: {reason}"
+                                 f"{(' (' + detail + ')') if detail else ''}; {n} so far")
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def as_dict(self) -> dict:
+        out = {}
+        for (topic, reason), n in sorted(self.counts.items()):
+            out.setdefault(topic, {})[reason] = n
+        return out
+
+
+def diagnostic_status(name: str, hardware_id: str, level: int, message: str, values: dict):
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    st = DiagnosticStatus()
+    st.level = level
+    st.name = name
+    st.hardware_id = hardware_id
+    st.message = message
+    st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
+    return st
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else repr(v)
+    return str(v)
+
+
+def diagnostic_level(name: str) -> int:
+    from diagnostic_msgs.msg import DiagnosticStatus
+    return {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+            "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}[name]

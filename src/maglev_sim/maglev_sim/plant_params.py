@@ -1,0 +1,55 @@
+"""The plant node's parameter table (``maglev_plant``): the one place of its parameters'
+defaults, ranges, units and descriptions (maglev_interfaces.parameters). The plant owns the
+loop's run-wide facts (``owner``): the control rate, the computation delay, the vehicle file
+and the model, which it declares on ``/maglev/loop`` for every other node."""
+from maglev_interfaces import contract
+from maglev_interfaces.parameters import Param, ParameterTable
+
+#: highest control (and plant step) rate a run accepts (Hz)
+MAX_CONTROL_RATE_HZ = 20000.0
+
+PLANT = ParameterTable("maglev_plant", [
+    Param("vehicle_file", "string", "", "vehicle parameter file (\"\" = the installed TR08 file)",
+          owner=True),
+    Param("model", "string", "nonlinear", "plant model: the nonlinear magnets or the linearised "
+          "Eq. 15", choices=("nonlinear", "linear"), owner=True),
+    Param("mode", "string", "lockstep", "lock-step with the controllers, or free-running on a "
+          "wall timer", choices=("lockstep", "freerun")),
+    Param("control_rate_hz", "double", 1000.0, "control (and plant step) rate", unit="Hz",
+          range=(0.0, MAX_CONTROL_RATE_HZ), exclusive_low=True, owner=True),
+    Param("delay_samples", "integer", 0, "computation delay d: the answer to step k is applied "
+          "from step k + d", unit="samples", range=(0, 10**6), owner=True),
+    Param("duration_s", "double", 0.0, "sim time to run; 0 = until stopped", unit="s",
+          range=(0.0, 1e9)),
+    Param("substeps", "integer", 1, "integration substeps per control step", range=(1, 1000)),
+    Param("disturbance_frame", "integer", 1, "frame j of the initial heave disturbance",
+          range=(1, contract.N_FRAMES)),
+    Param("disturbance_dz_m", "double", 1.0e-4, "initial heave disturbance of that frame (the "
+          "paper's z_b1 = 0.1 mm); smaller than the 10 mm gap", unit="m", range=(-0.009, 0.009)),
+    Param("voltage_timeout_s", "double", 2.0, "wall-clock wait for a step's voltages", unit="s",
+          range=(1e-3, 1e6), read_only=False),
+    Param("startup_timeout_s", "double", 60.0, "wall-clock wait for the participants at start-up",
+          unit="s", range=(1e-3, 1e6)),
+    Param("stop_on_lock_s", "double", 0.5, "stop this long after a magnet locks; < 0: never",
+          unit="s", range=(-1.0, 1e9)),
+    Param("history_file", "string", "", "the .npz history written at exit (\"\" = none; streamed "
+          "to history_file.part as the run goes)"),
+    Param("diagnostics_period_s", "double", 1.0, "period of /diagnostics", unit="s (wall)",
+          range=(1e-3, 1e6), read_only=False),
+    Param("real_time_factor", "double", 1.0, "pace to this real-time factor; 0 = as fast as "
+          "possible", range=(0.0, 1e6), read_only=False),
+    Param("stall_republish_s", "double", 0.05, "say a step's gaps again after this wall time",
+          unit="s", range=(1e-4, 10.0), read_only=False),
+    Param("ack_from", "string_array", [], "names of the acknowledging participants (a recorder, "
+          "the monitor) the loop waits for and starts with"),
+    Param("ack_window_steps", "integer", contract.ACK_WINDOW_STEPS, "step k waits for "
+          "acknowledgement of t_(k - window)", unit="steps", range=(1, contract.QOS_DEPTH - 2)),
+    Param("guideway_json", "string", "", "the scenario's guideway irregularity (JSON of "
+          "maglev_core.ride.guideway.parse_spec, docs/guideway.md); \"\" = a flat guideway"),
+    Param("guideway_max_speed_mps", "double", 200.0, "fastest speed of the run: how much "
+          "guideway to tabulate", unit="m/s", range=(0.0, 1e4)),
+    Param("guideway_duration_s", "double", 60.0, "length of the run: how much guideway to "
+          "tabulate", unit="s", range=(0.0, 1e9)),
+    Param("publish_car_body", "bool", False, "publish /maglev/car_body every step (always with a "
+          "guideway)"),
+], summary="integrates the 36-state vehicle and serves the lock-step loop")

@@ -1,0 +1,65 @@
+"""The nodes' parameter tables are the one source: the checked-in params files and the
+parameter reference are what the tables generate (a stale copy fails here), a table refuses a
+value outside its type, range or choices with a message naming the parameter, and a scenario
+validates through the same tables."""
+from pathlib import Path
+
+import pytest
+
+from maglev_bringup import param_docs
+from maglev_bringup.scenario import ScenarioError, scenario_from_dict
+from maglev_interfaces.parameters import ParameterValueError
+from maglev_sim.plant_params import PLANT
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_checked_in_copies_are_what_the_tables_generate():
+    stale = param_docs.stale(ROOT)
+    assert not stale, ("stale generated files (run `python -m maglev_bringup.param_docs --write`): "
+                       + ", ".join(str(p.relative_to(ROOT)) for p in stale))
+
+
+def test_the_check_notices_a_stale_copy(tmp_path):
+    for rel in param_docs.OUTPUTS:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+    assert param_docs.main(["--root", str(tmp_path), "--write"]) == 0
+    assert param_docs.stale(tmp_path) == []
+    doc = tmp_path / "docs/parameters.md"
+    doc.write_text(doc.read_text().replace("`1000.0`", "`500.0`", 1))
+    assert param_docs.stale(tmp_path) == [doc]
+    assert param_docs.main(["--root", str(tmp_path), "--check"]) == 1
+
+
+@pytest.mark.parametrize("name,value,needle", [
+    ("control_rate_hz", 0.0, "expected a value in (0.0, 20000] Hz, got 0.0"),
+    ("control_rate_hz", 25000.0, "got 25000.0"),
+    ("control_rate_hz", "fast", "expected a number, got 'fast'"),
+    ("delay_samples", 1.5, "expected a whole number, got 1.5"),
+    ("model", "quantum", "expected nonlinear | linear, got 'quantum'"),
+    ("ack_from", "maglev_recorder", "expected a list of text"),
+])
+def test_a_table_names_the_parameter_and_what_it_allows(name, value, needle):
+    with pytest.raises(ParameterValueError) as e:
+        PLANT.check(name, value, "maglev_plant")
+    assert str(e.value).startswith(f"maglev_plant: parameter {name}: ") and needle in str(e.value)
+
+
+def test_integers_are_taken_for_doubles():
+    assert PLANT.check("control_rate_hz", 500) == 500.0
+    assert isinstance(PLANT.check("control_rate_hz", 500), float)
+
+
+def test_the_scenario_and_the_node_give_the_same_answer():
+    """One range, two entry points: what the plant node refuses, the scenario refuses, naming
+    the file and key."""
+    base = {"duration_s": 1.0, "speed": {"profile": "constant", "kmh": 100}}
+    for rate in (0.5, 20000.0):
+        assert scenario_from_dict({**base, "control_rate_hz": rate}).control_rate_hz == PLANT.check(
+            "control_rate_hz", rate)
+    for rate in (25000.0, -1.0):
+        with pytest.raises(ParameterValueError):
+            PLANT.check("control_rate_hz", rate)
+        with pytest.raises(ScenarioError, match="scn.yaml: control_rate_hz: expected a value in"):
+            scenario_from_dict({**base, "control_rate_hz": rate}, source="scn.yaml")
+    assert scenario_from_dict(base).control_rate_hz == PLANT.default("control_rate_hz")
