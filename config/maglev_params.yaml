@@ -10,15 +10,15 @@
     vehicle_file: ""  # vehicle parameter file ("" = the installed TR08 file); text
     model: "nonlinear"  # plant model: the nonlinear magnets or the linearised Eq. 15; nonlinear | linear
     mode: "lockstep"  # lock-step with the controllers, or free-running on a wall timer; lockstep | freerun
-    control_rate_hz: 1000.0  # control (and plant step) rate (Hz); (0.0, 20000]
-    delay_samples: 0  # computation delay d: the answer to step k is applied from step k + d (samples); [0, 1000000]
+    control_rate_hz: 1000.0  # control (and plant step) rate (Hz); [1.0, 20000]
+    delay_samples: 0  # computation delay d: the answer to step k is applied from step k + d (samples); [0, 100]
     duration_s: 0.0  # sim time to run; 0 = until stopped (s); [0.0, 1000000000]
     substeps: 1  # integration substeps per control step; [1, 1000]
     disturbance_frame: 1  # frame j of the initial heave disturbance; [1, 4]
-    disturbance_dz_m: 0.0001  # initial heave disturbance of that frame (the paper's z_b1 = 0.1 mm); smaller than the 10 mm gap (m); [-0.009, 0.009]
+    disturbance_dz_m: 0.0001  # initial heave disturbance of that frame (the paper's z_b1 = 0.1 mm); smaller than the 10 mm gap (m); (-0.009, 0.009)
     voltage_timeout_s: 2.0  # wall-clock wait for a step's voltages (s); [0.001, 1000000]
     startup_timeout_s: 60.0  # wall-clock wait for the participants at start-up (s); [0.001, 1000000]
-    stop_on_lock_s: 0.5  # stop this long after a magnet locks; < 0: never (s); [-1.0, 1000000000]
+    stop_on_lock_s: 0.5  # stop this long after a magnet locks; < 0: never (s); [-1000000000, 1000000000]
     history_file: ""  # the .npz history written at exit ("" = none; streamed to history_file.part as the run goes); text
     diagnostics_period_s: 1.0  # period of /diagnostics (s (wall)); [0.001, 1000000]
     real_time_factor: 1.0  # pace to this real-time factor; 0 = as fast as possible; [0.0, 1000000]

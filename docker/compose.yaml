@@ -64,12 +64,13 @@ services:
   # startup_timeout_s for the controllers' first voltages.
   plant:
     <<: *maglev
-    # min_*_subscribers: start only once the four controllers, the monitor and the recorder
-    # subscribe to the gaps and the recorder to /clock and the currents (no step unrecorded)
+    # ack_from: the participants, by name, the plant starts with (each on the graph and matched
+    # by every step publisher it subscribes to) and never runs more than its window ahead of
+    # (no step unrecorded)
     command: [ros2, run, maglev_sim, plant, --ros-args,
               -r, "__node:=maglev_plant",
               --params-file, /ws/config/maglev_params.yaml,
-              -p, "min_gap_subscribers:=6", -p, "min_stream_subscribers:=1"]
+              -p, "ack_from:=[maglev_recorder, maglev_monitor]"]
     depends_on: [aero, controller1, controller2, controller3, controller4, monitor, recorder]
 
   aero:
@@ -102,7 +103,7 @@ services:
               -r, "__node:=maglev_pd_frame4",
               --params-file, /ws/config/controller_pd.yaml, -p, "frame:=4"]
 
-  # The "/**" section of maglev_params.yaml (vehicle_file) applies to it as to plant and aero.
+  # It learns the control rate, delay and vehicle file from the plant's /maglev/loop.
   monitor:
     <<: *maglev
     command: [ros2, run, maglev_monitor, monitor, --ros-args,

@@ -131,11 +131,12 @@ CORE = SRC / "maglev_core" / "maglev_core"
 #: ``.plot()`` imports its figure from plot/ (python-control's habit), and plot/ imports no
 #: analysis back.
 CORE_ROOMS = {
-    "errors": set(), "modes": set(), "blas": set(), "speed": {"errors"},
-    "model": {"errors", "ride"},            # model.plant: the guideway signal under each magnet
-    "analysis": {"model", "modes", "errors", "plot", "ride"},   # analysis.records: ride indices of a log
-    "ride": {"model", "analysis", "plot", "blas", "errors"},
-    "study": {"analysis", "model", "modes", "blas", "errors", "plot"},
+    "errors": set(), "modes": set(), "blas": set(), "files": set(), "jsonio": set(),
+    "speed": {"errors"},
+    "model": {"errors", "files", "ride"},   # model.plant: the guideway signal under each magnet
+    "analysis": {"model", "modes", "errors", "jsonio", "plot", "ride"},  # analysis.records: ride indices of a log
+    "ride": {"model", "analysis", "plot", "blas", "errors", "files"},
+    "study": {"analysis", "model", "modes", "blas", "errors", "files", "plot"},
     "plot": {"modes", "model"},
     "__init__": {"model", "analysis", "modes"},
 }

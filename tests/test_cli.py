@@ -106,7 +106,14 @@ def test_response_plot(maglev, tmp_path):
 
 @pytest.mark.parametrize("args,needle", [
     (("critical", "--cl", "abc"), "--cl expects a number, got 'abc'"),
-    (("critical", "--control-rate", "-5"), "--control-rate must be positive"),
+    (("critical", "--control-rate", "-5"), "--control-rate: expected a value in [1.0, 20000] Hz, got -5.0"),
+    # outside the plant's range: refused, never a silently wrong number or an internal error
+    (("critical", "--cl", "0.6", "--control-rate", "1e7"), "--control-rate: expected a value in [1.0, 20000] Hz"),
+    (("critical", "--cl", "0.6", "--control-rate", "0.001"), "--control-rate: expected a value in [1.0, 20000] Hz"),
+    (("critical", "--cl", "0.6", "--control-rate", "1000", "--delay-samples", "100000"),
+     "--delay-samples: expected a value in [0, 100] samples, got 100000"),
+    (("critical", "--control-rate", "1000", "--delay-samples", "1.5"), "--delay-samples: expected a whole number"),
+    (("sweep", "--param", "control-rate", "--values", "100,1e9"), "--values: control_rate_hz: expected a value in"),
     (("critical", "--kp", "nan"), "--kp expects a finite number"),
     (("sweep", "--param", "kq", "--values", "1"), "invalid choice: 'kq'"),
     (("sweep", "--param", "kp", "--values", "1:0:1"), "need start <= stop"),

@@ -32,7 +32,8 @@ def test_the_check_notices_a_stale_copy(tmp_path):
 
 
 @pytest.mark.parametrize("name,value,needle", [
-    ("control_rate_hz", 0.0, "expected a value in (0.0, 20000] Hz, got 0.0"),
+    ("control_rate_hz", 0.0, "expected a value in [1.0, 20000] Hz, got 0.0"),
+    ("delay_samples", 101, "expected a value in [0, 100] samples, got 101"),
     ("control_rate_hz", 25000.0, "got 25000.0"),
     ("control_rate_hz", "fast", "expected a number, got 'fast'"),
     ("delay_samples", 1.5, "expected a whole number, got 1.5"),
@@ -54,10 +55,10 @@ def test_the_scenario_and_the_node_give_the_same_answer():
     """One range, two entry points: what the plant node refuses, the scenario refuses, naming
     the file and key."""
     base = {"duration_s": 1.0, "speed": {"profile": "constant", "kmh": 100}}
-    for rate in (0.5, 20000.0):
+    for rate in (1.0, 20000.0):
         assert scenario_from_dict({**base, "control_rate_hz": rate}).control_rate_hz == PLANT.check(
             "control_rate_hz", rate)
-    for rate in (25000.0, -1.0):
+    for rate in (25000.0, 0.5, -1.0):
         with pytest.raises(ParameterValueError):
             PLANT.check("control_rate_hz", rate)
         with pytest.raises(ScenarioError, match="scn.yaml: control_rate_hz: expected a value in"):

@@ -209,6 +209,31 @@ def test_replay_drives_a_fresh_monitor(recorded_run, install_dir, tmp_path):
     assert m["first_failure_mode"] is None and m["failure_mode"] == "none"   # 400 km/h < 468.3
 
 
+def test_replay_imports_nothing_named_in_the_log(install_dir, tmp_path):
+    """A log whose schema names a Python module (``this/msg/Foo``) is replayed without importing
+    it: the topic is skipped, its messages counted, the rest replayed (issue: nothing in a file is
+    executed)."""
+    from maglev_log import mcap_log
+    bag = tmp_path / "hostile"
+    w = mcap_log.BagWriter(str(bag))
+    ok = w.add_topic("/maglev/speed", "std_msgs/msg/Float64",
+                     [mcap_log.qos_profile("reliable", "volatile", 10)])
+    evil = w.add_topic("/maglev/evil", "this/msg/Foo", [mcap_log.qos_profile("reliable", "volatile", 10)],
+                       definition="int32 x")
+    for k in range(5):
+        w.write(ok, 10**9 + k * 10**7, cdr.encode_float64(float(k)))
+        w.write(evil, 10**9 + k * 10**7, b"\x00\x01\x00\x00\x07\x00\x00\x00")
+    w.close()
+    p = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={bag}",
+                        "-p", "start_delay_s:=0.0", "-p", "clock_rate_hz:=0.0"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert "Zen of Python" not in p.stdout + p.stderr          # `import this` never ran
+    assert "finished: 5 of 5 messages" in p.stdout, p.stdout
+    assert "skipped 5 messages of unknown types on /maglev/evil" in p.stdout, p.stdout
+    assert "this/msg/Foo" in p.stderr
+
+
 def test_replay_missing_input_is_named(install_dir, tmp_path):
     missing = tmp_path / "none.mcap"
     p = subprocess.run([_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={missing}"],

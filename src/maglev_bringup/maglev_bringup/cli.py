@@ -12,13 +12,14 @@ run        run a scenario: plant, aero and controller nodes over ROS 2
 from __future__ import annotations
 
 import importlib
-import json
 import sys
 
+from maglev_core import jsonio
 from maglev_core.errors import MaglevError
 
 from maglev_bringup.cli_common import (EXIT_ERROR, EXIT_USAGE, CliError, Parser, add_common,
-                                       add_load_and_gains, check_delay, gains_from_args,
+                                       add_load_and_gains, check_delay, check_plant_values, control_rate,
+                                       gains_from_args,
                                        number, number_range, positive, save_plot,
                                        vehicle_params, write_rows)
 
@@ -43,7 +44,7 @@ def _build_parser():
 
     p = sub.add_parser("tables", help="the paper's Tables 1 and 2")
     add_common(p)
-    p.add_argument("--control-rate", type=positive("--control-rate"), default=None, metavar="HZ")
+    p.add_argument("--control-rate", type=control_rate, default=None, metavar="HZ")
     p.add_argument("--json", action="store_true", help="print one JSON object per entry (a list)")
 
     p = sub.add_parser("sweep", help="critical speed versus one gain or the control rate")
@@ -83,6 +84,8 @@ def _build_parser():
     p.add_argument("--json", action="store_true", help="print summary.json instead of a digest")
     p.add_argument("--domain-id", type=int, default=None, metavar="N",
                    help="ROS domain of the nodes (default: ROS_DOMAIN_ID, 0 when unset)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace run files in --out that an earlier maglev run did not mark as its own")
 
     p = sub.add_parser("analyze", help="report and plots of a recorded MCAP log")
     p.add_argument("log", help="the .mcap file or its bag directory")
@@ -143,7 +146,7 @@ def cmd_critical(args):
         out["continuous_critical_speed_kmh"] = c.critical_speed_kmh
         out["continuous_mode"] = c.mode
     if args.json:
-        print(json.dumps(out, indent=1))
+        print(jsonio.dumps(out, indent=1))
     else:
         print(_describe(r))
         if args.control_rate:
@@ -157,7 +160,7 @@ def cmd_tables(args):
     from maglev_core.analysis.sweeps import format_tables, paper_tables, table_rows
     entries = paper_tables(vehicle_params(args), args.control_rate)
     if args.json:
-        print(json.dumps(table_rows(entries), indent=1))
+        print(jsonio.dumps(table_rows(entries), indent=1))
     else:
         print(format_tables(entries))
     return 0
@@ -166,11 +169,9 @@ def cmd_tables(args):
 def cmd_sweep(args):
     from maglev_core.analysis.sweeps import critical_speed_sweep
     param = {"control-rate": "control_rate_hz", "delay-samples": "delay_samples"}.get(args.param, args.param)
-    if param == "control_rate_hz" and any(v <= 0 for v in args.values):
-        raise CliError("--values: control rates must be positive (Hz)")
+    if param in ("control_rate_hz", "delay_samples"):
+        check_plant_values("--values", param, args.values)
     if param == "delay_samples":
-        if any(v < 0 or v != int(v) for v in args.values):
-            raise CliError("--values: delays must be whole numbers of samples >= 0")
         if not args.control_rate:
             raise CliError("maglev sweep: --param delay-samples needs --control-rate")
     else:
@@ -241,10 +242,10 @@ def cmd_run(args):
     from maglev_bringup.runner import RunError, format_summary, run_scenario
     try:
         summary = run_scenario(args.scenario, args.out, quiet=args.json,
-                               domain_id=getattr(args, "domain_id", None))
+                               domain_id=getattr(args, "domain_id", None), overwrite=args.overwrite)
     except (ScenarioError, RunError) as exc:
         raise CliError(f"maglev run: {exc}") from None
-    print(json.dumps(summary, indent=1) if args.json else format_summary(summary))
+    print(jsonio.dumps(summary, indent=1) if args.json else format_summary(summary))
     return 130 if summary.get("interrupted") else 0
 
 

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 
+from maglev_core import jsonio
 from maglev_core.errors import MaglevError
 from maglev_controller.controller_params import CONTROLLER
+from maglev_sim.plant_params import PLANT
 
 #: exit status of a usage or input error (``MaglevError.exit_code``)
 EXIT_USAGE = MaglevError.exit_code
@@ -84,15 +85,42 @@ def number_range(name):
     return parse
 
 
+def plant_parameter(flag, name):
+    """Parse a flag that sets one of the plant's parameters (``--control-rate``,
+    ``--delay-samples``) by that parameter's table: the same type and range as a run and a
+    scenario accept, named by the flag."""
+    param = PLANT[name]
+
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} expects a number, got {text!r}") from None
+        v, why = param.problem(int(v) if param.type == "integer" and v.is_integer() else v)
+        if why:
+            raise argparse.ArgumentTypeError(f"{flag}: {why}")
+        return v
+    return parse
+
+
 def delay_samples(text):
-    """Parse ``--delay-samples``: a whole number of control periods >= 0."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--delay-samples expects a whole number >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"--delay-samples expects a whole number >= 0, got {text!r}")
-    return v
+    """Parse ``--delay-samples``: a whole number of control periods, in the plant's range."""
+    return plant_parameter("--delay-samples", "delay_samples")(text)
+
+
+def control_rate(text):
+    """Parse ``--control-rate``: Hz, in the plant's range."""
+    return plant_parameter("--control-rate", "control_rate_hz")(text)
+
+
+def check_plant_values(flag, name, values):
+    """Raise :class:`CliError` for the first of ``values`` (``--values`` of a sweep) outside the
+    plant parameter's range."""
+    param = PLANT[name]
+    for v in values:
+        _, why = param.problem(int(v) if param.type == "integer" and float(v).is_integer() else v)
+        if why:
+            raise CliError(f"{flag}: {param.name}: {why}")
 
 
 def frame_gains(text):
@@ -127,7 +155,7 @@ def add_load_and_gains(p, kp=CONTROLLER.default("kp"), kd=CONTROLLER.default("kd
     p.add_argument("--kd", type=number("--kd"), default=kd, help="velocity gain k_d, V s/m")
     p.add_argument("--ki", type=number("--ki"), default=0.0,
                    help="integral gain k_i, V/(m s) (0: PD, the paper's loop)")
-    p.add_argument("--control-rate", type=positive("--control-rate"), default=None, metavar="HZ",
+    p.add_argument("--control-rate", type=control_rate, default=None, metavar="HZ",
                    help="sampled control at this rate (zero-order hold); default continuous")
     p.add_argument("--delay-samples", type=delay_samples, default=0, metavar="D",
                    help="computation delay in control periods (needs --control-rate): the voltage "
@@ -172,7 +200,7 @@ def write_rows(path, rows):
     """Write ``rows`` (a list of dicts) to ``path``, .csv or .json (else :class:`CliError`)."""
     if path.endswith(".json"):
         with open(path, "w") as f:
-            json.dump(rows, f, indent=1)
+            f.write(jsonio.dumps(rows, indent=1))
     elif path.endswith(".csv"):
         with open(path, "w", newline="") as f:
             if rows:

@@ -7,8 +7,8 @@ it up to its last flushed block, ``--recover`` writes ``FILE`` from it.
 """
 from __future__ import annotations
 
-import json
 
+from maglev_core import jsonio
 from maglev_bringup.cli_common import CliError
 
 
@@ -39,7 +39,7 @@ def _history(args):
            "steps": meta.get("steps"), "published": (meta.get("published") or {}).get("/clock"),
            "error": meta.get("error")}
     if args.json:
-        print(json.dumps(out, indent=1))
+        print(jsonio.dumps(out, indent=1))
     else:
         span = "" if not len(t) else f", t = {out['t_first_s']:.3f} .. {out['t_last_s']:.3f} s"
         print(f"{out['file']}: {out['rows']} samples{span}; "

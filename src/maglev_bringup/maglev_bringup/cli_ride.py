@@ -13,9 +13,9 @@ downward, gap delta0 + s - r, magnet n meets the profile at X = v t + x_n.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
+from maglev_core import jsonio
 from maglev_bringup.cli_common import (CliError, add_common, add_load_and_gains, check_delay,
                                        gains_from_args, number, number_range, positive, save_plot,
                                        vehicle_params, write_rows)
@@ -104,7 +104,7 @@ def cmd_ride(args):
             out = {**r.to_dict(), "spectrum": spectrum.name, "band_m": list(args.band), "scale": args.scale,
                    "lines": args.lines, **_loop_dict(args, gains)}
             if args.json:
-                print(json.dumps(out, indent=1))
+                print(jsonio.dumps(out, indent=1))
             else:
                 _print_rows([r], None)
             if args.plot_psd:
@@ -118,7 +118,7 @@ def cmd_ride(args):
     except gw.GuidewayError as exc:
         raise CliError(f"maglev ride: {exc}") from None
     if args.json:
-        print(json.dumps({**table.to_dict(), "scale": args.scale, "lines": args.lines,
+        print(jsonio.dumps({**table.to_dict(), "scale": args.scale, "lines": args.lines,
                           **_loop_dict(args, gains)}, indent=1, default=_jd))
     else:
         _print_rows(table.rows, table)
@@ -163,7 +163,7 @@ def _sine(args, params, gains, ride):
     if args.json:
         out = {**rows[0], **_loop_dict(args, gains)} if args.speed is not None else \
             {"rows": rows, **_loop_dict(args, gains)}
-        print(json.dumps(out, indent=1))
+        print(jsonio.dumps(out, indent=1))
     else:
         print(f"guideway sinusoid: wavelength {wl:g} m, amplitude {amp * 1e3:g} mm")
         print(f"{'km/h':>7} {'f Hz':>7} {'centre':>9} {'front':>9} {'rear':>9}  (acceleration amplitude, m/s^2)")

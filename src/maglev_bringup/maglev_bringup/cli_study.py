@@ -6,9 +6,9 @@ or an existing Dask cluster (``--scheduler ADDRESS`` or ``DASK_SCHEDULER_ADDRESS
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
+from maglev_core import jsonio
 from maglev_controller.controller_params import CONTROLLER
 from maglev_bringup.cli_common import (CliError, add_common, frame_gains, number, number_range,
                                        positive, save_plot, vehicle_params, write_rows)
@@ -235,7 +235,7 @@ def cmd_map(args):
         save_plot(c.plot(), args.cut_plot)
     summary = _map_summary(m, args)
     if args.json:
-        print(json.dumps(summary, indent=1))
+        print(jsonio.dumps(summary, indent=1))
     else:
         print(f"map over {' x '.join(f'{d} ({n})' for d, n in zip(m.spec.dims, m.spec.shape))}: "
               f"{m.spec.size} points on {m.info['engine']}, {m.info['chunks']} chunks"
@@ -322,7 +322,7 @@ def cmd_robust(args):
         save_plot(r.plot("tornado"), args.tornado_plot)
     d = r.to_dict()
     if args.json:
-        print(json.dumps(d, indent=1, default=_json_default))
+        print(jsonio.dumps(d, indent=1, default=_json_default))
         return 0
     cs = d["critical_speed_kmh"]
     nom = d["nominal"]

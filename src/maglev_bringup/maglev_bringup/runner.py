@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_core import jsonio
 from maglev_core.analysis.observe import judge_record
 from maglev_core.model.params import load_vehicle_params
 from maglev_bringup.scenario import Scenario, load_scenario
@@ -203,23 +205,62 @@ def predict(sc: Scenario, params) -> dict:
             "predicted_continuous_mode": cont.mode}
 
 
-def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None) -> dict:
+#: written in an output folder by maglev run: it says the folder's run files are maglev run's
+RUN_MARK = ".maglev_run"
+#: the files maglev run writes in its output folder (besides the recording and <node>.log)
+RUN_FILES = ("plant_history.npz", "plant_history.npz.part", "monitor_result.json", "summary.json",
+             RECORDER_STATS, "commands.json")
+#: what a recording folder of maglev run holds
+_BAG_FILE = re.compile(r"(recording_\d+\.mcap|metadata\.yaml)")
+
+
+def prepare_output(out: Path, record: bool, overwrite: bool = False) -> list:
+    """Make ``out`` ready for a run without deleting anything the run did not write: the files
+    of an earlier maglev run there (the folder carries RUN_MARK) are replaced; files of those
+    names that something else wrote are replaced only with ``overwrite``; a recording folder is
+    emptied of its bag files only (never removed: it may be a mount point), and one that holds
+    anything else is refused. Returns the files removed. :class:`RunError` names what is in
+    the way; nothing is deleted then."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    ours = (out / RUN_MARK).is_file()
+    old = [out / n for n in RUN_FILES if (out / n).exists()]
+    bag_dir = recording_paths(out)[0]
+    bag = []
+    if record and bag_dir.exists():
+        if not bag_dir.is_dir():
+            raise RunError(f"{bag_dir}: exists and is not a folder; nothing was deleted")
+        entries = sorted(bag_dir.iterdir())
+        foreign = [p.name for p in entries if not (p.is_file() and _BAG_FILE.fullmatch(p.name))]
+        if foreign:
+            raise RunError(f"{bag_dir} holds files a maglev run does not write ({', '.join(foreign[:5])}"
+                           f"{' ...' if len(foreign) > 5 else ''}); choose another --out (nothing was deleted)")
+        bag = entries
+    if (old or bag) and not (ours or overwrite):
+        names = [p.name for p in old] + [f"{RECORDING_DIR}/{p.name}" for p in bag]
+        raise RunError(f"--out {out} holds {', '.join(names[:6])}{' ...' if len(names) > 6 else ''}, not "
+                       "written by maglev run; choose another --out or pass --overwrite (nothing was deleted)")
+    for p in old + bag:
+        p.unlink()
+    (out / RUN_MARK).write_text(jsonio.dumps({"written_by": "maglev run", "files": list(RUN_FILES),
+                                              "recording": RECORDING_DIR}) + "\n")
+    return old + bag
+
+
+def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=False) -> dict:
     sc = load_scenario(scenario_path)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_output(out, sc.record, overwrite)
     vehicle_file = resolve_vehicle_file(sc, scenario_path)
     params = load_vehicle_params(vehicle_file or None)
     prediction = predict(sc, params) if sc.controller_type != "external" else {
         "predicted_critical_speed_kmh": None, "predicted_mode": None,
         "predicted_continuous_critical_speed_kmh": None, "predicted_continuous_mode": None}
-    for stale in ("plant_history.npz", "plant_history.npz.part", "monitor_result.json", "summary.json",
-                  RECORDER_STATS):
-        if (out / stale).exists():
-            (out / stale).unlink()
-    bag_dir = recording_paths(out)[0]
-    if sc.record and bag_dir.exists():
-        import shutil
-        shutil.rmtree(bag_dir)
     env = ros_env(domain_id=domain_id)
     group = ProcessGroup(env, out)
     cmds = node_commands(sc, out, vehicle_file)
@@ -289,7 +330,7 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None) -> dict:
     summary["ros_automatic_discovery_range"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     if run_error is not None:
         summary["error"] = str(run_error)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (out / "summary.json").write_text(jsonio.dumps(summary, indent=1))
     if run_error is not None:
         raise run_error
     if plant_code not in (0, None) and not interrupted:

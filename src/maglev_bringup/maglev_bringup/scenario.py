@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from maglev_core.files import read_text
 from maglev_core.errors import ScenarioError  # noqa: F401 (raised here; importable from here)
 from maglev_core.speed import SPEED_PROFILES, SpeedProfile, speed_profile
 from maglev_interfaces.parameters import Param, ParameterTable
@@ -290,10 +291,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
 
 def load_scenario(path) -> Scenario:
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+    text = read_text(path, "scenario file", ScenarioError)
     import yaml
     try:
         data = yaml.safe_load(text)

@@ -269,6 +269,8 @@ class ControllerIO:
             params = load_vehicle_params(decl.vehicle_file or None)
         except MaglevError as exc:
             self.rejects.reject(contract.LOOP, "unreadable vehicle file", str(exc))
+            self.controllers[0].get_logger().error(f"the plant's vehicle file cannot be read here: {exc}; "
+                                                   "no feedforward, gaps held")
             return
         self.params = params
         self._eq_stamp = None

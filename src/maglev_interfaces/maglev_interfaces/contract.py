@@ -56,8 +56,8 @@ GUIDEWAY = "/maglev/guideway"
 #: the car body's heave and pitch with their rates and accelerations (effort), every step
 CAR_BODY = "/maglev/car_body"
 CAR_BODY_NAMES = ("z_c", "theta_c")
-#: latched (transient local) std_msgs/String, JSON {"frame", "law", "kp", "kd", "ki",
-#: "control_rate_hz"}: how a controller declares its gains to the monitor
+#: latched (transient local) std_msgs/String, JSON {"frame", "law", "kp", "kd", "ki", "node"}:
+#: how a controller declares its gains to the monitor
 GAINS_TEMPLATE = "/maglev/frame{j}/gains"
 
 #: latched (transient local) std_msgs/String, JSON {"control_rate_hz", "delay_samples",

@@ -39,7 +39,7 @@ import numpy as np
 from maglev_core.errors import MaglevError
 from maglev_interfaces import contract
 from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
-from maglev_interfaces.qos import qos_for
+from maglev_interfaces.qos import can_match, qos_for
 from maglev_interfaces.ros_node import COMPANION_SUFFIXES
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
 
@@ -358,9 +358,21 @@ class StepServer:
         need = (k - self.ack_window) * self.T_ns
         return all(self.acked.get(a, -1) >= need for a in self.ack_from)
 
-    def _graph_names(self, query, topic) -> set | None:
+    def _graph(self, query, topic) -> list | None:
         try:
-            return {owner_name(i.node_name) for i in query(self.io.resolve_topic_name(contract.local(topic)))}
+            return query(self.io.resolve_topic_name(contract.local(topic)))
+        except Exception as exc:  # noqa: BLE001 - counted and said, never read as "nobody there"
+            self.graph_errors += 1
+            self.node.get_logger().warning(f"graph query on {topic} failed: {type(exc).__name__}: {exc}",
+                                           throttle_duration_sec=5.0)
+            return None
+
+    def _graph_names(self, query, topic) -> set | None:
+        """The participants on ``topic``: each endpoint's node name, and the main node's name of
+        a data-path companion (a participant named ``data_io`` is found as itself too)."""
+        try:
+            return {n for i in query(self.io.resolve_topic_name(contract.local(topic)))
+                    for n in (i.node_name, owner_name(i.node_name))}
         except Exception as exc:  # noqa: BLE001 - counted and said, never read as "nobody there"
             self.graph_errors += 1
             self.node.get_logger().warning(f"graph query on {topic} failed: {type(exc).__name__}: {exc}",
@@ -382,14 +394,14 @@ class StepServer:
         t_ns = k * self.T_ns
         if inputs_ready() and self.window_open(k):
             return 0.0
-        self._drain_inputs()
+        self.drain_inputs()
         if inputs_ready() and self.window_open(k):
             return 0.0
         t0 = time.monotonic()
         next_check = t0 + 0.5
         warned = False
         while True:
-            self._drain_inputs()
+            self.drain_inputs()
             ok_in, ok_ack = inputs_ready(), self.window_open(k)
             if ok_in and ok_ack:
                 break
@@ -422,24 +434,28 @@ class StepServer:
         (at most ``limit_s``), so what they recorded is complete when the run ends."""
         t0 = time.monotonic()
         while self.ack_from and time.monotonic() - t0 < limit_s:
-            self._drain_inputs()
+            self.drain_inputs()
             late = [a for a in self.ack_from if self.acked.get(a, -1) < t_ns]
             if not late or all(a in self.participants_gone() for a in late):
                 return
             self.loop.wait(0.05)
 
-    def _drain_inputs(self):
+    def drain_inputs(self):
+        """Take the acknowledgements and (:attr:`on_inputs`) the plant's own inputs waiting."""
         self.take_progress()
         if self.on_inputs is not None:
             self.on_inputs()
 
     # ---- a step -------------------------------------------------------------
-    def call(self, t_ns: int, gaps_bytes: bytes):
-        """Publish the step's gaps (first: the answering participants start at once)."""
+    def call(self, t_ns: int, gaps_bytes: bytes, new_step: bool = True):
+        """Publish the step's gaps (first: the answering participants start at once). With
+        ``new_step`` the answers of the last step are forgotten first (lock-step; a co-hosted
+        participant answers inside ``publish``); free-run keeps the latest of each frame."""
         self._gaps_bytes = gaps_bytes
+        if new_step:
+            self.got = {}
         self.pub_gaps.publish(gaps_bytes)
         self.published_ns = max(self.published_ns, t_ns)
-        self.got = {}
 
     def serve_cohosted(self, t_ns=None, ready=None):
         """Let co-hosted participants answer what waits for them, and take their answers."""
@@ -482,7 +498,7 @@ class StepServer:
             else:
                 self.take_answers(t_ns, ready)
             if not ready.isdisjoint(self._input_ptrs):
-                self._drain_inputs()
+                self.drain_inputs()
         return self.voltages
 
     def take_answers(self, stamp_ns=None, ready=None):
@@ -544,15 +560,21 @@ class StepServer:
         if self._cohost_voltage_pubs is not None:
             pubs.update({self.v_topics[j]: p for j, p in self._cohost_voltage_pubs().items()})
         for topic, pub in pubs.items():
-            subs = self._graph_names(self.io.get_subscriptions_info_by_topic, topic)
-            if subs is None:
+            infos = self._graph(self.io.get_subscriptions_info_by_topic, topic)
+            if infos is None:
                 return out + ["the graph could not be read"]
+            subs = {n for i in infos for n in (i.node_name, owner_name(i.node_name))}
             named = [a for a in self.ack_from if a in subs]
             if topic == contract.GAPS:
                 not_there = [a for a in self.ack_from if a not in subs]
                 if not_there:
                     out.append(f"{', '.join(not_there)} not subscribed to {contract.GAPS}")
-            need = len(named) + (1 if topic == contract.GAPS or topic in self.v_topics.values() else 0)
+            # every subscription the graph lists that can match this publisher (a reader asking
+            # for a durability the publisher does not offer never will) must have matched it:
+            # then no named participant is still waiting to, whoever else listens
+            compatible = [i for i in infos if can_match(pub.qos_profile, i.qos_profile)]
+            need = max(len(compatible),
+                       len(named) + (1 if topic == contract.GAPS or topic in self.v_topics.values() else 0))
             have = pub.get_subscription_count()
             if have < need:
                 out.append(f"{topic}: {have} matched subscriptions, expected {need} "

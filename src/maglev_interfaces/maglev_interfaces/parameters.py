@@ -47,7 +47,7 @@ class Param:
     choices : the allowed values of a string
     read_only : True when a change at run time makes no sense
     owner : a run-wide fact this node owns and declares on ``/maglev/loop``
-    exclusive_low : the low end of ``range`` is excluded (a rate > 0)
+    exclusive_low, exclusive_high : the ends of ``range`` that are excluded (a rate > 0)
     """
 
     name: str
@@ -60,6 +60,7 @@ class Param:
     read_only: bool = True
     owner: bool = False
     exclusive_low: bool = False
+    exclusive_high: bool = False
 
     def __post_init__(self):
         if self.type not in TYPES:
@@ -74,7 +75,8 @@ class Param:
         if self.range is not None:
             lo, hi = self.range
             left = "(" if self.exclusive_low else "["
-            return f"{left}{_fmt(lo)}, {_fmt(hi)}]"
+            right = ")" if self.exclusive_high else "]"
+            return f"{left}{_fmt(lo)}, {_fmt(hi)}{right}"
         return {"double": "finite number", "integer": "integer", "string": "text", "bool": "true | false",
                 "string_array": "list of text", "double_array": "list of numbers"}[self.type]
 
@@ -124,7 +126,7 @@ class Param:
             return bad(self.allowed)
         if self.range is not None and t in ("double", "integer"):
             lo, hi = self.range
-            if not ((v > lo if self.exclusive_low else v >= lo) and v <= hi):
+            if not ((v > lo if self.exclusive_low else v >= lo) and (v < hi if self.exclusive_high else v <= hi)):
                 return bad(f"a value in {self.allowed}{(' ' + self.unit) if self.unit else ''}")
         return v, None
 

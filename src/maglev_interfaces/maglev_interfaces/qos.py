@@ -63,3 +63,13 @@ def qos_for(topic: str, role: str, depth: int | None = None) -> QoSProfile:
     if role == "lockstep" and cls == "sensor":
         rel, dur, _ = contract.LOCKSTEP_READER_QOS
     return profile(rel, dur, d if depth is None else depth)
+
+
+def can_match(offered, requested) -> bool:
+    """Whether a reader with QoS ``requested`` can match a writer offering ``offered`` (the
+    reliability and durability rules of DDS: a reliable reader needs a reliable writer, a
+    transient-local reader a transient-local writer)."""
+    if requested.reliability == ReliabilityPolicy.RELIABLE and offered.reliability != ReliabilityPolicy.RELIABLE:
+        return False
+    return not (requested.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                and offered.durability != DurabilityPolicy.TRANSIENT_LOCAL)

@@ -145,25 +145,6 @@ def io_node(node, suffix: str = "_io"):
                              start_parameter_services=False, enable_rosout=False)
 
 
-def declare(node, name, default, description, read_only=True, lo=None, hi=None, ptype=None):
-    """Declare a parameter with a descriptor (description, range, read-only) and return its
-    value. ``lo``/``hi`` give a FloatingPointRange for floats, an IntegerRange for ints (a value
-    outside it is refused by rclpy, at start-up and on ``ros2 param set``)."""
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-    d = ParameterDescriptor(name=name, description=description, read_only=read_only)
-    if lo is not None or hi is not None:
-        if isinstance(default, bool):
-            pass
-        elif isinstance(default, int):
-            d.integer_range = [IntegerRange(from_value=int(lo if lo is not None else -2**31),
-                                            to_value=int(hi if hi is not None else 2**31 - 1), step=0)]
-        elif isinstance(default, float):
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(lo if lo is not None else -1e308),
-                to_value=float(hi if hi is not None else 1e308), step=0.0)]
-    return node.declare_parameter(name, default if ptype is None else ptype, d).value
-
-
 def declare_table(node, table: ParameterTable, skip=()) -> dict:
     """Declare every parameter of ``table`` on ``node`` (descriptor: description with the unit,
     the range as an rclpy range so ``ros2 param set`` refuses a value outside it, the choices in
@@ -197,10 +178,19 @@ def declare_table(node, table: ParameterTable, skip=()) -> dict:
             from rclpy.parameter import Parameter
             default = Parameter.Type.DOUBLE_ARRAY
         value = node.declare_parameter(p.name, default, d).value
-        if value is None:                           # a typed empty array declared without a value
+        if value is None:
+            # a typed empty array is declared without a value, and rclpy then answers a get of
+            # it (ros2 param get|dump) with nothing at all: give it its empty value
+            from rclpy.parameter import Parameter
+            node._parameters[p.name] = Parameter(p.name, default, [])
             value = []
         values[p.name] = p.check(list(value) if p.type.endswith("_array") else value,
                                  node.get_fully_qualified_name())
+    known = set(table.names) | set(skip) | {"use_sim_time", "start_type_description_service"}
+    ignored = sorted(set(getattr(node, "_parameter_overrides", {})) - known)
+    if ignored:
+        node.get_logger().warning(f"ignored parameters (not parameters of this node): {', '.join(ignored)}"
+                                  " (docs/parameters.md lists each node's)")
     return values
 
 

@@ -15,6 +15,7 @@ from maglev_core.plot import figures as plotting
 from maglev_core.analysis.records import analyze
 from maglev_core.model.params import load_vehicle_params
 from maglev_log.log_data import load_log
+from maglev_log.mcap_log import LogError
 
 
 def progress_printer(stream=sys.stderr, min_interval_s=0.5):
@@ -36,12 +37,17 @@ def progress_printer(stream=sys.stderr, min_interval_s=0.5):
 def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None, window_s=None,
                      namespace=None):
     """Analyse one log; returns ``(report, {name: path of each file written})``."""
+    out = Path(out_dir)      # checked first: a long analysis does not end on a bad folder
+    if out.exists() and not out.is_dir():
+        raise LogError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
     params = load_vehicle_params(vehicle_file)
     data = load_log(path, progress=progress, namespace=namespace)
     from maglev_core.ride.quality import point_positions
     rep = analyze(data, params.delta0, window_s=window_s, ride_points=point_positions(params))
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     files = {}
     if plots:
         files.update(write_plots(data, rep, out, params.delta0))

@@ -38,6 +38,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
+from maglev_core import jsonio
 from maglev_core import model as core_model
 from maglev_core.errors import MaglevError
 from maglev_core.model import AeroLoad, Gains
@@ -139,13 +140,16 @@ class MonitorNode(Node):
                 params = load_vehicle_params(decl.vehicle_file or None)
             except MaglevError as exc:
                 self.rejects.reject(contract.LOOP, "unreadable vehicle file", str(exc))
-                return
-            self.vehicle_file, self.params = decl.vehicle_file, params
-            load, speed = self.core.load, self.core.speed_mps
-            self.core = StabilityMonitor(params, decl.control_rate_hz, **self._core_options)
-            self.core.set_load(load)
-            self.core.set_speed(speed)
-        self._apply_loop()
+                self.get_logger().error(f"the plant's vehicle file cannot be read here: {exc}; "
+                                        "predicting for the installed vehicle")
+                params = None
+            if params is not None:
+                self.vehicle_file, self.params = decl.vehicle_file, params
+                load, speed = self.core.load, self.core.speed_mps
+                self.core = StabilityMonitor(params, decl.control_rate_hz, **self._core_options)
+                self.core.set_load(load)
+                self.core.set_speed(speed)
+        self._apply_loop()         # the declared rate and delay, whatever the vehicle
 
     def _apply_loop(self):
         """The model of the loop that runs: the declared gains of every frame (a frame not
@@ -298,7 +302,7 @@ class MonitorNode(Node):
                "eigen_updates": self.core.n_updates, "rejected": self.rejects.as_dict(),
                "rejected_by_other_nodes": self.others_rejected}
         with open(self.result_file, "w") as f:
-            json.dump(out, f, indent=1)
+            f.write(jsonio.dumps(out, indent=1))
 
     def destroy_node(self):
         try:

@@ -97,12 +97,16 @@ class AeroNode(Node):
             self.params = load_vehicle_params(self.loop_decl.declaration.vehicle_file or None)
         except MaglevError as exc:
             self.rejects.reject(contract.LOOP, "unreadable vehicle file", str(exc))
+            self.get_logger().error(f"the plant's vehicle file cannot be read here: {exc}; nothing published")
         return self.params is not None
 
     def spin(self):
         while self.params is None:      # nothing to publish before the plant says which vehicle
-            if self.loop.wait(0.5) and self.loop_decl.poll():
+            ready = self.loop.wait(0.5)
+            if ready and self.loop_decl.poll():
                 self._on_loop()
+            if ready:
+                take_raw(self.sub_clock, Clock)     # a clock already running: nothing to lead yet
         self.publish_until(0)          # t_0 .. t_lead before any clock (latched for late joiners)
         while True:
             got = self.loop.wait(0.5)

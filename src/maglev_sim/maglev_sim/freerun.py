@@ -18,9 +18,9 @@ def run_freerun(plant, steps) -> int:
     while steps is None or k < steps:
         t_ns = k * plant.T_ns
         plant.step = k
-        plant._drain_aero()
+        server.drain_inputs()         # acknowledgements and the aero samples
         plant.apply_inputs(t_ns)      # the latest sample stamped <= t_k held so far
-        plant.publish_step(t_ns)
+        plant.publish_step(t_ns, new_step=False)
         server.serve_cohosted(None)
         next_t += plant.T
         while True:
@@ -31,7 +31,7 @@ def run_freerun(plant, steps) -> int:
             if ready:
                 server.serve_cohosted(None, ready)
             server.take_answers(None)
-            plant._drain_aero()
+            server.drain_inputs()
         plant.plant.step(server.voltages, plant.T)
         k += 1
         plant.step = k

@@ -56,8 +56,10 @@ from maglev_sim.history import HistoryError, open_history
 from maglev_sim.plant_params import PLANT
 
 EXIT_OK = 0
-EXIT_TIMEOUT = 3
 EXIT_CONFIG = 2
+EXIT_TIMEOUT = 3
+#: the state became non-finite: no result of the run can be trusted
+EXIT_DIVERGED = 4
 
 
 class PlantError(MaglevError, RuntimeError):
@@ -69,6 +71,10 @@ class PlantNode(Node):
         super().__init__("maglev_plant")
         P = declare_table(self, PLANT)
         self.vehicle_file, self.model_kind, self.mode = P["vehicle_file"], P["model"], P["mode"]
+        if self.vehicle_file:
+            # declared as an absolute path: the nodes that learn it may run elsewhere in the tree
+            from pathlib import Path
+            self.vehicle_file = str(Path(self.vehicle_file).expanduser().resolve())
         self.rate, self.delay_samples = P["control_rate_hz"], P["delay_samples"]
         self.duration, self.substeps = P["duration_s"], P["substeps"]
         self.dist_frame, self.dist_dz = P["disturbance_frame"], P["disturbance_dz_m"]
@@ -233,11 +239,11 @@ class PlantNode(Node):
             self._load_i = 0
 
     # ---- outputs ----------------------------------------------------------
-    def publish_step(self, t_ns):
+    def publish_step(self, t_ns, new_step=True):
         """Step k's gaps (the call: first), /clock, currents, guideway and car body, stamped t_k."""
         p = self.plant
         g, gr, cur = p.gaps(), p.gap_rates(), p.currents()
-        self.server.call(t_ns, self.c_gaps.encode(t_ns, position=g, velocity=gr))
+        self.server.call(t_ns, self.c_gaps.encode(t_ns, position=g, velocity=gr), new_step)
         self.pub_clock.publish(self.c_clock.encode(t_ns))
         self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
         if self.pub_gw is not None:
@@ -358,11 +364,15 @@ class PlantNode(Node):
         finally:
             self.wall_loop = (self._loop_end or time.monotonic()) - self.wall_start
             self._diagnostics(force=True)
+        if self.status == "stopped: state diverged":
+            self.get_logger().error(self.error)
+            return EXIT_DIVERGED
         return code
 
     def check_state(self):
         if not self.plant.is_finite():
             self.error = f"state diverged to non-finite values at t = {self.plant.time:.3f} s"
+            self.status = "stopped: state diverged"
             return False
         if self.plant.min_gap() > self.plant_stop_check:
             return True

@@ -5,8 +5,12 @@ and the model, which it declares on ``/maglev/loop`` for every other node."""
 from maglev_interfaces import contract
 from maglev_interfaces.parameters import Param, ParameterTable
 
-#: highest control (and plant step) rate a run accepts (Hz)
-MAX_CONTROL_RATE_HZ = 20000.0
+#: the control (and plant step) rates a run, a scenario and the maglev CLI accept (Hz): below
+#: 1 Hz nothing about a maglev loop is meaningful, above 20 kHz the sampled loop is the
+#: continuous one to within the search's tolerance (maglev critical without --control-rate)
+CONTROL_RATE_RANGE_HZ = (1.0, 20000.0)
+#: the computation delays accepted (control periods): the sampled loop carries 8 states per
+#: sample of delay, so 100 samples is an 828-state eigenproblem per evaluation
 
 PLANT = ParameterTable("maglev_plant", [
     Param("vehicle_file", "string", "", "vehicle parameter file (\"\" = the installed TR08 file)",
@@ -16,22 +20,23 @@ PLANT = ParameterTable("maglev_plant", [
     Param("mode", "string", "lockstep", "lock-step with the controllers, or free-running on a "
           "wall timer", choices=("lockstep", "freerun")),
     Param("control_rate_hz", "double", 1000.0, "control (and plant step) rate", unit="Hz",
-          range=(0.0, MAX_CONTROL_RATE_HZ), exclusive_low=True, owner=True),
+          range=CONTROL_RATE_RANGE_HZ, owner=True),
     Param("delay_samples", "integer", 0, "computation delay d: the answer to step k is applied "
-          "from step k + d", unit="samples", range=(0, 10**6), owner=True),
+          "from step k + d", unit="samples", range=(0, 100), owner=True),
     Param("duration_s", "double", 0.0, "sim time to run; 0 = until stopped", unit="s",
           range=(0.0, 1e9)),
     Param("substeps", "integer", 1, "integration substeps per control step", range=(1, 1000)),
     Param("disturbance_frame", "integer", 1, "frame j of the initial heave disturbance",
           range=(1, contract.N_FRAMES)),
     Param("disturbance_dz_m", "double", 1.0e-4, "initial heave disturbance of that frame (the "
-          "paper's z_b1 = 0.1 mm); smaller than the 10 mm gap", unit="m", range=(-0.009, 0.009)),
+          "paper's z_b1 = 0.1 mm); smaller than the 10 mm gap", unit="m", range=(-0.009, 0.009),
+          exclusive_low=True, exclusive_high=True),
     Param("voltage_timeout_s", "double", 2.0, "wall-clock wait for a step's voltages", unit="s",
           range=(1e-3, 1e6), read_only=False),
     Param("startup_timeout_s", "double", 60.0, "wall-clock wait for the participants at start-up",
           unit="s", range=(1e-3, 1e6)),
     Param("stop_on_lock_s", "double", 0.5, "stop this long after a magnet locks; < 0: never",
-          unit="s", range=(-1.0, 1e9)),
+          unit="s", range=(-1e9, 1e9)),
     Param("history_file", "string", "", "the .npz history written at exit (\"\" = none; streamed "
           "to history_file.part as the run goes)"),
     Param("diagnostics_period_s", "double", 1.0, "period of /diagnostics", unit="s (wall)",

@@ -26,12 +26,12 @@ the same attributes), so it needs no file and no ROS.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from maglev_core import jsonio
 from maglev_core.analysis.observe import (GROWTH_TOL, MAGNET_LOCK, STABLE, STATIC, dominant_mode,
                                  judge_record)
 
@@ -80,7 +80,7 @@ class LogReport:
         return asdict(self)
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=1, default=_json_default)
+        return jsonio.dumps(self.to_dict(), indent=1, default=_json_default)
 
     def to_markdown(self, plots=()) -> str:
         def f(v, fmt="{:.1f}", unit=""):

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_core.files import read_text
 from maglev_core.errors import ParameterError  # noqa: F401 (raised here; importable from here)
 
 #: Name of the default parameter file (TR08 with the ERRATA values).
@@ -214,10 +215,7 @@ def params_from_dict(data, source: str = "<dict>") -> VehicleParams:
 def load_vehicle_params(path=None) -> VehicleParams:
     """Load and validate a vehicle parameter file (default: TR08 with ERRATA values)."""
     path = Path(path) if path is not None else default_vehicle_file()
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read parameter file ({exc.strerror})") from None
+    text = read_text(path, "parameter file", ParameterError)
     import yaml  # local: keeps `import maglev_core` light
     try:
         data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_core.files import MAX_TABLE_BYTES, read_text
 from maglev_core.errors import GuidewayError  # noqa: F401 (raised here; importable from here)
 
 #: German high-speed spectra: Omega_c, Omega_r (rad/m) and A_v (m rad) per disturbance level.
@@ -184,12 +185,9 @@ def spectrum_by_name(name: str) -> Spectrum:
     raise GuidewayError(f"unknown spectrum {name!r}; choose from {', '.join(SPECTRUM_NAMES)}")
 
 
-def _read_columns(path: Path):
+def _read_columns(path: Path, what: str = "table"):
     """(header names or None, rows of floats) of a CSV / whitespace table with '#' comments."""
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise GuidewayError(f"{path}: cannot read ({exc.strerror})") from None
+    text = read_text(path, what, GuidewayError, max_bytes=MAX_TABLE_BYTES)
     header, rows = None, []
     for ln, line in enumerate(text.splitlines(), start=1):
         line = line.split("#", 1)[0].strip()
@@ -625,6 +623,11 @@ def parse_spec(d, src: str = "<dict>", path: str = "guideway.", base_dir=None) -
         if not p.is_file():
             raise err(kind, f"no such file {str(p)!r}")
         out[kind] = str(p)
+        # read and checked now, not when a plant first needs it: an error names the key
+        try:
+            load_psd_table(p) if kind == "psd_table" else load_profile(p)
+        except GuidewayError as exc:
+            raise err(kind, str(exc)) from None
     else:
         s = d["sine"]
         if not isinstance(s, dict) or set(s) - {"wavelength_m", "amplitude_m", "phase_rad"} \

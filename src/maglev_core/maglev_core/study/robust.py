@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from maglev_core.files import read_text
 from maglev_core import model
 from maglev_core.analysis import batch
 from maglev_core.modes import MODES
@@ -255,10 +256,7 @@ def uncertainty_from_dict(data, params: VehicleParams, source="<dict>") -> Uncer
 def load_uncertainty(path, params: VehicleParams) -> UncertaintySpec:
     """Read and validate an uncertainty file."""
     import yaml
-    try:
-        text = open(path).read()
-    except OSError as exc:
-        raise UncertaintyError(f"{path}: cannot read uncertainty file ({exc.strerror})") from None
+    text = read_text(path, "uncertainty file", UncertaintyError)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -40,8 +40,6 @@ every discovery period and at exit), diagnostics_period_s.
 """
 from __future__ import annotations
 
-import importlib
-import json
 import sys
 import math
 import re
@@ -54,10 +52,12 @@ from rclpy.node import Node
 import struct as _struct
 
 
+from maglev_core import jsonio
 from maglev_interfaces import contract
 from maglev_log import mcap_log
 from maglev_interfaces import lockstep
 from maglev_interfaces.codecs import set_stamp
+from maglev_interfaces.msg_types import UnknownType, message_class
 from maglev_interfaces.qos import is_keep_all, policy_names, profile, qos_for
 from maglev_interfaces.ros_node import (Rejects, declare_table, diagnostic_status, io_node, run_node,
                                         stop_requested)
@@ -73,11 +73,6 @@ _RECORD_DEPTH = {"sensor": None, "state": 1000, "latched": 10, "reliable": 1000}
 
 class RecorderError(MaglevError, ValueError):
     pass
-
-
-def _message_class(type_name: str):
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def _offered_profile(qos) -> dict:
@@ -197,10 +192,11 @@ class RecorderNode(Node):
     # ---- subscriptions ------------------------------------------------------
     def _subscribe(self, name, type_name, request, qos_class=None):
         try:
-            msg_class = _message_class(type_name)
-        except (ImportError, AttributeError, ValueError) as exc:
+            # a type name another process put on the graph: only an installed ROS message
+            msg_class = message_class(type_name)
+        except (UnknownType, ValueError) as exc:
             if name not in self._skipped:
-                self._skipped[name] = f"no Python type support for {type_name}: {exc}"
+                self._skipped[name] = f"not recordable ({exc})"
                 self.get_logger().warning(f"cannot record {name}: {self._skipped[name]}")
             return
         qos = profile(request["reliability"], request["durability"], request["depth"])
@@ -407,7 +403,7 @@ class RecorderNode(Node):
         if not self.stats_file:
             return
         tmp = Path(self.stats_file).with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.stats(), indent=1))
+        tmp.write_text(jsonio.dumps(self.stats(), indent=1))
         tmp.replace(self.stats_file)
 
     def _diagnostics(self):

@@ -20,7 +20,6 @@ progress_period_s (2.0 wall: a progress line and /diagnostics).
 """
 from __future__ import annotations
 
-import importlib
 import re
 import time
 
@@ -31,6 +30,7 @@ from rosgraph_msgs.msg import Clock
 from maglev_core.errors import MaglevError
 from maglev_interfaces import contract
 from maglev_interfaces.codecs import ClockCodec, set_stamp
+from maglev_interfaces.msg_types import UnknownType, message_class
 from maglev_interfaces.qos import profile, qos_for
 from maglev_interfaces.ros_node import declare_table, diagnostic_status, run_node
 from maglev_log import mcap_log
@@ -75,6 +75,8 @@ class ReplayNode(Node):
                                               qos_for(contract.DIAGNOSTICS, "publisher"))
         self.pubs = {}           # channel id -> publisher (None: not replayed)
         self.counts = {}
+        self.unknown = {}        # topic -> why its type is not replayed (not an installed ROS message)
+        self.skipped = {}        # topic -> messages not replayed for that
         self.sent = 0
         self.clock_pub = None
         self._clock_codec = None
@@ -96,22 +98,26 @@ class ReplayNode(Node):
             return self.pubs[ch.id]
         pub = None
         if self._wanted(ch.topic) and ch.message_encoding == mcap_log.MESSAGE_ENCODING:
+            # the type name comes from the file: only a message of an installed ROS interface
+            # package is resolved, nothing named in the log is imported otherwise
             try:
-                pkg, kind, name = ch.type.split("/")
-                cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+                cls = message_class(ch.type)
                 pub = self.create_publisher(cls, ch.topic, _qos_from_profiles(ch.qos_profiles))
-            except (ImportError, AttributeError, ValueError) as exc:
-                self.get_logger().warning(f"cannot replay {ch.topic} ({ch.type}): {exc}")
+            except (UnknownType, ValueError) as exc:
+                self.unknown[ch.topic] = str(exc)
+                self.get_logger().warning(f"cannot replay {ch.topic} ({ch.type!r}): {exc}; its messages "
+                                          "are skipped and counted")
         self.pubs[ch.id] = pub
         return pub
 
     def _prepare(self):
         """Make every publisher before the first message so subscribers can match."""
         summary = self.reader.summary()
-        self.total = sum(v["count"] for k, v in summary["topics"].items() if self._wanted(k))
         self.span_ns = (summary["end_ns"] or 0) - (summary["start_ns"] or 0)
         for ch in self.reader.channels.values():
             self._publisher(ch)
+        self.total = sum(v["count"] for k, v in summary["topics"].items() if self._wanted(k)
+                         and k not in self.unknown)
         has_clock = any(ch.topic == contract.CLOCK and self.pubs.get(ch.id) for ch in self.reader.channels.values())
         if not has_clock and self.clock_rate > 0:
             self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos_for(contract.CLOCK, "lockstep"))
@@ -163,6 +169,8 @@ class ReplayNode(Node):
         for ch, log_t, _, data in self.reader.messages_in_time_order():
             pub = self.pubs.get(ch.id) if ch.id in self.pubs else self._publisher(ch)
             if pub is None:
+                if ch.topic in self.unknown:
+                    self.skipped[ch.topic] = self.skipped.get(ch.topic, 0) + 1
                 continue
             if wall0 is None:
                 wall0, log0 = time.monotonic(), log_t
@@ -201,12 +209,17 @@ class ReplayNode(Node):
         frac = self.sent / self.total if self.total else 1.0
         msg = (f"{'finished' if self.done else 'replaying'}: {self.sent} of {self.total} messages "
                f"({100 * frac:.0f} %) from {self.reader.path.name}")
+        if self.skipped:
+            msg += f"; skipped {sum(self.skipped.values())} messages of unknown types on {', '.join(sorted(self.skipped))}"
         print(f"replay: {msg}", flush=True)
         arr = DiagnosticArray()
         set_stamp(arr.header.stamp, time.time_ns())
         vals = {"input": str(self.reader.path), "sent": self.sent, "total": self.total, "rate": self.rate,
-                **{f"count {k}": v for k, v in sorted(self.counts.items())}}
-        arr.status = [diagnostic_status(STATUS_NAME, "maglev_replay", DiagnosticStatus.OK, msg, vals)]
+                **{f"count {k}": v for k, v in sorted(self.counts.items())},
+                **{f"skipped {k}": v for k, v in sorted(self.skipped.items())},
+                **{f"unknown type {k}": v for k, v in sorted(self.unknown.items())}}
+        level = DiagnosticStatus.WARN if self.unknown else DiagnosticStatus.OK
+        arr.status = [diagnostic_status(STATUS_NAME, "maglev_replay", level, msg, vals)]
         if self.context.ok():
             self.pub_diag.publish(arr)
 

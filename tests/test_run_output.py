@@ -1,0 +1,63 @@
+"""maglev run's output folder: nothing that the run did not write is deleted (issue: nothing on
+disk is lost). Tested on the function that prepares the folder, before any node starts."""
+import pytest
+
+from maglev_bringup.runner import RUN_MARK, RunError, prepare_output
+
+
+def test_an_existing_file_as_out_is_a_named_error(tmp_path):
+    f = tmp_path / "out"
+    f.write_text("mine")
+    with pytest.raises(RunError, match="exists and is not a folder"):
+        prepare_output(f, record=True)
+    assert f.read_text() == "mine"
+
+
+def test_a_users_recording_folder_is_never_deleted(tmp_path):
+    rec = tmp_path / "out" / "recording"
+    rec.mkdir(parents=True)
+    (rec / "thesis.tex").write_text("years of work")
+    (rec / "recording_0.mcap").write_bytes(b"old")
+    for overwrite in (False, True):
+        with pytest.raises(RunError, match=r"thesis\.tex.*nothing was deleted"):
+            prepare_output(tmp_path / "out", record=True, overwrite=overwrite)
+    assert (rec / "thesis.tex").read_text() == "years of work" and (rec / "recording_0.mcap").exists()
+
+
+def test_run_files_of_something_else_need_overwrite(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    with pytest.raises(RunError, match="summary.json, not written by maglev run.*--overwrite"):
+        prepare_output(out, record=False)
+    assert (out / "summary.json").exists()
+    removed = prepare_output(out, record=False, overwrite=True)
+    assert [p.name for p in removed] == ["summary.json"] and not (out / "summary.json").exists()
+    assert (out / RUN_MARK).is_file()
+
+
+def test_an_earlier_runs_files_are_replaced_and_the_folder_kept(tmp_path):
+    """A second run into the same folder replaces the first run's files; the recording folder is
+    emptied of its bag files, never removed (it may be a mount point); other files stay."""
+    out = tmp_path / "out"
+    prepare_output(out, record=True)
+    rec = out / "recording"
+    rec.mkdir()
+    for n in ("recording_0.mcap", "metadata.yaml"):
+        (rec / n).write_bytes(b"x")
+    (out / "plant_history.npz").write_bytes(b"x")
+    (out / "notes.txt").write_text("keep")
+    removed = prepare_output(out, record=True)
+    assert sorted(p.name for p in removed) == ["metadata.yaml", "plant_history.npz", "recording_0.mcap"]
+    assert rec.is_dir() and not any(rec.iterdir())
+    assert (out / "notes.txt").read_text() == "keep"
+
+
+def test_analyze_into_an_existing_file_is_a_named_error(tmp_path):
+    from maglev_log.mcap_log import LogError
+    from maglev_log.report import analyze_log_file
+    f = tmp_path / "report"
+    f.write_text("mine")
+    with pytest.raises(LogError, match="exists and is not a folder"):
+        analyze_log_file(tmp_path / "none.mcap", f)
+    assert f.read_text() == "mine"
