@@ -61,3 +61,19 @@ def test_analyze_into_an_existing_file_is_a_named_error(tmp_path):
     with pytest.raises(LogError, match="exists and is not a folder"):
         analyze_log_file(tmp_path / "none.mcap", f)
     assert f.read_text() == "mine"
+
+
+def test_analyze_of_random_cdr_bytes_is_a_named_error(tmp_path):
+    """A log whose gaps carry a real JointState schema and random CDR bytes: a named error (the
+    count of malformed messages), never an internal IndexError."""
+    import numpy as np
+    from maglev_log import mcap_log
+    from maglev_log.report import analyze_log_file
+    rng = np.random.default_rng(7)
+    w = mcap_log.BagWriter(str(tmp_path / "random"))
+    g = w.add_topic("/maglev/gaps", "sensor_msgs/msg/JointState", [mcap_log.qos_profile("reliable", "volatile", 100)])
+    for k in range(300):
+        w.write(g, 10**9 + k * 10**6, bytes(rng.integers(0, 256, size=int(rng.integers(4, 400)), dtype=np.uint8)))
+    w.close()
+    with pytest.raises(mcap_log.LogError, match=r"none of the 300 /maglev/gaps messages parses .*\(300 malformed\)"):
+        analyze_log_file(tmp_path / "random", tmp_path / "report", plots=False)

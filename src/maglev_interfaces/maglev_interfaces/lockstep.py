@@ -55,6 +55,11 @@ class StepTimeout(MaglevError, RuntimeError):
     """A participant did not answer or acknowledge in time (the message names it)."""
 
 
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived (:attr:`StepServer.stop` says so): the run ends between two
+    steps, never in the middle of one."""
+
+
 # --------------------------------------------------------------------------
 # the loop declaration (the plant's run-wide facts)
 # --------------------------------------------------------------------------
@@ -324,6 +329,7 @@ class StepServer:
         self.graph_errors = 0
         self._gaps_bytes = None
         self.on_inputs = None      # the plant's drain of its own inputs (called with progress)
+        self.stop = lambda: False  # whether the run is to end (ros_node.stop_requested)
 
     def _subscriptions(self, cohosted=()):
         return list(self.sub_v.values()) + [self.sub_progress] + self._extra + list(cohosted)
@@ -405,6 +411,8 @@ class StepServer:
             ok_in, ok_ack = inputs_ready(), self.window_open(k)
             if ok_in and ok_ack:
                 break
+            if self.stop():
+                raise Interrupted
             now = time.monotonic()
             if not ok_in and now - t0 > limit_s:
                 raise StepTimeout(f"no {contract.AERO} sample stamped at or after t = {t_ns * 1e-9:.3f} s "
@@ -433,7 +441,7 @@ class StepServer:
         """At the end: give the acknowledging participants the time to acknowledge the last step
         (at most ``limit_s``), so what they recorded is complete when the run ends."""
         t0 = time.monotonic()
-        while self.ack_from and time.monotonic() - t0 < limit_s:
+        while self.ack_from and time.monotonic() - t0 < limit_s and not self.stop():
             self.drain_inputs()
             late = [a for a in self.ack_from if self.acked.get(a, -1) < t_ns]
             if not late or all(a in self.participants_gone() for a in late):
@@ -474,6 +482,8 @@ class StepServer:
         stall = now + self.stall_s
         n = len(self.frames)
         while len(self.got) < n:
+            if self.stop():
+                raise Interrupted
             now = time.monotonic()
             if now >= stall:
                 # discovery can match before the first sample gets through: say it again (the

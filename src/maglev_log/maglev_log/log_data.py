@@ -204,6 +204,9 @@ def load_log(path, progress=None, namespace=None) -> LogData:
     if bad:       # unparseable samples have no stamp: leave them out
         ok = st >= 0
         st, gaps, rates, gl = st[ok], gaps[ok], rates[ok], [x for x, o in zip(gl, ok) if o]
+    if not len(st):
+        raise mcap_log.LogError(f"{reader.path}: none of the {len(gd)} {contract.GAPS} messages parses as "
+                                f"a sensor_msgs/JointState of the contract's 16 gaps ({bad} malformed)")
     # the plant re-publishes a stalled step with the same stamp: keep the first of each
     order = np.argsort(st, kind="stable")
     st_sorted = st[order]

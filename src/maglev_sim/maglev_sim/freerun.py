@@ -15,7 +15,7 @@ def run_freerun(plant, steps) -> int:
     server = plant.server
     k = 0
     next_t = time.monotonic()
-    while steps is None or k < steps:
+    while (steps is None or k < steps) and not server.stop():
         t_ns = k * plant.T_ns
         plant.step = k
         server.drain_inputs()         # acknowledgements and the aero samples
@@ -38,6 +38,8 @@ def run_freerun(plant, steps) -> int:
         if not plant.check_state():
             break
         plant._diagnostics()
-    if plant.status == "running":
+    if server.stop():
+        plant.status = "interrupted"
+    elif plant.status == "running":
         plant.status = "finished"
     return 0

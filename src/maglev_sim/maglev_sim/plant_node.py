@@ -50,7 +50,8 @@ from maglev_interfaces import contract, lockstep
 from maglev_interfaces.codecs import ClockCodec, JointStateCodec, set_stamp, stamp_to_ns
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
-                                        diagnostic_status, io_node, ros_domain, run_node, unmatched)
+                                        diagnostic_status, io_node, ros_domain, run_node, stop_requested,
+                                        unmatched)
 from maglev_interfaces.wait import take_all
 from maglev_sim.history import HistoryError, open_history
 from maglev_sim.plant_params import PLANT
@@ -125,6 +126,9 @@ class PlantNode(Node):
             P["stall_republish_s"], self.voltage_timeout, self.startup_timeout, self.rejects,
             extra_subscriptions=[self.sub_aero, self.sub_speed])
         self.server.on_inputs = self._drain_aero
+        # SIGINT/SIGTERM only set a flag (run_node(own_signals=True)): the loop ends between
+        # two steps, so the history, the counts and what was published agree
+        self.server.stop = stop_requested
         self.speed = 0.0
         self.load = None
         # stamped inputs: load_t (ns, increasing), loads, speeds; the index applied now
@@ -297,6 +301,8 @@ class PlantNode(Node):
         """Wait for the participants (by name) and the load stamped 0."""
         t0 = time.monotonic()
         while True:
+            if stop_requested():
+                raise lockstep.Interrupted
             self.server.loop.wait(0.02)
             self.server.take_progress()
             self._drain_aero()
@@ -330,6 +336,9 @@ class PlantNode(Node):
     def run(self) -> int:
         try:
             self._wait_startup()
+        except lockstep.Interrupted:
+            self.status = "interrupted"
+            return EXIT_OK
         except PlantError as exc:
             self.error = str(exc)
             self.get_logger().error(self.error)
@@ -350,6 +359,9 @@ class PlantNode(Node):
             else:
                 from maglev_sim.freerun import run_freerun
                 code = run_freerun(self, steps)
+        except lockstep.Interrupted:
+            self.status = "interrupted"     # SIGINT/SIGTERM, taken between two steps
+            code = EXIT_OK
         except lockstep.StepTimeout as exc:
             self.error = str(exc)
             self.get_logger().error(self.error)
@@ -414,6 +426,8 @@ class PlantNode(Node):
         k = 0
         server = self.server
         while steps is None or k < steps:
+            if stop_requested():
+                raise lockstep.Interrupted
             t_ns = k * self.T_ns
             self.step = k
             self._pace(k)
@@ -495,7 +509,8 @@ def _interrupted(node):
 def main(args=None, make=None):
     """The ``plant`` executable; ``make`` (a host process, e.g. ``maglev_bringup loop``) builds the
     plant with its co-hosted nodes."""
-    return run_node("plant", make or PlantNode, PlantNode.run, args, on_interrupt=_interrupted)
+    return run_node("plant", make or PlantNode, PlantNode.run, args, own_signals=True,
+                    on_interrupt=_interrupted)
 
 
 if __name__ == "__main__":
