@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from maglev_core.files import output_folder
 from maglev_core import jsonio
 from maglev_core.analysis.observe import judge_record
 from maglev_core.model.params import load_vehicle_params
@@ -221,13 +222,7 @@ def prepare_output(out: Path, record: bool, overwrite: bool = False) -> list:
     emptied of its bag files only (never removed: it may be a mount point), and one that holds
     anything else is refused. Returns the files removed. :class:`RunError` names what is in
     the way; nothing is deleted then."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise RunError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RunError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    out = output_folder(out, RunError)
     ours = (out / RUN_MARK).is_file()
     old = [out / n for n in RUN_FILES if (out / n).exists()]
     bag_dir = recording_paths(out)[0]

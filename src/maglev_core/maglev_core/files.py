@@ -36,3 +36,16 @@ def read_text(path, what: str, error, max_bytes: int = MAX_CONFIG_BYTES) -> str:
     if "\x00" in text:
         raise error(f"{path}: holds NUL bytes; a {what} is text")
     return text
+
+
+def output_folder(path, error, flag: str = "--out") -> Path:
+    """The folder ``path`` where a command writes its files, made if missing; ``error`` (a
+    MaglevError class) names it when it is an existing file or cannot be made."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise error(f"{flag} {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise error(f"{flag} {out}: cannot create the folder ({exc.strerror})") from None
+    return out

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from maglev_core.files import output_folder
 from maglev_core.plot import figures as plotting
 from maglev_core.analysis.records import analyze
 from maglev_core.model.params import load_vehicle_params
@@ -37,13 +38,7 @@ def progress_printer(stream=sys.stderr, min_interval_s=0.5):
 def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None, window_s=None,
                      namespace=None):
     """Analyse one log; returns ``(report, {name: path of each file written})``."""
-    out = Path(out_dir)      # checked first: a long analysis does not end on a bad folder
-    if out.exists() and not out.is_dir():
-        raise LogError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise LogError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    out = output_folder(out_dir, LogError)     # first: a long analysis does not end on a bad folder
     params = load_vehicle_params(vehicle_file)
     data = load_log(path, progress=progress, namespace=namespace)
     from maglev_core.ride.quality import point_positions
