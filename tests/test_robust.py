@@ -154,3 +154,18 @@ def test_cli_robust_bad_file(tmp_path, capsys):
     assert main(["robust", "--uncertainty", str(f), "--engine", "serial"]) == 2
     err = capsys.readouterr().err
     assert str(f) in err and "frame_mass" in err and "bounds" in err
+
+
+def test_a_study_too_large_for_memory_is_refused_up_front(params):
+    """``--samples 1000000000000`` was killed for memory after 74 s: it is refused before any task
+    is made or any engine used, with the estimate of the memory it would take."""
+    from maglev_core.study.robust import MAX_STUDY_BYTES, study_bytes
+
+    class Untouchable:
+        def __getattr__(self, name):
+            raise AssertionError(f"the engine was used ({name}) for a study that must be refused")
+    spec = _spec(params, {"cl": 0.6, "kp": 1800, "kd": 200}, {"kp": {"distribution": "normal", "std": "1%"}})
+    assert study_bytes(10**12, 1) > MAX_STUDY_BYTES > study_bytes(10**6, 14)
+    with pytest.raises(UncertaintyError, match=r"1000000000000 samples of 1 parameters would hold about "
+                                               r"32000\.0 GB"):
+        robust_study(params, spec, 10**12, sobol=False, local=False, engine=Untouchable())

@@ -532,6 +532,19 @@ def default_sobol_base(n_samples: int, dim: int) -> int:
     return int(2 ** math.floor(math.log2(target)))
 
 
+#: the most memory a study's results may take (the samples, their critical speeds and modes
+#: are kept for the quantiles and the plots): a larger study is refused before it starts
+MAX_STUDY_BYTES = 4 * 1024 ** 3
+
+
+def study_bytes(samples: int, dims: int, sobol_base=None) -> int:
+    """The memory a study's results take, bytes: the Monte-Carlo values (dims + 2 numbers a
+    sample, and the task list), and the Sobol rows when asked (``sobol_base`` B: B (2 D + 2))."""
+    mc = int(samples) * (int(dims) + 3) * 8
+    sob = int(sobol_base or 0) * (2 * int(dims) + 2) * (int(dims) + 2) * 8
+    return mc + sob
+
+
 def robust_study(params: VehicleParams, spec: UncertaintySpec, samples: int, seed: int = 0,
                  engine=None, chunk_size=None, sobol_base=None, sobol=True, local=True,
                  progress=None, partial_dir=None) -> RobustResult:
@@ -543,6 +556,11 @@ def robust_study(params: VehicleParams, spec: UncertaintySpec, samples: int, see
         raise ValueError(f"seed must be >= 0, got {seed}")
     names = spec.names
     D = len(names)
+    need = study_bytes(samples, D, sobol_base if sobol else 0)
+    if need > MAX_STUDY_BYTES:
+        raise UncertaintyError(f"{samples} samples of {D} parameters would hold about {need / 1e9:.1f} GB "
+                               f"of results in memory (at most {MAX_STUDY_BYTES / 1e9:.1f} GB): take fewer "
+                               "samples (the estimate of a quantile converges as 1/sqrt(samples))")
     own = engine is None
     engine = engine or LocalEngine()
     try:
