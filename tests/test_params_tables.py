@@ -64,3 +64,28 @@ def test_the_scenario_and_the_node_give_the_same_answer():
         with pytest.raises(ScenarioError, match="scn.yaml: control_rate_hz: expected a value in"):
             scenario_from_dict({**base, "control_rate_hz": rate}, source="scn.yaml")
     assert scenario_from_dict(base).control_rate_hz == PLANT.default("control_rate_hz")
+
+
+def test_declared_from_the_table_with_descriptors_and_values():
+    """A node declared from its table carries the table's descriptors (ranges rclpy enforces,
+    read-only) and every parameter has a value, an empty list included (rclpy answers a get of
+    a parameter without one, ``ros2 param get|dump``, with nothing at all)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from maglev_interfaces.ros_node import declare_table
+    rclpy.init()
+    try:
+        node = rclpy.create_node("table_probe", start_parameter_services=False, enable_rosout=False)
+        values = declare_table(node, PLANT)
+        assert values == {p.name: p.default for p in PLANT}
+        got = node.get_parameters(list(PLANT.names))
+        assert [g.value for g in got] == [p.default for p in PLANT]
+        assert node.get_parameter("ack_from").type_ == Parameter.Type.STRING_ARRAY
+        d = node.describe_parameter("control_rate_hz")
+        assert d.read_only and d.floating_point_range[0].from_value == 1.0
+        assert d.floating_point_range[0].to_value == 20000.0 and "Hz" in d.description
+        r = node.set_parameters([Parameter("real_time_factor", value=-1.0)])[0]
+        assert not r.successful                  # outside the table's range
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
