@@ -96,7 +96,8 @@ def test_parameter_tables_are_plain_python(rel):
     f = SRC / rel
     mods = {m for m, _ in _imports(f)}
     assert not mods & ROS_MODULES, f
-    assert mods <= {"maglev_interfaces", "__future__"}, f"{rel} imports {sorted(mods)}"
+    # the interfaces' parameter class; the controllers' table reads the law names of laws.py
+    assert mods <= {"maglev_interfaces", "maglev_controller", "__future__"}, f"{rel} imports {sorted(mods)}"
 
 
 def test_every_package_is_listed():

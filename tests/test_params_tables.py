@@ -89,3 +89,15 @@ def test_declared_from_the_table_with_descriptors_and_values():
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_the_law_names_have_one_home():
+    """The laws of maglev_controller/laws.py are the choices of the composed process's ``law``,
+    the scenario's controller types and the gains a frame node declares."""
+    from maglev_bringup.scenario import CONTROLLER_TYPES
+    from maglev_controller import laws
+    from maglev_controller.controller_params import COMPOSED, table_for
+    assert COMPOSED["law"].choices == tuple(laws.LAWS)
+    assert CONTROLLER_TYPES == tuple(laws.LAWS) + ("external",)
+    for name, cls in laws.LAWS.items():
+        assert {"kp", "kd", "ki"} & set(table_for(name).names) == set(cls.gain_names)

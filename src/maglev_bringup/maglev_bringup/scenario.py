@@ -27,12 +27,13 @@ from maglev_core.files import read_text
 from maglev_core.errors import ScenarioError  # noqa: F401 (raised here; importable from here)
 from maglev_core.speed import SPEED_PROFILES, SpeedProfile, speed_profile
 from maglev_interfaces.parameters import Param, ParameterTable
-from maglev_controller.controller_params import CONTROLLER
+from maglev_controller.controller_params import CONTROLLER, LAWS, table_for
 from maglev_monitor.monitor_params import MONITOR
 from maglev_sim.aero_params import AERO
 from maglev_sim.plant_params import PLANT
 
-CONTROLLER_TYPES = ("pd", "pid", "external")
+#: the controller types of a scenario: the laws of the frame nodes, or your own (external)
+CONTROLLER_TYPES = LAWS + ("external",)
 #: ``controller.process``: where ``maglev run`` hosts the four frame nodes of a pd/pid
 #: controller. ``with_plant``: in the plant's process (``maglev_bringup loop``, ROS 2
 #: composition: the step's gaps and voltages pass in one thread, no wake-up of another
@@ -222,9 +223,10 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                        RUNNER.default("controller_process"))
     kp = _param(ctl, "kp", src, "controller.")
     kd = _param(ctl, "kd", src, "controller.")
-    ki = _param(ctl, "ki", src, "controller.", default=None if ctype == "pid" else 0.0)
-    if ctype == "pd" and ki != 0.0:
-        raise _err(src, "controller.ki", "a pd controller has no integral gain; use type: pid")
+    integral = ctype != "external" and "ki" in table_for(ctype)
+    ki = _param(ctl, "ki", src, "controller.", default=None if integral else 0.0)
+    if ctype != "external" and not integral and ki != 0.0:
+        raise _err(src, "controller.ki", f"a {ctype} controller has no integral gain; use type: pid")
     delay = _param(ctl, "delay_samples", src, "controller.")
     frame_gains = None
     if "frames" in ctl:
@@ -245,8 +247,8 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                 if why:
                     raise _err(src, f"{path}{k}", why)
                 g[k] = v
-            if ctype == "pd" and g["ki"] != 0.0:
-                raise _err(src, f"{path}ki", "a pd controller has no integral gain; use type: pid")
+            if ctype != "external" and not integral and g["ki"] != 0.0:
+                raise _err(src, f"{path}ki", f"a {ctype} controller has no integral gain; use type: pid")
             fg.append((g["kp"], g["kd"], g["ki"]))
         frame_gains = tuple(fg)
 

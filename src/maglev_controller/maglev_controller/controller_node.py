@@ -54,7 +54,7 @@ from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
-from maglev_controller.controller_params import COMPOSED, CONTROLLER, PD
+from maglev_controller.controller_params import COMPOSED, CONTROLLER, table_for
 
 from .laws import ControlLaw, make_law
 
@@ -66,7 +66,7 @@ class ControllerNode(Node):
     def __init__(self, law_kind: str, node_name: str | None = None,
                  frame: int = CONTROLLER.default("frame")):
         super().__init__(node_name or f"maglev_{law_kind}")
-        self.table = CONTROLLER if law_kind == "pid" else PD
+        self.table = table_for(law_kind)
         # a composed process gives each node its frame as the default (a params file may still
         # set it)
         P = declare_table(self, self.table if frame == CONTROLLER.default("frame")

@@ -2,11 +2,12 @@
 process's ``maglev_controllers``). The gains' defaults are Table 1's first set. The loop's
 control rate, delay and vehicle file are not here: the controllers learn them from the plant's
 ``/maglev/loop`` declaration."""
+from maglev_controller.laws import LAWS as _LAW_CLASSES
 from maglev_interfaces import contract
 from maglev_interfaces.parameters import Param, ParameterTable
 
-#: the laws a frame node can run (maglev_controller.laws)
-LAWS = ("pd", "pid")
+#: the laws a frame node can run: those of maglev_controller.laws (adding a law there is all)
+LAWS = tuple(_LAW_CLASSES)
 #: the gains accepted at start-up and at run time (V/m, V s/m, V/(m s)): a negative gain makes
 #: a loop that locks a magnet at rest, and any gain beyond 1e7 saturates every coil
 GAIN_RANGE = (0.0, 1.0e7)
@@ -20,8 +21,14 @@ CONTROLLER = ParameterTable("maglev_{law}_frame{j}", [
           read_only=False),
 ], summary="computes one frame's four coil voltages from its gaps (PD or PID, Eq. 11)")
 
+def table_for(law: str) -> ParameterTable:
+    """The parameters of a frame node running ``law``: the frame and the gains the law has."""
+    gains = _LAW_CLASSES[law].gain_names
+    return CONTROLLER.without(*[g for g in ("kp", "kd", "ki") if g not in gains])
+
+
 #: the parameters of a PD node: no integral gain
-PD = CONTROLLER.without("ki")
+PD = table_for("pd")
 
 COMPOSED = ParameterTable("maglev_controllers", [
     Param("law", "string", "pd", "control law of the four frame nodes", choices=LAWS),
