@@ -68,7 +68,7 @@ DEMO_OUT ?= out/demo
 
 demo: setup
 	@$(ACTIVATE) && cd $(ROOT) && maglev tables && echo && \
-	maglev run $(DEMO_SCENARIO) --out $(DEMO_OUT) && echo && \
+	maglev run $(DEMO_SCENARIO) --out $(DEMO_OUT) --overwrite && echo && \
 	maglev analyze $(DEMO_OUT)/recording --out $(DEMO_OUT)/report
 
 bench: setup
