@@ -282,8 +282,9 @@ def test_replay_keeps_the_timing(install_dir, tmp_path, rate, clock):
     info = write_synthetic_log(tmp_path / "log", duration_s=3.0, speed_kmh=400.0, with_monitor=False)
     listen = _clock_listener(3.0 / rate + 20.0)
     assert listen.stdout.readline().strip() == "ready"
+    # the replay starts once the listener has matched its /clock (recorded or synthesised)
     args = [_exe(install_dir, "maglev_monitor", "replay"), "--ros-args", "-p", f"input:={info['path']}",
-            "-p", f"rate:={rate}"]
+            "-p", f"rate:={rate}", "-p", "wait_for_subscribers:=['/clock']"]
     if clock == "synthesised":
         args += ["-p", r"include:=['/maglev/speed', '/maglev/aero']"]
     rp = subprocess.run(args, capture_output=True, text=True, timeout=60)

@@ -133,6 +133,8 @@ class ReplayNode(Node):
         changed for ``settle_s`` (discovery done), at most ``max_extra_s`` longer."""
         time.sleep(max(0.0, self.start_delay))
         by_topic = {ch.topic: self.pubs.get(ch.id) for ch in self.reader.channels.values()}
+        if self.clock_pub is not None:
+            by_topic[contract.CLOCK] = self.clock_pub      # the /clock synthesised from log time
         for topic in self.wait_for:
             pub = by_topic.get(topic)
             if pub is None:
@@ -145,6 +147,8 @@ class ReplayNode(Node):
                                       f"{self.start_timeout:g} s")
                 time.sleep(0.05)
         pubs = [p for p in self.pubs.values() if p is not None]
+        if self.clock_pub is not None:
+            pubs.append(self.clock_pub)
 
         def matched():
             return sum(p.get_subscription_count() for p in pubs)

@@ -8,8 +8,8 @@ REPLAY = ParameterTable("maglev_replay", [
     Param("exclude", "string_array", [], "regexes of topics not replayed"),
     Param("start_delay_s", "double", 1.0, "wait before the first message", unit="s (wall)",
           range=(0.0, 1e6)),
-    Param("wait_for_subscribers", "string_array", [], "topics that must have a subscriber before "
-          "the replay starts"),
+    Param("wait_for_subscribers", "string_array", [], "topics (replayed ones, or the /clock "
+          "synthesised for a log without one) that must have a subscriber before the replay starts"),
     Param("start_timeout_s", "double", 30.0, "how long to wait for them", unit="s (wall)",
           range=(0.0, 1e6)),
     Param("clock_rate_hz", "double", 100.0, "rate of the republished /clock", unit="Hz",
