@@ -28,6 +28,7 @@
     guideway_max_speed_mps: 200.0  # fastest speed of the run: how much guideway to tabulate (m/s); [0.0, 10000]
     guideway_duration_s: 60.0  # length of the run: how much guideway to tabulate (s); [0.0, 1000000000]
     publish_car_body: false  # publish /maglev/car_body every step (always with a guideway); true | false
+    run_id: ""  # this run's identity, carried by every message of the run (letters, digits, _ and -; "" = a fresh random one); text
 /**/maglev_aero:
   ros__parameters:
     profile: "ramp"  # launch demo (default "constant"); speed profile; constant | ramp | table
@@ -43,6 +44,7 @@
     publish_rate_hz: 100.0  # samples per second of sim time (Hz); (0.0, 100000]
     lead_periods: 5  # samples published ahead of the latest /clock; [1, 100000]
     batch_period_s: 0.005  # nap after reading /clock (at most a quarter of the lead at the measured rate) (s (wall)); [0.0, 1.0]
+    run_id: ""  # the run to follow: messages of any other run are ignored and counted ("" = the run the plant declares on /maglev/loop, the latest); text
 /**/maglev_monitor:
   ros__parameters:
     update_rate_hz: 50.0  # eigen updates per second of sim time, at most (Hz); (0.0, 1000000]
@@ -53,3 +55,4 @@
     result_file: ""  # JSON written at exit ("" = none); text
     ack_period_steps: 10  # acknowledge on /maglev/progress every this many gaps; [1, 50]
     batch_period_s: 0.005  # nap after taking gaps, to take them in batches (never more than a quarter of the acknowledgement window at the measured rate) (s (wall)); [0.0, 1.0]
+    run_id: ""  # the run to follow: messages of any other run are ignored and counted ("" = the run the plant declares on /maglev/loop, the latest); text

@@ -124,6 +124,7 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
                 junk = JointState(name=names, effort=v)
                 junk.header.stamp.sec = m.header.stamp.sec       # a copy: m's stamp stays intact
                 junk.header.stamp.nanosec = m.header.stamp.nanosec
+                junk.header.frame_id = m.header.frame_id          # this run's (a bad message of it)
                 if state["n"] == 5:
                     junk.effort = [float("nan")] * 4
                 elif state["n"] == 6:
@@ -136,7 +137,7 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
                     junk.header.stamp.nanosec = 0   # a stale stamp
                 pubs[j].publish(junk)
             out = JointState(name=names, effort=v)
-            out.header.stamp = m.header.stamp
+            out.header = m.header          # the gaps' header: its stamp and the run identity
             pubs[j].publish(out)
 
     node.create_subscription(WrenchStamped, "/maglev/aero", on_aero, latched)

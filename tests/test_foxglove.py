@@ -220,7 +220,8 @@ def test_foxglove_rejects_the_old_form_and_reads_rosbags_logs(synthetic, tmp_pat
     old = foxglove_decode(_copy(out, tmp_path / "old", lambda ch: _old_form(ch.definition)), expect_ok=False)
     failed = {t for t, v in old["topics"].items() if v["error"]}
     with_header = {t for t, ty in contract.all_topics().items() if ty in (
-        "sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped", "diagnostic_msgs/msg/DiagnosticArray")}
+        "sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/TwistStamped",
+            "diagnostic_msgs/msg/DiagnosticArray")}
     assert failed == with_header & set(info["counts"])
     assert all(old["topics"][t]["error"] == OLD_FORM_ERROR for t in failed)
     rb = _rosbags_copy(out, tmp_path / "rb", 9)

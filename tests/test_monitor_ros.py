@@ -64,7 +64,7 @@ def test_runtime_gain_change_moves_prediction(install_dir):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64
+    from geometry_msgs.msg import TwistStamped
 
     from maglev_core import aero_load, load_vehicle_params
 
@@ -81,7 +81,7 @@ def test_runtime_gain_change_moves_prediction(install_dir):
         latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         pa = node.create_publisher(WrenchStamped, "/maglev/aero", latched)
-        ps = node.create_publisher(Float64, "/maglev/speed", latched)
+        ps = node.create_publisher(TwistStamped, "/maglev/speed", latched)
         # what the plant declares: the loop runs at 1 kHz with no delay, the installed vehicle
         from std_msgs.msg import String
         pl = node.create_publisher(String, "/maglev/loop", QoSProfile(
@@ -92,7 +92,9 @@ def test_runtime_gain_change_moves_prediction(install_dir):
         w = WrenchStamped()
         w.wrench.force.z = load.lift
         pa.publish(w)
-        ps.publish(Float64(data=400 / 3.6))
+        sp = TwistStamped()
+        sp.twist.linear.x = 400 / 3.6
+        ps.publish(sp)
         pred = []
 
         def on_diag(arr):

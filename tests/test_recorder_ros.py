@@ -108,8 +108,12 @@ def test_analyze_recorded_run(recorded_run, tmp_path):
     assert "eigenvalues" in files
 
 
-def _speed_publisher(n, rate_hz, topic="maglev/speed"):
-    """A process publishing std_msgs/Float64 0..n-1 at rate_hz (RELIABLE, transient local)."""
+COUNTER = "/maglev/test_counter"
+
+
+def _speed_publisher(n, rate_hz, topic=COUNTER[1:]):
+    """A process publishing std_msgs/Float64 0..n-1 at rate_hz (RELIABLE, transient local) on a
+    topic outside the contract (found by the recorder's discovery, recorded whatever its run)."""
     code = f"""
 import time, rclpy
 from std_msgs.msg import Float64
@@ -147,7 +151,7 @@ def test_recorder_finalises_on_signal(install_dir, tmp_path, sig):
     from rosbags.highlevel import AnyReader
     with AnyReader([tmp_path / "bag"]) as ar:       # needs the summary and metadata.yaml
         counts = {c.topic: c.msgcount for c in ar.connections}
-    assert counts.get("/maglev/speed") == 100
+    assert counts.get(COUNTER) == 100
     stats = [t for t in counts if t.startswith("/maglev/frame")]
     assert not stats          # excluded
 
@@ -171,7 +175,7 @@ def test_recorder_after_sigkill_keeps_flushed_chunks(install_dir, tmp_path):
     pub.kill()
     pub.wait()
     r = mcap_log.LogReader(tmp_path / "bag")
-    vals = [int(cdr.parse_float64(d)) for _, _, _, d in r.messages(["/maglev/speed"])]
+    vals = [int(cdr.parse_float64(d)) for _, _, _, d in r.messages([COUNTER])]
     assert r.truncated
     assert vals == list(range(len(vals)))          # a prefix, in order, nothing corrupt
     older = [i for i, t in sent if t < t_kill - 0.5 - 0.25]   # bound + scheduling slack
@@ -314,5 +318,5 @@ def test_recorder_takes_what_is_queued_when_stopped(install_dir, tmp_path):
     rec.wait(timeout=30)
     assert rec.returncode == 0
     r = mcap_log.LogReader(tmp_path / "bag")
-    vals = [int(cdr.parse_float64(d)) for _, _, _, d in r.messages(["/maglev/speed"])]
+    vals = [int(cdr.parse_float64(d)) for _, _, _, d in r.messages([COUNTER])]
     assert vals == list(range(200)) and not r.truncated

@@ -83,7 +83,7 @@ class _Probe:
         self.node.create_subscription(Header, "/maglev/progress", self._on_ack, qos_for("/maglev/progress", "reader"))
 
     def _on_ack(self, m):
-        self.acks[m.frame_id] = m.stamp.sec + m.stamp.nanosec * 1e-9
+        self.acks[m.frame_id.partition("@")[0]] = m.stamp.sec + m.stamp.nanosec * 1e-9   # name@run
 
     def spin_until(self, cond, proc=None, limit_s=120.0):
         """Spin until ``cond()``; fails if ``proc`` ended first (or after limit_s, a safety net)."""

@@ -64,8 +64,10 @@ def _scenario_nodes(context, path, ns, sim_time):
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
     nodes = []
+    from maglev_interfaces.identity import new_run_id
+    run_id = new_run_id()        # this launch's run: every node follows its messages only
     for _, (key, node_name, params) in node_parameters(sc, resolve_vehicle_file(sc, path),
-                                                       Path(out) if out else None, bag).items():
+                                                       Path(out) if out else None, bag, run_id).items():
         pkg, exe = _EXE[key]
         extra = {} if key == "plant" else {"use_sim_time": sim_time}
         nodes.append(Node(package=pkg, executable=exe, name=node_name, namespace=ns,

@@ -127,11 +127,11 @@ def _ros_args(node_name, params: dict, out: Path, file_name=None) -> list:
     return ["--ros-args", *remap, "--params-file", str(f)]
 
 
-def node_commands(sc: Scenario, out: Path, vehicle_file: str) -> dict:
+def node_commands(sc: Scenario, out: Path, vehicle_file: str, run_id: str = "") -> dict:
     """The processes of a scenario: name -> argv (the recorder first, the plant last); the four
     controller nodes share one process: the plant's (``loop``, ``controller.process:
     with_plant``, the default) or their own (``controllers``)."""
-    table = composed_controllers(node_parameters(sc, vehicle_file, out))
+    table = composed_controllers(node_parameters(sc, vehicle_file, out, run_id=run_id))
     if getattr(sc, "controller_process", "with_plant") == "with_plant":
         table = composed_loop(table)
     return {name: executable(key) + _ros_args(node_name, params, out, file_name=name)
@@ -258,7 +258,9 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
         "predicted_continuous_critical_speed_kmh": None, "predicted_continuous_mode": None}
     env = ros_env(domain_id=domain_id)
     group = ProcessGroup(env, out)
-    cmds = node_commands(sc, out, vehicle_file)
+    from maglev_interfaces.identity import new_run_id
+    run_id = new_run_id()        # every node of this run follows this identity only
+    cmds = node_commands(sc, out, vehicle_file, run_id)
     (out / "commands.json").write_text(json.dumps(cmds, indent=1))
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     domain = env.get("ROS_DOMAIN_ID") or "0"
@@ -374,6 +376,8 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    real_time_factor=(meta["sim_time_s"] / meta["wall_time_s"]
                                      if meta["wall_time_s"] else None),
                    plant_status=meta["status"], rejected_messages=meta["rejected"],
+                   run_id=meta.get("run_id"), ignored_messages=meta.get("ignored", {}),
+                   neighbours=meta.get("neighbours", {}),
                    republished_steps=meta.get("republished_steps"),
                    published=meta.get("published"),
                    real_time_factor_target=meta.get("real_time_factor_target"),
@@ -415,6 +419,7 @@ def _recording_summary(out: Path) -> dict:
         res["recording_closed"] = bool(st.get("closed"))
         res["recorded_messages"] = st.get("message_count")
         res["recording_lost"] = st.get("lost", {})
+        res["recording_ignored"] = st.get("ignored", {})
     return res
 
 
@@ -486,6 +491,11 @@ def format_summary(s: dict) -> str:
     rej = s.get("rejected_messages") or {}
     if rej:
         lines.append(f"  rejected messages: {json.dumps(rej)}")
+    if s.get("ignored_messages"):
+        lines.append(f"  ignored (another run's): {json.dumps(s['ignored_messages'])}")
+    if s.get("neighbours"):
+        lines.append("  other publishers on this run's topics: " + "; ".join(
+            f"{t}: {', '.join(n)}" for t, n in s["neighbours"].items()))
     if s.get("mcap"):
         n = s.get("recorded_messages")
         lines.append(f"  recorded: {s['mcap']} ({n} messages on {len(s.get('recorded') or {})} topics)")

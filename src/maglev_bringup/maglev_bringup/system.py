@@ -54,12 +54,14 @@ def _max_speed_kmh(sp) -> float:
 
 
 def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
-                    bag: str | None = None) -> dict:
+                    bag: str | None = None, run_id: str = "") -> dict:
     """The nodes of a scenario: name -> (executable key, node name, ROS parameters), the
     recorder first and the plant last. Shared by ``maglev run`` and the launch file.
 
     ``out``: where the plant's history, the monitor's result and the recorder's stats go
     (None: not written). ``bag``: the recorder's output (default ``out/recording``).
+    ``run_id``: the run's identity, given to every node (maglev_interfaces.identity: each
+    follows only this run's messages); "" lets the plant pick one and the others follow it.
     """
     nodes = {}
     files = (lambda name: str(out / name)) if out is not None else (lambda name: "")
@@ -113,6 +115,9 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
         mon = {"result_file": files("monitor_result.json"), **sc.monitor_params}
         nodes["monitor"] = ("monitor", "maglev_monitor", mon)
     nodes["plant"] = ("plant", "maglev_plant", plant)
+    if run_id:
+        for _, _, params in nodes.values():
+            params["run_id"] = run_id
     return nodes
 
 

@@ -10,7 +10,9 @@ is what ``maglev run`` starts.
 
 On every ``/maglev/gaps`` message stamped t_k a node computes the four coil voltages of
 its frame with a :mod:`maglev_controller.laws` law and publishes them on
-``/maglev/frame{j}/voltage`` stamped t_k. The feedforward R I0 follows the aero load
+``/maglev/frame{j}/voltage`` with the header of the gaps message it answers (stamp t_k, and
+the run identity as frame_id: messages of another run are ignored and counted,
+:mod:`maglev_interfaces.identity`). The feedforward R I0 follows the aero load
 *stamped* at or before t_k (``/maglev/aero`` samples carry the sim time they apply
 from, published ahead by the aero node); a gaps message whose load is not there yet is
 held until it is, so the answer does not depend on when the load arrived. A gaps
@@ -23,7 +25,7 @@ refused with a reason (the table :data:`maglev_controller.controller_params.CONT
 types and ranges); ``frame`` is read-only. The vehicle (for the feedforward) is the one the
 plant declares on ``/maglev/loop``: gaps are held until that declaration is there. The node
 declares its gains, latched, on ``/maglev/frame{j}/gains`` (std_msgs/String, JSON: frame, law,
-kp, kd, ki, node) so a monitor can follow them.
+kp, kd, ki, node, run) so a monitor can follow them.
 
 Malformed gaps messages (wrong length, unknown names, NaN/inf, stale stamp) are
 rejected, counted and logged (rate-limited); the node keeps running and reports the
@@ -31,9 +33,7 @@ counts on ``/diagnostics``.
 """
 from __future__ import annotations
 
-import bisect
 import json
-import math
 import sys
 
 import numpy as np
@@ -46,10 +46,10 @@ from std_msgs.msg import String
 
 from maglev_core import model as core_model
 from maglev_core.errors import MaglevError
-from maglev_core.model import AeroLoad, Gains
+from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
 from maglev_interfaces import contract, lockstep
-from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
+from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
@@ -72,6 +72,9 @@ class ControllerNode(Node):
         P = declare_table(self, self.table if frame == CONTROLLER.default("frame")
                           else self._with_frame(frame))
         self.frame = P["frame"]
+        self.run_id = P["run_id"]
+        # the run answered (the declared one when run_id is ""; None until declared)
+        self.run = self.run_id or None
         self.law_kind = law_kind
         self.gains = Gains(P["kp"], P["kd"], P.get("ki", 0.0))
         self.params = None          # the vehicle the plant declares on /maglev/loop
@@ -85,7 +88,8 @@ class ControllerNode(Node):
                                               qos_for(contract.DIAGNOSTICS, "publisher"))
         self._publish_raw = self.pub_v.handle.publish_raw   # skip rclpy's type dispatch
         self.rejects = Rejects(self.get_logger())
-        self.c_v = JointStateCodec(contract.frame_magnet_names(self.frame), fields=("effort",))
+        self.c_v = JointStateCodec(contract.frame_magnet_names(self.frame), fields=("effort",),
+                                   frame_id=self.run or "")
         self.stamps = lockstep.AnswerStamps()
         self._last_v = None
         self.load_stamp = None
@@ -100,6 +104,18 @@ class ControllerNode(Node):
         from maglev_interfaces.parameters import ParameterTable
         rows = [replace(p, default=frame) if p.name == "frame" else p for p in self.table]
         return ParameterTable(self.table.node, rows, self.table.summary)
+
+    def set_run(self, run: str):
+        """Answer the run ``run`` from now on (its gaps; voltages carry its identity)."""
+        if run != self.run or self.c_v.frame_id != run:
+            self.run = run
+            self.c_v = JointStateCodec(contract.frame_magnet_names(self.frame), fields=("effort",),
+                                       frame_id=run)
+            self._last_v = None
+            self.stamps.reset()
+            if self.law is not None:
+                self.law.reset()
+            self._publish_gains()
 
     def set_vehicle(self, params):
         """The vehicle of the loop (from the plant's declaration): the law's feedforward needs it."""
@@ -131,10 +147,13 @@ class ControllerNode(Node):
 
     def declaration(self, g=None) -> dict:
         g = g or {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki}
-        return {"frame": self.frame, "law": self.law_kind, **g, "node": self.get_fully_qualified_name()}
+        return {"frame": self.frame, "law": self.law_kind, **g, "node": self.get_fully_qualified_name(),
+                "run": self.run}
 
     def _publish_gains(self, g=None):
-        self.pub_gains.publish(String(data=json.dumps(self.declaration(g))))
+        """Declare the gains (latched) once the run is known: a declaration names its run."""
+        if self.run is not None:
+            self.pub_gains.publish(String(data=json.dumps(self.declaration(g))))
 
     # ---- data -----------------------------------------------------------
     def answer(self, ns, pos, vel, load_stamp, load, eq=None):
@@ -180,7 +199,9 @@ class ControllerNode(Node):
                 "have_loop_declaration": self.params is not None, "rejected_total": self.rejects.total}
         for (topic, reason), n in list(self.rejects.counts.items()):
             vals[f"rejected {topic} {reason}"] = n
+        vals["ignored_total"] = self.rejects.ignored_total
         arr = DiagnosticArray()
+        arr.header.frame_id = self.run or ""
         if self.last_ns is not None:
             set_stamp(arr.header.stamp, self.last_ns)
         arr.status = [diagnostic_status(f"maglev controller frame {self.frame}",
@@ -204,57 +225,51 @@ class ControllerIO:
                                                     qos_for(contract.GAPS, "lockstep"), raw=True)
         self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO),
                                                     lambda m: None, qos_for(contract.AERO, "lockstep"))
-        self.loop_decl = lockstep.LoopListener(self.io, first.rejects)
+        self.loop_decl = lockstep.LoopListener(self.io, first.rejects, first.run_id)
         self.params = None        # the vehicle of the plant's loop declaration
         self.names = contract.magnet_names()
         self.index = {n: i for i, n in enumerate(self.names)}
-        self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"))
-        self.load_t = []          # stamps (ns), increasing
-        self.loads = []           # AeroLoad at each stamp
+        self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=first.run_id)
         self.pending = []         # raw gaps waiting for their load
         self.rejects = first.rejects
+        # the run's stamped loads (another run's ignored; non-finite, out of order, beyond the
+        # horizon rejected: all counted)
+        self.inputs = lockstep.StampedInputs(self.rejects, self._ours, with_speed=False)
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
         self._p_aero = self.sub_aero.handle.pointer
 
-    def _on_aero(self, m):
-        lift, mom = m.wrench.force.z, m.wrench.torque.y
-        if not (math.isfinite(lift) and math.isfinite(mom)):
-            for c in self.controllers:
-                c.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
-            return
-        t = stamp_to_ns(m.header.stamp)
-        if self.load_t and t <= self.load_t[-1]:
-            if t == self.load_t[-1]:
-                return                      # the same sample again (a late-joiner replay)
-            if self.load_t[-1] - t > 10**9:  # the clock went back by > 1 s: a new run
-                self.load_t, self.loads = [], []
-            else:
-                return
-        self.load_t.append(t)
-        self.loads.append(AeroLoad(float(lift), float(mom)))
-        if len(self.load_t) > 2 * self.KEEP_LOADS:
-            del self.load_t[:self.KEEP_LOADS]
-            del self.loads[:self.KEEP_LOADS]
+    def _ours(self, frame_id) -> bool:
+        return frame_id == self.loop_decl.run
+
+    def _now_ns(self) -> int:
+        last = self.controllers[0].last_ns
+        return 0 if last is None else last
 
     def _serve(self, raw):
         """Answer one gaps message; False when its load is not there yet (keep it)."""
+        if self.params is None:
+            return False            # no loop declaration yet: no feedforward, hold the gaps
+        if not self.c_gaps.frame_ok(raw):
+            self.rejects.ignore(contract.GAPS, "another run")
+            return True
         ns, vals, why = self.c_gaps.decode(raw, index=self.index)
         if why:
             self.rejects.reject(contract.GAPS, why.split(":")[0], why)
             return True
-        if self.params is None:
-            return False            # no loop declaration yet: no feedforward, hold the gaps
-        if not self.load_t or self.load_t[-1] < ns:
+        inp = self.inputs
+        if not inp.t or inp.t[-1] < ns:
             return False            # the load for t_k has not arrived: hold the gaps
-        i = bisect.bisect_right(self.load_t, ns) - 1
+        i = inp.at(ns)
         if i < 0:
             return False            # only loads stamped after t_k: wait for the run's own
         pos, vel = vals["position"], vals["velocity"]
-        if self._eq_stamp != self.load_t[i]:
-            self._eq_stamp = self.load_t[i]
-            self._eq = core_model.equilibrium(self.params, self.loads[i])
+        if self._eq_stamp != inp.t[i]:
+            self._eq_stamp = inp.t[i]
+            self._eq = core_model.equilibrium(self.params, inp.loads[i])
         for c in self.controllers:
-            c.answer(ns, pos, vel, self.load_t[i], self.loads[i], self._eq)
+            c.answer(ns, pos, vel, inp.t[i], inp.loads[i], self._eq)
+        if len(inp.t) > 2 * self.KEEP_LOADS:
+            inp.forget_before(len(inp.t) - self.KEEP_LOADS)
         return True
 
     @property
@@ -263,8 +278,16 @@ class ControllerIO:
         return [self.sub_gaps, self.sub_aero, self.loop_decl.sub]
 
     def _on_loop(self):
-        """The plant declared its loop: the vehicle of the feedforward."""
+        """The plant declared its loop: the vehicle of the feedforward and the run answered."""
         decl = self.loop_decl.declaration
+        if self.c_gaps.frame_id != decl.run:
+            # a new run (only when run_id is "": a fixed run_id ignores other declarations)
+            self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=decl.run)
+            self.inputs.reset()
+            self.pending = []
+            self._eq_stamp = None
+        for c in self.controllers:
+            c.set_run(decl.run)
         try:
             params = load_vehicle_params(decl.vehicle_file or None)
         except MaglevError as exc:
@@ -283,9 +306,11 @@ class ControllerIO:
         look at both subscriptions)."""
         if (ready is None or self.loop_decl.sub.handle.pointer in ready) and self.loop_decl.poll():
             self._on_loop()
-        if ready is None or self._p_aero in ready:
+        if (ready is None or self._p_aero in ready) and self.loop_decl.run is not None:
+            # (before the run is known, the loads wait in their queue: they are latched)
+            now = self._now_ns()
             for m in take_all(self.sub_aero, WrenchStamped):
-                self._on_aero(m)
+                self.inputs.add_load(m, now)
         new = take_raw(self.sub_gaps, JointState)
         if self.pending:
             new = self.pending + new

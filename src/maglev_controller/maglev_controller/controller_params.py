@@ -4,7 +4,7 @@ control rate, delay and vehicle file are not here: the controllers learn them fr
 ``/maglev/loop`` declaration."""
 from maglev_controller.laws import LAWS as _LAW_CLASSES
 from maglev_interfaces import contract
-from maglev_interfaces.parameters import Param, ParameterTable
+from maglev_interfaces.parameters import Param, ParameterTable, run_id_param
 
 #: the laws a frame node can run: those of maglev_controller.laws (adding a law there is all)
 LAWS = tuple(_LAW_CLASSES)
@@ -19,6 +19,7 @@ CONTROLLER = ParameterTable("maglev_{law}_frame{j}", [
     Param("kd", "double", 200.0, "derivative gain", unit="V s/m", range=GAIN_RANGE, read_only=False),
     Param("ki", "double", 50.0, "integral gain (pid only)", unit="V/(m s)", range=GAIN_RANGE,
           read_only=False),
+    run_id_param(),
 ], summary="computes one frame's four coil voltages from its gaps (PD or PID, Eq. 11)")
 
 def table_for(law: str) -> ParameterTable:

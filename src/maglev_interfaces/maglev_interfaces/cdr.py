@@ -3,7 +3,7 @@ contract, so that logs can be read without a ROS installation.
 
 Only what the system publishes is covered: sensor_msgs/JointState,
 rosgraph_msgs/Clock, std_msgs/Float64, std_msgs/String,
-std_msgs/Float64MultiArray, geometry_msgs/WrenchStamped and
+std_msgs/Float64MultiArray, geometry_msgs/WrenchStamped, geometry_msgs/TwistStamped and
 diagnostic_msgs/DiagnosticArray. Each ``parse_*`` takes the serialized bytes
 (with the 4-byte encapsulation header) and raises :class:`CdrError` on a
 malformed buffer. The JointState layout walk is shared with the raw codecs
@@ -181,6 +181,14 @@ def parse_wrench_stamped(b) -> dict:
     return {"stamp_ns": stamp, "frame_id": frame, "force": v[:3], "torque": v[3:]}
 
 
+def parse_twist_stamped(b) -> dict:
+    """``{"stamp_ns", "frame_id", "linear": (x, y, z), "angular": (x, y, z)}``."""
+    c = Cursor(b)
+    stamp, frame = parse_header(c)
+    v = c.f64s(6)
+    return {"stamp_ns": stamp, "frame_id": frame, "linear": v[:3], "angular": v[3:]}
+
+
 def parse_float64_multiarray(b) -> dict:
     """``{"dim": [(label, size, stride)], "data_offset", "data": array}``."""
     c = Cursor(b)
@@ -192,7 +200,7 @@ def parse_float64_multiarray(b) -> dict:
 def parse_diagnostic_array(b) -> dict:
     """``{"stamp_ns", "status": [{"level", "name", "message", "hardware_id", "values": {k: v}}]}``."""
     c = Cursor(b)
-    stamp, _ = parse_header(c)
+    stamp, frame = parse_header(c)
     status = []
     for _ in range(c.u32()):
         level = c.u8()
@@ -203,7 +211,7 @@ def parse_diagnostic_array(b) -> dict:
             values[k] = c.string()
         status.append({"level": level, "name": name, "message": message, "hardware_id": hw,
                        "values": values})
-    return {"stamp_ns": stamp, "status": status}
+    return {"stamp_ns": stamp, "frame_id": frame, "status": status}
 
 
 #: parser of each message type the system publishes
@@ -214,6 +222,7 @@ PARSERS = {
     "std_msgs/msg/String": parse_string,
     "std_msgs/msg/Float64MultiArray": parse_float64_multiarray,
     "geometry_msgs/msg/WrenchStamped": parse_wrench_stamped,
+    "geometry_msgs/msg/TwistStamped": parse_twist_stamped,
     "diagnostic_msgs/msg/DiagnosticArray": parse_diagnostic_array,
 }
 
@@ -302,6 +311,15 @@ def encode_wrench_stamped(stamp_ns, force, torque, frame_id="") -> bytes:
     return bytes(w)
 
 
+def encode_twist_stamped(stamp_ns, linear, angular=(0.0, 0.0, 0.0), frame_id="") -> bytes:
+    w = Builder()
+    w.stamp(stamp_ns)
+    w.string(frame_id)
+    for v in (*linear, *angular):
+        w.f64(v)
+    return bytes(w)
+
+
 def encode_float64_multiarray(data, dims=(), data_offset=0) -> bytes:
     w = Builder()
     w.u32(len(dims))
@@ -314,11 +332,11 @@ def encode_float64_multiarray(data, dims=(), data_offset=0) -> bytes:
     return bytes(w)
 
 
-def encode_diagnostic_array(stamp_ns, status) -> bytes:
+def encode_diagnostic_array(stamp_ns, status, frame_id="") -> bytes:
     """``status``: dicts with level, name, message, hardware_id, values {k: v}."""
     w = Builder()
     w.stamp(stamp_ns)
-    w.string("")
+    w.string(frame_id)
     w.u32(len(status))
     for s in status:
         w.u8(int(s.get("level", 0)))

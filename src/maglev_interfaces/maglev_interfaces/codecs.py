@@ -67,6 +67,7 @@ class JointStateCodec:
         self.names = list(names)
         self.n = len(self.names)
         self.fields = tuple(fields)
+        self.frame_id = frame_id
         msg = JointState(name=self.names)
         msg.header.frame_id = frame_id
         for f in self.fields:
@@ -89,6 +90,8 @@ class JointStateCodec:
         self._offsets = {f: layout["fields"][f][1] for f in self.fields}
         # fast path: where the names block and every field sit in a message like the template
         self._frame_len = bytes(self.template[12:16])
+        # the frame_id as it is serialised (length, characters, NUL): the run identity
+        self._frame_block = bytes(self.template[12:16 + 1 + len(frame_id.encode())])
         self._fast = {f: (layout["count_offsets"][f], layout["fields"][f][0], layout["fields"][f][1])
                       for f in self.FIELDS}
         self._count_n = _struct.pack("<I", self.n)
@@ -104,6 +107,12 @@ class JointStateCodec:
         for f, v in values.items():
             self._views[f][:] = v
         return bytes(t)
+
+    def frame_ok(self, b) -> bool:
+        """Whether a serialised JointState carries this codec's frame_id (the run identity,
+        :mod:`maglev_interfaces.identity`)."""
+        return b[12:12 + len(self._frame_block)] == self._frame_block and (
+            len(b) > 12 + len(self._frame_block))
 
     def _decode_fast(self, b, fields):
         """Values when the message has the template's layout, else None."""

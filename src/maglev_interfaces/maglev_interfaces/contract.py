@@ -27,12 +27,15 @@ topic                          type                        content
                                                            velocity, effort = acceleration
                                                            (m/s^2 down +, rad/s^2 front down +)
                                                            of the car body; stamp = step k
-/maglev/speed                  std_msgs/Float64            vehicle speed (m/s), published just
-                                                           before each /maglev/aero sample and
-                                                           applying from that sample's stamp
+/maglev/speed                  geometry_msgs/TwistStamped  twist.linear.x = vehicle speed (m/s),
+                                                           stamped like the /maglev/aero sample
+                                                           it goes with (applies from that stamp)
 /maglev/progress               std_msgs/Header             acknowledgement: frame_id = consumer
                                                            node name, stamp = last sim time taken
 =============================  ==========================  ===============================
+
+Every stamped message of a run carries the run identity as ``header.frame_id``
+(:mod:`maglev_interfaces.identity`): a message of another run is ignored and counted.
 
 QoS follows REP 2003: every data source publishes RELIABLE, VOLATILE (system
 default); the lock-step consumers subscribe BEST_EFFORT (sensor-data QoS), which
@@ -81,7 +84,7 @@ TYPES = {
     GAPS: "sensor_msgs/msg/JointState",
     CURRENTS: "sensor_msgs/msg/JointState",
     AERO: "geometry_msgs/msg/WrenchStamped",
-    SPEED: "std_msgs/msg/Float64",
+    SPEED: "geometry_msgs/msg/TwistStamped",
     GUIDEWAY: "sensor_msgs/msg/JointState",
     CAR_BODY: "sensor_msgs/msg/JointState",
     PROGRESS: "std_msgs/msg/Header",
@@ -95,9 +98,18 @@ TYPES = {
 #: reader has not acknowledged.
 QOS_DEPTH = 100
 
+#: queue depth of a reader of a ``state`` topic (the stamped aero load and speed): the history of
+#: a reader is shared by all the topic's writers, and this many samples (10 s of the aero node's
+#: 100 Hz) keep another process flooding the topic from pushing this run's out
+STATE_READER_DEPTH = 1000
+
 #: default window of the acknowledgement protocol: the plant publishes step k only once every
 #: consumer it waits for has acknowledged t_(k - ACK_WINDOW_STEPS)
 ACK_WINDOW_STEPS = 50
+
+#: the farthest ahead of the step being taken (s of sim time) that a stamped input (an aero
+#: sample) may be: one stamped later is refused and counted (the aero node's lead must be shorter)
+INPUT_HORIZON_S = 10.0
 
 #: how far ahead (in publish periods) the aero node publishes the stamped load and speed, so
 #: the plant and the controllers hold the input for t_k before they reach step k

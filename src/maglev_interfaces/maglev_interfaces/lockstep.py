@@ -29,6 +29,7 @@ delay, vehicle file, model) are the plant's: it declares them, latched, on ``/ma
 """
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import time
@@ -37,7 +38,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from maglev_core.errors import MaglevError
-from maglev_interfaces import contract
+from maglev_interfaces import contract, identity
 from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
 from maglev_interfaces.qos import can_match, qos_for
 from maglev_interfaces.ros_node import COMPANION_SUFFIXES
@@ -72,6 +73,8 @@ class LoopDeclaration:
     vehicle_file: str
     model: str
     node: str = ""
+    #: the run identity (maglev_interfaces.identity): "" for a log from before identities
+    run: str = ""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -88,8 +91,10 @@ class LoopDeclaration:
             raise ValueError(f"loop declaration: control_rate_hz must be > 0, got {rate!r}")
         if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
             raise ValueError(f"loop declaration: delay_samples must be a whole number >= 0, got {delay!r}")
+        run = str(d.get("run", ""))
+        identity.check_run_id(run, "loop declaration: run")
         return cls(rate, delay, str(d.get("vehicle_file", "")), str(d.get("model", "")),
-                   str(d.get("node", "")))
+                   str(d.get("node", "")), run)
 
 
 def loop_publisher(node):
@@ -105,15 +110,32 @@ def publish_loop(publisher, decl: LoopDeclaration):
 
 class LoopListener:
     """A participant's subscription of ``/maglev/loop`` (on its data-path node): the latest valid
-    declaration, malformed ones rejected and counted."""
+    declaration, malformed ones rejected and counted.
 
-    def __init__(self, io, rejects):
+    ``run_id`` (the node's parameter): follow only that run's declarations (another run's are
+    ignored and counted); "" follows the latest declaration, whatever its run. :attr:`run` is the
+    run followed: its messages are the node's (None before any declaration, when it follows the
+    latest: a log from before declarations is taken whole)."""
+
+    def __init__(self, io, rejects, run_id: str = ""):
         from std_msgs.msg import String
         self._String = String
         self.sub = io.create_subscription(String, contract.local(contract.LOOP), lambda m: None,
                                           qos_for(contract.LOOP, "reader"))
         self.rejects = rejects
+        self.fixed_run = identity.check_run_id(run_id)
         self.declaration = None
+
+    @property
+    def run(self):
+        if self.fixed_run:
+            return self.fixed_run
+        return None if self.declaration is None else self.declaration.run
+
+    def ours(self, frame_id: str) -> bool:
+        """Whether a message with this identity belongs to the run followed."""
+        run = self.run
+        return run is None or frame_id == run
 
     def poll(self) -> bool:
         """Take what waits; True when the declaration changed."""
@@ -124,9 +146,136 @@ class LoopListener:
             except ValueError as exc:
                 self.rejects.reject(contract.LOOP, "malformed declaration", str(exc))
                 continue
+            if self.fixed_run and d.run != self.fixed_run:
+                self.rejects.ignore(contract.LOOP, "another run", f"run {d.run!r} of {d.node or '?'}")
+                continue
             if d != self.declaration:
                 self.declaration, changed = d, True
         return changed
+
+
+# --------------------------------------------------------------------------
+# the stamped inputs (the aero node's samples, as every consumer holds them)
+# --------------------------------------------------------------------------
+class StampedInputs:
+    """The aero node's stamped samples as a consumer holds them: the load (``/maglev/aero``,
+    WrenchStamped) and, with ``with_speed``, the speed (``/maglev/speed``, TwistStamped) of the
+    same stamp, paired by stamp. Only the run's own (``ours(frame_id)``), finite ones, each stamp
+    once, in stamp order and within :data:`contract.INPUT_HORIZON_S` of the step being taken
+    (``now_ns``): anything else is ignored (another run's) or rejected, and counted.
+
+    ``t`` (ns, increasing), ``loads`` (AeroLoad), ``speeds`` (m/s) are the samples held;
+    :meth:`at` gives the index applying at a sim time."""
+
+    #: pending halves kept for pairing (the aero node sends the speed just before the load)
+    MAX_PENDING = 4096
+    #: an incomplete earliest stamp is given up once this many later stamps are complete (fewer
+    #: than the aero node's lead, so the plant, waiting for it, is never held up for good)
+    UNPAIRED_AFTER = 3
+
+    def __init__(self, rejects, ours, with_speed: bool = True):
+        from maglev_core.model import AeroLoad
+        self._AeroLoad = AeroLoad
+        self.rejects, self.ours, self.with_speed = rejects, ours, with_speed
+        self.t, self.loads, self.speeds = [], [], []
+        self._load, self._speed = {}, {}
+        self.horizon_ns = int(contract.INPUT_HORIZON_S * 1e9)
+
+    def reset(self):
+        self.t, self.loads, self.speeds = [], [], []
+        self._load, self._speed = {}, {}
+
+    def _stamp_ok(self, topic, t, now_ns) -> bool:
+        if self.t and t <= self.t[-1]:
+            if t in self._seen_recent():
+                return False                 # a sample again (a late joiner's latched replay)
+            # (a new run is a new identity: the consumer resets when the run it follows changes)
+            self.rejects.reject(topic, "out-of-order stamp",
+                                f"{t * 1e-9:.6f} s after {self.t[-1] * 1e-9:.6f} s")
+            return False
+        if t > now_ns + self.horizon_ns:
+            self.rejects.reject(topic, "stamp beyond the input horizon",
+                                f"{t * 1e-9:.3f} s at step {now_ns * 1e-9:.3f} s "
+                                f"(horizon {contract.INPUT_HORIZON_S:g} s)")
+            return False
+        return True
+
+    def _seen_recent(self):
+        return set(self.t[-64:])
+
+    def add_load(self, m, now_ns: int):
+        if not self.ours(m.header.frame_id):
+            self.rejects.ignore(contract.AERO, "another run", repr(m.header.frame_id))
+            return
+        lift, mom = m.wrench.force.z, m.wrench.torque.y
+        t = stamp_to_ns(m.header.stamp)
+        if not (math.isfinite(lift) and math.isfinite(mom)):
+            self.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
+            return
+        if not self._stamp_ok(contract.AERO, t, now_ns):
+            return
+        self._load[t] = self._AeroLoad(float(lift), float(mom))
+        self._commit()
+
+    def add_speed(self, m, now_ns: int):
+        if not self.ours(m.header.frame_id):
+            self.rejects.ignore(contract.SPEED, "another run", repr(m.header.frame_id))
+            return
+        v = m.twist.linear.x
+        t = stamp_to_ns(m.header.stamp)
+        if not (math.isfinite(v) and v >= 0):
+            self.rejects.reject(contract.SPEED, "non-finite or negative speed", repr(v))
+            return
+        if not self._stamp_ok(contract.SPEED, t, now_ns):
+            return
+        self._speed[t] = float(v)
+        self._commit()
+
+    def _commit(self):
+        """Move the pending stamps to the samples held, in stamp order. The two topics arrive
+        independently, so a later stamp complete first waits for the earliest; an earliest stamp
+        still missing a half when :data:`UNPAIRED_AFTER` later ones are complete will not be
+        completed (its half was rejected, or lost): it is dropped and counted."""
+        load, speed = self._load, self._speed
+        while load:
+            t = min(load) if not self.with_speed else min(min(load), min(speed, default=math.inf))
+            if t in load and (not self.with_speed or t in speed):
+                v = speed.pop(t, 0.0)
+                x = load.pop(t)
+                if not self.t or t > self.t[-1]:
+                    self.t.append(t)
+                    self.loads.append(x)
+                    self.speeds.append(v)
+                continue
+            later = sum(1 for u in load if u > t and u in speed)
+            if later < self.UNPAIRED_AFTER:
+                break                               # waiting for its other half
+            topic = contract.SPEED if t in load else contract.AERO
+            load.pop(t, None)
+            speed.pop(t, None)
+            self.rejects.reject(topic, "sample without its pair",
+                                f"stamp {t * 1e-9:.6f} s: no {topic} of that stamp")
+        for d in (load, speed):
+            if len(d) > self.MAX_PENDING:        # halves that never pair (a broken publisher)
+                for t in sorted(d)[: len(d) - self.MAX_PENDING]:
+                    del d[t]
+
+    def at(self, t_ns: int) -> int:
+        """Index of the sample applying at ``t_ns`` (the latest stamped at or before it; -1:
+        none)."""
+        return bisect.bisect_right(self.t, t_ns) - 1
+
+    def known(self, t_ns: int) -> bool:
+        """Whether the input for ``t_ns`` is known: a sample stamped at or after it is held (and
+        one at or before it)."""
+        return bool(self.t) and self.t[-1] >= t_ns and self.t[0] <= t_ns
+
+    def forget_before(self, i: int) -> int:
+        """Drop the samples before index ``i`` (they can no longer apply); the new index of ``i``."""
+        if i > 512:
+            del self.t[:i], self.loads[:i], self.speeds[:i]
+            return 0
+        return i
 
 
 # --------------------------------------------------------------------------
@@ -166,11 +315,12 @@ class Acknowledger:
     messages it has fully taken (``frame_id`` = its node name), every ``period_steps`` takes
     (or at most once per ``period_s`` of wall time), and on :meth:`flush`."""
 
-    def __init__(self, node, period_steps: int = 1, period_s: float = 0.0):
+    def __init__(self, node, period_steps: int = 1, period_s: float = 0.0, run: str = ""):
         from std_msgs.msg import Header
         self.pub = node.create_publisher(Header, contract.local(contract.PROGRESS),
                                          qos_for(contract.PROGRESS, "publisher"))
-        self.msg = Header(frame_id=node.get_name())
+        self._name = node.get_name()
+        self.msg = Header(frame_id=identity.ack_frame(self._name, run))
         self._context = node.context
         self.period_steps = max(1, int(period_steps))
         self.period_s = float(period_s)
@@ -178,6 +328,10 @@ class Acknowledger:
         self.taken_ns = -1
         self._since = 0
         self._last_wall = -math.inf
+
+    def set_run(self, run: str):
+        """The run whose steps this participant acknowledges (frame_id ``<name>@<run>``)."""
+        self.msg.frame_id = identity.ack_frame(self._name, run or "")
 
     def took(self, ns: int):
         """One more message of the step stamped ``ns`` fully taken."""
@@ -288,7 +442,7 @@ class StepServer:
 
     def __init__(self, node, io, pub_gaps, rate_hz: float, ack_from, ack_window: int,
                  stall_s: float, voltage_timeout_s: float, startup_timeout_s: float, rejects,
-                 extra_subscriptions=()):
+                 extra_subscriptions=(), run: str = ""):
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Header
         self._JointState, self._Header = JointState, Header
@@ -309,7 +463,9 @@ class StepServer:
                       for j in self.frames}
         self.sub_progress = io.create_subscription(Header, contract.local(contract.PROGRESS), lambda m: None,
                                                    qos_for(contract.PROGRESS, "lockstep"))
-        self.c_volt = {j: JointStateCodec(self.frame_names[j], fields=("effort",)) for j in self.frames}
+        self.run = run
+        self.c_volt = {j: JointStateCodec(self.frame_names[j], fields=("effort",), frame_id=run)
+                       for j in self.frames}
         self._ptr = {j: s.handle.pointer for j, s in self.sub_v.items()}
         self._extra = list(extra_subscriptions)
         self._input_ptrs = {s.handle.pointer for s in self._extra} | {self.sub_progress.handle.pointer}
@@ -351,12 +507,16 @@ class StepServer:
         for m in take_all(self.sub_progress, self._Header):
             if not m.frame_id:
                 continue
+            name, run = identity.parse_ack_frame(m.frame_id)
+            if run != self.run:
+                self.rejects.ignore(contract.PROGRESS, "another run", f"{m.frame_id!r}")
+                continue
             ns = stamp_to_ns(m.stamp)
             if ns > self.published_ns:        # not a step of this run (one still closing)
                 self.stale_acks += 1
                 continue
-            if ns > self.acked.get(m.frame_id, -1):
-                self.acked[m.frame_id] = ns
+            if ns > self.acked.get(name, -1):
+                self.acked[name] = ns
 
     def window_open(self, k: int) -> bool:
         if not self.ack_from or k < self.ack_window:
@@ -519,6 +679,9 @@ class StepServer:
                 continue
             topic, codec = self.v_topics[j], self.c_volt[j]
             for raw in take_raw(sub, self._JointState):
+                if not codec.frame_ok(raw):
+                    self.rejects.ignore(topic, "another run")
+                    continue
                 ns, vals, why = codec.decode(raw, index=self.frame_index[j])
                 if why:
                     self.rejects.reject(topic, why.split(":")[0], why)

@@ -190,3 +190,13 @@ class ParameterTable:
 
     def writable(self) -> tuple:
         return tuple(p.name for p in self.params if not p.read_only)
+
+
+def run_id_param(plant: bool = False) -> Param:
+    """The ``run_id`` parameter every node of a run has (maglev_interfaces.identity): the plant's
+    is the run's identity, the others' the run they follow."""
+    if plant:
+        return Param("run_id", "string", "", "this run's identity, carried by every message of the "
+                     "run (letters, digits, _ and -; \"\" = a fresh random one)", owner=True)
+    return Param("run_id", "string", "", "the run to follow: messages of any other run are ignored "
+                 "and counted (\"\" = the run the plant declares on /maglev/loop, the latest)")

@@ -62,6 +62,10 @@ def qos_for(topic: str, role: str, depth: int | None = None) -> QoSProfile:
     rel, dur, d = contract.OFFERED_QOS[cls]
     if role == "lockstep" and cls == "sensor":
         rel, dur, _ = contract.LOCKSTEP_READER_QOS
+    if role != "publisher" and cls == "state":
+        # the stamped inputs: a reader's history is shared by every writer of the topic, so a
+        # neighbour flooding it must not push this run's samples out before they are taken
+        d = max(d, contract.STATE_READER_DEPTH)
     return profile(rel, dur, d if depth is None else depth)
 
 

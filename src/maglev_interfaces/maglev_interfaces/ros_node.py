@@ -268,13 +268,36 @@ def unmatched(node, subscriptions=(), publishers=()) -> list:
 
 
 class Rejects:
-    """Counts of rejected messages per topic and reason, with rate-limited logging."""
+    """Counts of rejected messages per topic and reason, with rate-limited logging; and, apart,
+    the messages of another run that were ignored (:meth:`ignore`,
+    :mod:`maglev_interfaces.identity`)."""
 
     def __init__(self, logger, log_period_s: float = 2.0):
         self._logger = logger
         self._period = log_period_s
         self._last = {}
         self.counts = {}
+        self.ignored = {}          # (topic, reason) -> messages of another run, ignored
+
+    def ignore(self, topic: str, reason: str = "another run", detail: str = ""):
+        """A message that is not this run's (another plant, a neighbour): ignored, counted."""
+        key = (topic, reason)
+        self.ignored[key] = self.ignored.get(key, 0) + 1
+        now = time.monotonic()
+        if now - self._last.get(("ignored",) + key, -1e9) >= 10 * self._period:
+            self._last[("ignored",) + key] = now
+            self._logger.warning(f"ignored a message on {topic}: {reason}"
+                                 f"{(' (' + detail + ')') if detail else ''}; {self.ignored[key]} so far")
+
+    @property
+    def ignored_total(self) -> int:
+        return sum(self.ignored.values())
+
+    def ignored_dict(self) -> dict:
+        out = {}
+        for (topic, reason), n in sorted(self.ignored.items()):
+            out.setdefault(topic, {})[reason] = n
+        return out
 
     def reject(self, topic: str, reason: str, detail: str = ""):
         key = (topic, reason)

@@ -267,9 +267,18 @@ def load_log(path, progress=None, namespace=None) -> LogData:
                 bad_count[0] += 1
         return lt, out
 
-    sl, sd, _ = topic(contract.SPEED, "std_msgs/msg/Float64")
-    sl, speed = parsed(sl, sd, cdr.parse_float64)
-    speed = np.array(speed, dtype=float)
+    # the speed: stamped (geometry_msgs/TwistStamped, twist.linear.x) since run identities; a
+    # log from before has std_msgs/Float64, published just before the load of the same stamp
+    sl, sd, _ = topic(contract.SPEED, "geometry_msgs/msg/TwistStamped")
+    if sd:
+        sl, tw = parsed(sl, sd, cdr.parse_twist_stamped)
+        speed = np.array([w["linear"][0] for w in tw], dtype=float)
+        t_speed_stamped = np.array([w["stamp_ns"] for w in tw], dtype=float) * 1e-9
+    else:
+        sl, sd, _ = topic(contract.SPEED, "std_msgs/msg/Float64")
+        sl, speed = parsed(sl, sd, cdr.parse_float64)
+        speed = np.array(speed, dtype=float)
+        t_speed_stamped = None
     al, ad, _ = topic(contract.AERO, "geometry_msgs/msg/WrenchStamped")
     al, wr = parsed(al, ad, cdr.parse_wrench_stamped)
     el, ed, _ = topic(contract.MONITOR_EIGENVALUES, "std_msgs/msg/Float64MultiArray")
@@ -307,7 +316,10 @@ def load_log(path, progress=None, namespace=None) -> LogData:
                 plant = s["values"]
     # aero stamps its load with the sim time it is for, and publishes the speed with it
     t_aero = np.array([w["stamp_ns"] for w in wr], dtype=float) * 1e-9
-    t_speed = t_aero if len(speed) == len(wr) else sim_time(sl)
+    if t_speed_stamped is not None:
+        t_speed = t_speed_stamped
+    else:
+        t_speed = t_aero if len(speed) == len(wr) else sim_time(sl)
     o = np.argsort(t_speed, kind="stable")          # speed_at() searches it
     t_speed, speed = t_speed[o], speed[o]
     return LogData(path=str(reader.path), names=names, t=t, gaps=gaps, gap_rates=rates,

@@ -24,7 +24,7 @@ import json
 import numpy as np
 
 from maglev_interfaces import cdr
-from maglev_interfaces import contract
+from maglev_interfaces import contract, identity
 from maglev_log import mcap_log
 from maglev_core import model
 from maglev_core.model import Gains
@@ -33,6 +33,9 @@ from maglev_core.analysis.response import linear_response
 from maglev_core.analysis.eigen import operating_point
 from maglev_core.analysis.search import CriticalSpeedSolver
 
+
+#: the run identity of a synthetic log (maglev_interfaces.identity)
+SYNTHETIC_RUN = "synthetic"
 
 def _simulate(params, speed_kmh, ramp_kmh_per_s, cl, cth, gains, control_rate_hz, duration_s,
               relin_s=0.1):
@@ -119,10 +122,12 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
         t_gw, t_body = topic(contract.GUIDEWAY), topic(contract.CAR_BODY)
         body_names = list(contract.CAR_BODY_NAMES)
     # what the plant and the controllers declare (latched) at start-up
+    run = SYNTHETIC_RUN        # the run identity every message carries (maglev_interfaces.identity)
     loop = {"control_rate_hz": control_rate_hz, "delay_samples": 0, "vehicle_file": "",
-            "model": "linear", "node": "/maglev_plant"}
+            "model": "linear", "node": "/maglev_plant", "run": run}
     w.write(topic(contract.LOOP), start_wall_ns, cdr.encode_string(json.dumps(loop, sort_keys=True)))
-    decl = {"law": "pid" if gains.has_integral else "pd", "kp": gains.kp, "kd": gains.kd, "ki": gains.ki}
+    decl = {"law": "pid" if gains.has_integral else "pd", "kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
+            "run": run}
     for j in range(1, 5):
         w.write(topic(contract.gains_topic(j)), start_wall_ns, cdr.encode_string(json.dumps({"frame": j, **decl})))
     pred = CriticalSpeedSolver(params).critical_speed(cl, cth, gains, control_rate_hz)
@@ -136,21 +141,22 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
     for k in range(len(t_s)):
         ns = int(round(t_s[k] * 1e9))
         wall = start_wall_ns + ns
-        w.write(t_gaps, wall, cdr.encode_joint_state(ns, names, gaps[k], rates[k]))
+        w.write(t_gaps, wall, cdr.encode_joint_state(ns, names, gaps[k], rates[k], frame_id=run))
         w.write(t_clock, wall + 2000, cdr.encode_clock(ns))
-        w.write(t_cur, wall + 4000, cdr.encode_joint_state(ns, names, effort=cur[k]))
+        w.write(t_cur, wall + 4000, cdr.encode_joint_state(ns, names, effort=cur[k], frame_id=run))
         if body is not None:
-            w.write(t_gw, wall + 4500, cdr.encode_joint_state(ns, names, body[3][k], body[4][k]))
+            w.write(t_gw, wall + 4500, cdr.encode_joint_state(ns, names, body[3][k], body[4][k], frame_id=run))
             w.write(t_body, wall + 4700, cdr.encode_joint_state(ns, body_names, body[0][k], body[1][k],
-                                                                 body[2][k]))
+                                                                 body[2][k], frame_id=run))
         for j in range(1, 5):
             w.write(t_volt[j], wall + 100_000 + 1000 * j,
-                    cdr.encode_joint_state(ns, fm(j), effort=volts[k, 4 * (j - 1):4 * j]))
+                    cdr.encode_joint_state(ns, fm(j), effort=volts[k, 4 * (j - 1):4 * j], frame_id=run))
         if k % aero_every == 0:
             load = model.aero_load(params, kmh[k] * model.KMH, cl, cth)
+            w.write(t_speed, wall + 5900, cdr.encode_twist_stamped(ns, (kmh[k] * model.KMH, 0.0, 0.0),
+                                                                    frame_id=run))
             w.write(t_aero, wall + 6000, cdr.encode_wrench_stamped(ns, (0.0, 0.0, load.lift),
-                                                                    (0.0, load.moment, 0.0)))
-            w.write(t_speed, wall + 7000, cdr.encode_float64(kmh[k] * model.KMH))
+                                                                    (0.0, load.moment, 0.0), frame_id=run))
         if not with_monitor:
             continue
         if track_i < len(track) and t_s[k] >= track[track_i][0] - 1e-12:
@@ -158,7 +164,7 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
             track_i += 1
             w.write(t_eig, wall + 7500, cdr.encode_float64_multiarray(
                 np.column_stack([lam.real, lam.imag]).ravel(),
-                [("eigenvalue", len(lam), 2 * len(lam)), ("re,im", 2, 2)]))
+                [(identity.eigenvalue_label(run), len(lam), 2 * len(lam)), ("re,im", 2, 2)]))
         unstable = v_crit is not None and kmh[k] >= v_crit
         if unstable and first is None:
             first = (kmh[k], t_s[k])
@@ -173,6 +179,6 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
             st = {"level": 2 if unstable else 0, "name": "maglev stability monitor",
                   "message": "synthetic", "hardware_id": "maglev_monitor",
                   "values": {kk: ("None" if vv is None else vv) for kk, vv in vals.items()}}
-            w.write(t_diag, wall + 8000, cdr.encode_diagnostic_array(ns, [st]))
+            w.write(t_diag, wall + 8000, cdr.encode_diagnostic_array(ns, [st], frame_id=run))
     w.close()
     return {"path": str(w.path), "counts": w.counts(), "prediction": pred}

@@ -26,25 +26,23 @@ executor thread; its subscriptions live on the companion node ``maglev_monitor_i
 """
 from __future__ import annotations
 
-import bisect
-import collections
 import json
 import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from maglev_core import jsonio
 from maglev_core import model as core_model
 from maglev_core.errors import MaglevError
-from maglev_core.model import AeroLoad, Gains
+from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
-from maglev_interfaces import contract, lockstep
-from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
+from maglev_interfaces import contract, identity, lockstep
+from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
@@ -56,6 +54,9 @@ from .monitor_params import MONITOR
 EIGENVALUES_TOPIC = contract.MONITOR_EIGENVALUES
 STATUS_NAME = "maglev stability monitor"
 _LEVEL = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
+#: the largest gain magnitude a declaration may give (V/m, V s/m, V/(m s)): a loop beyond it is
+#: no vehicle's, and its matrices overflow; a negative gain is predicted (it is unstable)
+GAIN_LIMIT = 1.0e9
 
 
 class MonitorNode(Node):
@@ -80,20 +81,21 @@ class MonitorNode(Node):
         # nothing is overwritten; the queue covers the acknowledgement window many times
         self.sub_gaps = reader(contract.GAPS, JointState, depth=1000)
         self.sub_aero = reader(contract.AERO, WrenchStamped)
-        self.sub_speed = reader(contract.SPEED, Float64)
+        self.sub_speed = reader(contract.SPEED, TwistStamped)
         self.sub_gains = {j: reader(contract.gains_topic(j), String) for j in range(1, 5)}
         self.sub_diag = reader(contract.DIAGNOSTICS, DiagnosticArray)
         self.rejects = Rejects(self.get_logger())
-        self.loop_decl = lockstep.LoopListener(self.io, self.rejects)
+        self.loop_decl = lockstep.LoopListener(self.io, self.rejects, P["run_id"])
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos_for(contract.DIAGNOSTICS, "publisher"))
-        self.ack = lockstep.Acknowledger(self, period_steps=P["ack_period_steps"])
+        self.ack = lockstep.Acknowledger(self, period_steps=P["ack_period_steps"], run=P["run_id"])
         # latched history: a recorder or plot tool joining late still gets the track
         self.pub_eig = self.create_publisher(Float64MultiArray, contract.local(EIGENVALUES_TOPIC),
                                              qos_for(EIGENVALUES_TOPIC, "publisher"))
         self.loop = WaitLoop(self.io, [self.sub_gaps, self.sub_aero, self.sub_speed, self.sub_diag,
                                        self.loop_decl.sub, *self.sub_gains.values()])
-        self.c_gaps = JointStateCodec(contract.magnet_names())
+        self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=P["run_id"])
+        self.prediction_errors = 0
         self.index = {n: i for i, n in enumerate(contract.magnet_names())}
         self.declared = {}
         self.others_rejected = {}
@@ -101,9 +103,8 @@ class MonitorNode(Node):
         self.sim_ns = 0
         self.last_gaps_wall = None
         self.n_gaps = 0
-        # stamped inputs (aero with the speed published just before it), applied at their stamp
-        self._q_aero, self._q_speed = collections.deque(), collections.deque()
-        self.in_t, self.in_load, self.in_speed = [], [], []
+        # stamped inputs (the load and speed of a stamp, this run's), applied at their stamp
+        self.inputs = lockstep.StampedInputs(self.rejects, self.loop_decl.ours)
         self._in_i = -1
         self._last_diag = -math.inf
         self._reported_first = False
@@ -121,20 +122,40 @@ class MonitorNode(Node):
 
     # ---- inputs -------------------------------------------------------------
     def _on_gains(self, j, m):
+        topic = contract.gains_topic(j)
         try:
             d = json.loads(m.data)
-            g = Gains(float(d["kp"]), float(d["kd"]), float(d.get("ki", 0.0)))
+            if not isinstance(d, dict):
+                raise TypeError(f"expected a JSON object, got {type(d).__name__}")
+            vals = [float(d["kp"]), float(d["kd"]), float(d.get("ki", 0.0))]
             delay = int(d.get("delay_samples", 0) or 0)
-        except (ValueError, KeyError, TypeError) as exc:
-            self.rejects.reject(contract.gains_topic(j), "malformed declaration", str(exc))
+        except (ValueError, KeyError, TypeError, OverflowError) as exc:
+            self.rejects.reject(topic, "malformed declaration", str(exc))
             return
+        if not self.loop_decl.ours(str(d.get("run", ""))):
+            self.rejects.ignore(topic, "another run", repr(d.get("run")))
+            return
+        bad = [f"{k}={v!r}" for k, v in zip(("kp", "kd", "ki"), vals)
+               if not (math.isfinite(v) and abs(v) <= GAIN_LIMIT)]
+        if bad or delay < 0:
+            self.rejects.reject(topic, "gain out of range",
+                                ", ".join(bad) or f"delay_samples={delay}"
+                                + f" (finite, |gain| <= {GAIN_LIMIT:g})")
+            return
+        g = Gains(*vals)
         # a log recorded before /maglev/loop: the controllers declared the rate and delay
         self.declared[j] = (g, d.get("control_rate_hz"), delay)
         self._apply_loop()
 
     def _on_loop(self):
-        """The plant declared its loop: its vehicle, rate and delay."""
+        """The plant declared its loop: its vehicle, rate, delay and run."""
         decl = self.loop_decl.declaration
+        if self.c_gaps.frame_id != decl.run:
+            self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=decl.run)
+            self.ack.set_run(decl.run)
+            if not self.loop_decl.fixed_run:
+                self.inputs.reset()        # a new run: its own inputs from its start
+                self._in_i = -1
         if decl.vehicle_file != self.vehicle_file:
             try:
                 params = load_vehicle_params(decl.vehicle_file or None)
@@ -170,6 +191,9 @@ class MonitorNode(Node):
         self.core.set_loop(gains, rate, delay)
 
     def _on_diag(self, arr):
+        if not self.loop_decl.ours(arr.header.frame_id):
+            self.rejects.ignore(contract.DIAGNOSTICS, "another run")
+            return
         for s in arr.status:
             if s.name == STATUS_NAME:
                 continue
@@ -183,39 +207,25 @@ class MonitorNode(Node):
 
     def _apply_inputs(self, t_ns):
         """The aero load and speed stamped at or before t_ns (the gaps' sim time)."""
-        while self._q_aero and self._q_speed:
-            m, v = self._q_aero.popleft(), self._q_speed.popleft()
-            lift, mom = m.wrench.force.z, m.wrench.torque.y
-            if not (math.isfinite(lift) and math.isfinite(mom)):
-                self.rejects.reject(contract.AERO, "non-finite value")
-                continue
-            t = stamp_to_ns(m.header.stamp)
-            if self.in_t and t <= self.in_t[-1]:
-                if self.in_t[-1] - t <= 10**9:
-                    continue                          # a sample again
-                self.in_t, self.in_load, self.in_speed = [], [], []   # a new run
-                self._in_i = -1
-            self.in_t.append(t)
-            self.in_load.append(AeroLoad(lift, mom))
-            self.in_speed.append(v if v is not None and math.isfinite(v) else 0.0)
-        i = bisect.bisect_right(self.in_t, t_ns) - 1
+        inp = self.inputs
+        i = inp.at(t_ns)
         if i >= 0 and i != self._in_i:
             self._in_i = i
-            self.core.set_load(self.in_load[i])
-            self.core.set_speed(self.in_speed[i])
-        if i > 512:
-            del self.in_t[:i], self.in_load[:i], self.in_speed[:i]
-            self._in_i = 0
+            self.core.set_load(inp.loads[i])
+            self.core.set_speed(inp.speeds[i])
+        if i >= 0:
+            self._in_i = inp.forget_before(i)
 
     def _drain(self, ready):
         ptr = lambda s: s.handle.pointer  # noqa: E731
         if ptr(self.loop_decl.sub) in ready and self.loop_decl.poll():
             self._on_loop()
         if ptr(self.sub_speed) in ready:
-            for m in take_all(self.sub_speed, Float64):
-                self._q_speed.append(float(m.data))
+            for m in take_all(self.sub_speed, TwistStamped):
+                self.inputs.add_speed(m, self.sim_ns)
         if ptr(self.sub_aero) in ready:
-            self._q_aero.extend(take_all(self.sub_aero, WrenchStamped))
+            for m in take_all(self.sub_aero, WrenchStamped):
+                self.inputs.add_load(m, self.sim_ns)
         self._apply_inputs(self.sim_ns)
         for j, sub in self.sub_gains.items():
             if ptr(sub) in ready:
@@ -226,6 +236,9 @@ class MonitorNode(Node):
                 self._on_diag(m)
         if ptr(self.sub_gaps) in ready:
             for raw in take_raw(self.sub_gaps, JointState):
+                if self.loop_decl.run is not None and not self.c_gaps.frame_ok(raw):
+                    self.rejects.ignore(contract.GAPS, "another run")
+                    continue
                 ns, vals, why = self.c_gaps.decode(raw, fields=("position",), index=self.index)
                 if why:
                     self.rejects.reject(contract.GAPS, why.split(":")[0], why)
@@ -243,7 +256,8 @@ class MonitorNode(Node):
     def _publish_eigenvalues(self):
         lam = self.core.state.eigenvalues
         msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label="eigenvalue", size=len(lam), stride=2 * len(lam)),
+        msg.layout.dim = [MultiArrayDimension(label=identity.eigenvalue_label(self.loop_decl.run or ""),
+                                              size=len(lam), stride=2 * len(lam)),
                           MultiArrayDimension(label="re,im", size=2, stride=2)]
         msg.data = [x for z in lam for x in (float(z.real), float(z.imag))]
         self.pub_eig.publish(msg)
@@ -263,9 +277,11 @@ class MonitorNode(Node):
                        f"gaps stale for {now - self.last_gaps_wall:.1f} s; ") + message
         vals = {**self.core.values(), "sim_time_s": self.sim_t, "gaps_received": self.n_gaps,
                 "inputs_stale": stale, "eigen_updates": self.core.n_updates,
-                "rejected_total": self.rejects.total,
+                "rejected_total": self.rejects.total, "ignored_total": self.rejects.ignored_total,
+                "prediction_errors": self.prediction_errors,
                 "rejected_by_other_nodes": json.dumps(self.others_rejected, sort_keys=True)}
         arr = DiagnosticArray()
+        arr.header.frame_id = self.loop_decl.run or ""
         set_stamp(arr.header.stamp, int(self.sim_t * 1e9))
         arr.status = [diagnostic_status(STATUS_NAME, "maglev_monitor", level, message, vals)]
         if self.context.ok():
@@ -280,8 +296,14 @@ class MonitorNode(Node):
             # while no gaps flow (no plant yet, a paused log) sim time stands still, and an input
             # that changed is shown at once rather than held back by the sim-time rate limit
             idle = self.last_gaps_wall is None or time.monotonic() - self.last_gaps_wall > self.stale_after
-            if (self.core.update_now if idle else self.core.update_model)(self.sim_t):
-                self._publish_eigenvalues()
+            try:
+                if (self.core.update_now if idle else self.core.update_model)(self.sim_t):
+                    self._publish_eigenvalues()
+            except (ValueError, ArithmeticError, MaglevError) as exc:
+                # a loop the model cannot take (never a reason to stop watching): said and counted
+                self.prediction_errors += 1
+                self.get_logger().error(f"prediction failed: {type(exc).__name__}: {exc}",
+                                        throttle_duration_sec=5.0)
             self.core.judge_measurement(self.sim_t)
             f = self.core.state.first_failure
             if f is not None and not self._reported_first:
@@ -300,6 +322,7 @@ class MonitorNode(Node):
         out = {**self.core.values(), "message": self.core.state.message, "sim_time_s": self.sim_t,
                "level": self.core.state.level, "gaps_received": self.n_gaps,
                "eigen_updates": self.core.n_updates, "rejected": self.rejects.as_dict(),
+               "ignored": self.rejects.ignored_dict(), "prediction_errors": self.prediction_errors,
                "rejected_by_other_nodes": self.others_rejected}
         with open(self.result_file, "w") as f:
             f.write(jsonio.dumps(out, indent=1))

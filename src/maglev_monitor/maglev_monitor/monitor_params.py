@@ -1,7 +1,7 @@
 """The stability monitor's parameter table (``maglev_monitor``). The loop's control rate,
 delay and vehicle file come from the plant's ``/maglev/loop`` declaration, not from here."""
 from maglev_interfaces import contract
-from maglev_interfaces.parameters import Param, ParameterTable
+from maglev_interfaces.parameters import Param, ParameterTable, run_id_param
 
 MONITOR = ParameterTable("maglev_monitor", [
     Param("update_rate_hz", "double", 50.0, "eigen updates per second of sim time, at most",
@@ -20,4 +20,5 @@ MONITOR = ParameterTable("maglev_monitor", [
     Param("batch_period_s", "double", 0.005, "nap after taking gaps, to take them in batches "
           "(never more than a quarter of the acknowledgement window at the measured rate)",
           unit="s (wall)", range=(0.0, 1.0)),
+    run_id_param(),
 ], summary="computes the closed-loop eigenvalues online and flags the failure modes")

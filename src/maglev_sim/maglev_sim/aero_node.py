@@ -2,10 +2,13 @@
 
 The profile is a function of sim time, so the node publishes each sample ahead of
 time, stamped with the sim time it applies from: samples at t_m = m / publish_rate_hz
-up to ``lead_periods`` (5) periods beyond the latest ``/clock`` (and t_0 .. t_lead at
-start-up, before any clock). ``/maglev/speed`` (m/s) goes out just before the
+up to ``lead_periods`` (5) periods beyond the latest step of the run (the stamp of the
+latest ``/maglev/gaps`` of this run; t_0 .. t_lead at start-up, before any step).
+``/maglev/speed`` (TwistStamped: twist.linear.x = speed m/s) goes out just before the
 ``/maglev/aero`` sample of the same t_m (force.z = lift N, torque.y = pitching moment
-N m, header.stamp = t_m). The plant and the controllers apply at step k the latest
+N m), both stamped t_m with the run identity as frame_id (maglev_interfaces.identity). The
+node takes its time from this run's gaps, never from ``/clock``: another clock on the domain
+does not move it. The plant and the controllers apply at step k the latest
 sample stamped at or before t_k, and the plant does not step before it holds a sample
 stamped at or after t_k: the load takes effect at a stated sim time, not on arrival, and
 two runs of a scenario are identical.
@@ -22,17 +25,16 @@ import struct
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64
+from sensor_msgs.msg import JointState
 
 from maglev_core.errors import MaglevError
 from maglev_core.model import aero_load
 from maglev_core.model.params import load_vehicle_params
 from maglev_core.speed import speed_profile
 from maglev_interfaces import contract, lockstep
-from maglev_interfaces.codecs import ClockCodec, set_stamp
+from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import Rejects, declare_table, diagnostic_status, io_node, run_node
 from maglev_interfaces.wait import Batcher, WaitLoop, take_raw
@@ -51,23 +53,28 @@ class AeroNode(Node):
                                      where="aero parameters")
         self.cl, self.cth = P["cl"], P["cth"]
         self.period_ns = int(round(1e9 / P["publish_rate_hz"]))
+        if P["lead_periods"] * self.period_ns > contract.INPUT_HORIZON_S * 1e9:
+            raise MaglevError(f"parameters lead_periods and publish_rate_hz: a lead of {P['lead_periods']} "
+                              f"periods at {P['publish_rate_hz']:g} Hz is beyond the "
+                              f"{contract.INPUT_HORIZON_S:g} s that the plant accepts ahead of a step")
         self.lead = lockstep.Lead(self.period_ns, P["lead_periods"])
         self.params = None        # the vehicle of the plant's /maglev/loop declaration
         pub = lambda t, m: self.create_publisher(m, contract.local(t), qos_for(t, "publisher"))  # noqa: E731
-        self.pub_speed, self.pub_aero = pub(contract.SPEED, Float64), pub(contract.AERO, WrenchStamped)
+        self.pub_speed, self.pub_aero = pub(contract.SPEED, TwistStamped), pub(contract.AERO, WrenchStamped)
         self.pub_diag = pub(contract.DIAGNOSTICS, DiagnosticArray)
         self.io = io_node(self)
         self.rejects = Rejects(self.get_logger())
-        self.sub_clock = self.io.create_subscription(Clock, contract.local(contract.CLOCK), lambda m: None,
-                                                     qos_for(contract.CLOCK, "lockstep"), raw=True)
-        self.loop_decl = lockstep.LoopListener(self.io, self.rejects)
-        self.loop = WaitLoop(self.io, [self.sub_clock, self.loop_decl.sub])
+        # the run's time: the stamps of its gaps (sensor-data QoS, taken raw, only the header read)
+        self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS), lambda m: None,
+                                                    qos_for(contract.GAPS, "lockstep"), raw=True)
+        self.loop_decl = lockstep.LoopListener(self.io, self.rejects, P["run_id"])
+        self.c_gaps = None        # the run's gaps (frame_id = its identity), once declared
+        self.loop = WaitLoop(self.io, [self.sub_gaps, self.loop_decl.sub])
         # /clock comes every step; the samples go out lead_periods ahead, so the node can read
         # the clock in batches (at most a quarter of the lead at the measured sim-time rate)
         self.batch = Batcher(P["batch_period_s"], self.lead.lead * self.period_ns * 1e-9)
-        self.m_speed = Float64()
+        self.m_speed = TwistStamped()
         self.m_aero = WrenchStamped()
-        self.m_aero.header.frame_id = "car_body"
         self.last_clock_ns = None
         self.create_timer(1.0, self._diagnostics)       # served by the parameter-service thread
 
@@ -79,11 +86,12 @@ class AeroNode(Node):
         t = t_ns * 1e-9
         v = self.profile.speed_mps(t)
         load = aero_load(self.params, v, self.cl, self.cth)
-        self.m_speed.data = v
+        self.m_speed.twist.linear.x = v
+        set_stamp(self.m_speed.header.stamp, t_ns)
         set_stamp(self.m_aero.header.stamp, t_ns)
         self.m_aero.wrench.force.z = load.lift
         self.m_aero.wrench.torque.y = load.moment
-        self.pub_speed.publish(self.m_speed)     # first: the plant pairs it with the next load
+        self.pub_speed.publish(self.m_speed)     # first: a consumer pairs them by stamp
         self.pub_aero.publish(self.m_aero)
 
     def publish_until(self, t_ns: int):
@@ -92,7 +100,16 @@ class AeroNode(Node):
             self.publish_at(m * self.period_ns)
 
     def _on_loop(self) -> bool:
-        """The plant declared its loop: the vehicle of Eq. 4. True once there is one."""
+        """The plant declared its loop: the vehicle of Eq. 4 and the run identity. True once there
+        is one."""
+        run = self.loop_decl.declaration.run
+        if self.c_gaps is None or self.c_gaps.frame_id != run:
+            if self.c_gaps is not None:
+                self.lead.next_m = 0          # a new run: its samples from t_0 again
+            self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=run)
+            self.m_speed.header.frame_id = self.m_aero.header.frame_id = run
+            if self.params is not None:
+                self.publish_until(0)
         try:
             self.params = load_vehicle_params(self.loop_decl.declaration.vehicle_file or None)
         except MaglevError as exc:
@@ -106,20 +123,26 @@ class AeroNode(Node):
             if ready and self.loop_decl.poll():
                 self._on_loop()
             if ready:
-                take_raw(self.sub_clock, Clock)     # a clock already running: nothing to lead yet
-        self.publish_until(0)          # t_0 .. t_lead before any clock (latched for late joiners)
+                take_raw(self.sub_gaps, JointState)   # steps already running: nothing to lead yet
+        self.publish_until(0)          # t_0 .. t_lead before any step (latched for late joiners)
         while True:
             got = self.loop.wait(0.5)
             last = None
             if got:
                 if self.loop_decl.sub.handle.pointer in got and self.loop_decl.poll():
                     self._on_loop()
-                for raw in take_raw(self.sub_clock, Clock):
+                for raw in take_raw(self.sub_gaps, JointState):
+                    if not self.c_gaps.frame_ok(raw):
+                        self.rejects.ignore(contract.GAPS, "another run")
+                        continue
                     try:
-                        last = ClockCodec.decode(raw)
+                        sec, nsec = struct.unpack_from("<iI", raw, 4)
                     except struct.error as exc:       # a truncated message
-                        self.rejects.reject(contract.CLOCK, "malformed message",
+                        self.rejects.reject(contract.GAPS, "malformed message",
                                             f"{len(raw)} bytes: {type(exc).__name__}")
+                        continue
+                    ns = sec * 1_000_000_000 + nsec
+                    last = ns if last is None else max(last, ns)
             if last is None:
                 continue
             self.last_clock_ns = last
@@ -133,11 +156,13 @@ class AeroNode(Node):
             msg += f"; rejected {self.rejects.total} messages"
         vals = {"samples_published": self.next_m, "lead_periods": self.lead.lead,
                 "have_loop_declaration": self.params is not None,
-                "last_clock_s": None if self.last_clock_ns is None else self.last_clock_ns * 1e-9,
-                "rejected_total": self.rejects.total}
+                "last_step_s": None if self.last_clock_ns is None else self.last_clock_ns * 1e-9,
+                "rejected_total": self.rejects.total, "ignored_total": self.rejects.ignored_total,
+                "run_id": self.loop_decl.run or ""}
         for (topic, reason), n in list(self.rejects.counts.items()):
             vals[f"rejected {topic} {reason}"] = n
         arr = DiagnosticArray()
+        arr.header.frame_id = self.loop_decl.run or ""
         if self.last_clock_ns is not None:
             set_stamp(arr.header.stamp, self.last_clock_ns)
         arr.status = [diagnostic_status("maglev aero", self.get_name(), level, msg, vals)]

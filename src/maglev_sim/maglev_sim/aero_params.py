@@ -1,7 +1,7 @@
 """The aero node's parameter table (``maglev_aero``): the speed profile, the coefficients and
 the publishing of the stamped load (maglev_interfaces.parameters)."""
 from maglev_interfaces import contract
-from maglev_interfaces.parameters import Param, ParameterTable
+from maglev_interfaces.parameters import Param, ParameterTable, run_id_param
 
 AERO = ParameterTable("maglev_aero", [
     Param("profile", "string", "constant", "speed profile", choices=("constant", "ramp", "table")),
@@ -21,4 +21,5 @@ AERO = ParameterTable("maglev_aero", [
           "the latest /clock", range=(1, 100000)),
     Param("batch_period_s", "double", 0.005, "nap after reading /clock (at most a quarter of the "
           "lead at the measured rate)", unit="s (wall)", range=(0.0, 1.0)),
+    run_id_param(),
 ], summary="publishes the speed and the steady aerodynamic load (Eq. 4), stamped ahead of /clock")

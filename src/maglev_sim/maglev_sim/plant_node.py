@@ -24,30 +24,26 @@ loop's subscriptions live on a companion node ``maglev_plant_io``.
 """
 from __future__ import annotations
 
-import bisect
 import collections
 import gc
-import math
 import sys
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
 
 from maglev_core import model as core_model
 from maglev_core.errors import MaglevError
-from maglev_core.model import AeroLoad
 from maglev_core.model.params import load_vehicle_params
 from maglev_core.model.plant import STOP_TOLERANCE_M, make_plant
 from maglev_core.ride import guideway
-from maglev_interfaces import contract, lockstep
-from maglev_interfaces.codecs import ClockCodec, JointStateCodec, set_stamp, stamp_to_ns
+from maglev_interfaces import contract, identity, lockstep
+from maglev_interfaces.codecs import ClockCodec, JointStateCodec, set_stamp
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, ros_domain, run_node, stop_requested,
@@ -63,13 +59,24 @@ EXIT_TIMEOUT = 3
 EXIT_DIVERGED = 4
 
 
+#: the plant looks for another plant or clock on its domain for at least this long (wall s, from
+#: its creation) before step 0: discovery on a loopback domain completes well within it, and a
+#: run's start-up with a monitor or recorder takes longer anyway
+NEIGHBOUR_SETTLE_S = 1.0
+
+
 class PlantError(MaglevError, RuntimeError):
     """A plant that cannot start or go on (the message names the parameter, topic or input)."""
+
+
+class NeighbourError(PlantError):
+    """Another plant or clock is on the domain at start: this run does not start (exit 2)."""
 
 
 class PlantNode(Node):
     def __init__(self):
         super().__init__("maglev_plant")
+        self._created = time.monotonic()
         P = declare_table(self, PLANT)
         self.vehicle_file, self.model_kind, self.mode = P["vehicle_file"], P["model"], P["mode"]
         if self.vehicle_file:
@@ -83,6 +90,11 @@ class PlantNode(Node):
         self.stop_on_lock, self.history_file = P["stop_on_lock_s"], P["history_file"]
         self.diag_period, self.rtf_target = P["diagnostics_period_s"], P["real_time_factor"]
         self.ack_from = [a for a in P["ack_from"] if a]
+        try:
+            # the run identity every message of this run carries (maglev_interfaces.identity)
+            self.run_id = identity.check_run_id(P["run_id"]) or identity.new_run_id()
+        except ValueError as exc:
+            raise PlantError(str(exc)) from None
         guideway_json = P["guideway_json"]
         self.add_on_set_parameters_callback(self._on_params)
         self.params = load_vehicle_params(self.vehicle_file or None)
@@ -106,7 +118,8 @@ class PlantNode(Node):
         # the loop's run-wide facts, declared (latched) for every other node
         self.pub_loop = lockstep.loop_publisher(self)
         lockstep.publish_loop(self.pub_loop, lockstep.LoopDeclaration(
-            self.rate, self.delay_samples, self.vehicle_file, self.model_kind, self.get_fully_qualified_name()))
+            self.rate, self.delay_samples, self.vehicle_file, self.model_kind, self.get_fully_qualified_name(),
+            self.run_id))
         pub = lambda t: self.create_publisher(JointState if t != contract.CLOCK else Clock,  # noqa: E731
                                               contract.local(t), qos_for(t, "publisher"))
         self.pub_gaps, self.pub_clock, self.pub_cur = pub(contract.GAPS), pub(contract.CLOCK), pub(contract.CURRENTS)
@@ -118,30 +131,33 @@ class PlantNode(Node):
         noop = lambda m: None  # noqa: E731 - messages are taken in the loop
         self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO), noop,
                                                     qos_for(contract.AERO, "lockstep"))
-        self.sub_speed = self.io.create_subscription(Float64, contract.local(contract.SPEED), noop,
+        self.sub_speed = self.io.create_subscription(TwistStamped, contract.local(contract.SPEED), noop,
                                                      qos_for(contract.SPEED, "lockstep"))
         self.rejects = Rejects(self.get_logger())
         self.server = lockstep.StepServer(
             self, self.io, self.pub_gaps, self.rate, self.ack_from, P["ack_window_steps"],
             P["stall_republish_s"], self.voltage_timeout, self.startup_timeout, self.rejects,
-            extra_subscriptions=[self.sub_aero, self.sub_speed])
+            extra_subscriptions=[self.sub_aero, self.sub_speed], run=self.run_id)
         self.server.on_inputs = self._drain_aero
         # SIGINT/SIGTERM only set a flag (run_node(own_signals=True)): the loop ends between
         # two steps, so the history, the counts and what was published agree
         self.server.stop = stop_requested
         self.speed = 0.0
         self.load = None
-        # stamped inputs: load_t (ns, increasing), loads, speeds; the index applied now
-        self.load_t, self.loads, self.speeds = [], [], []
+        # stamped inputs (this run's, paired by stamp); the index applied now
+        self.inputs = lockstep.StampedInputs(self.rejects, lambda f: f == self.run_id)
         self._load_i = None
-        self._q_aero, self._q_speed = collections.deque(), collections.deque()
         self._v_queue = collections.deque()   # delay_samples: answers not applied yet
         # hot topics go out as raw CDR patched into templates (same bytes as publish(msg))
         self.c_clock = ClockCodec()
-        self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"))
-        self.c_cur = JointStateCodec(self.names, fields=("effort",))
-        self.c_gw = JointStateCodec(self.names, fields=("position", "velocity"))
-        self.c_body = JointStateCodec(list(contract.CAR_BODY_NAMES), fields=("position", "velocity", "effort"))
+        run = self.run_id
+        self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=run)
+        self.c_cur = JointStateCodec(self.names, fields=("effort",), frame_id=run)
+        self.c_gw = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=run)
+        self.c_body = JointStateCodec(list(contract.CAR_BODY_NAMES), fields=("position", "velocity", "effort"),
+                                      frame_id=run)
+        self.neighbours = {}       # topic -> nodes of another run publishing on this run's topics
+        self._next_watch = 0.0
         self.n_published = 0       # steps published (each: /clock, gaps, currents once)
         self.step = 0
         self.lock_since = None
@@ -197,50 +213,82 @@ class PlantNode(Node):
 
     # ---- inputs -----------------------------------------------------------
     def _drain_aero(self):
-        """Take speed and aero; pair each load with the speed published just before it (the aero
-        node sends them in that order, both reliable)."""
-        for m in take_all(self.sub_speed, Float64):
-            if math.isfinite(m.data) and m.data >= 0:
-                self._q_speed.append(float(m.data))
-            else:
-                self.rejects.reject(contract.SPEED, "non-finite or negative speed", repr(m.data))
-                self._q_speed.append(None)
+        """Take this run's speed and load samples (paired by stamp; another run's ignored, a bad
+        one rejected, both counted: lockstep.StampedInputs)."""
+        now = self.step * self.T_ns
+        for m in take_all(self.sub_speed, TwistStamped):
+            self.inputs.add_speed(m, now)
         for m in take_all(self.sub_aero, WrenchStamped):
-            self._q_aero.append(m)
-        while self._q_aero and self._q_speed:
-            m, v = self._q_aero.popleft(), self._q_speed.popleft()
-            lift, mom = m.wrench.force.z, m.wrench.torque.y
-            if not (math.isfinite(lift) and math.isfinite(mom)):
-                self.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
-                continue
-            t = stamp_to_ns(m.header.stamp)
-            if self.load_t and t <= self.load_t[-1]:
-                continue            # a sample again (late-joiner replay of the latched history)
-            self.load_t.append(t)
-            self.loads.append(AeroLoad(float(lift), float(mom)))
-            self.speeds.append(self.speeds[-1] if v is None and self.speeds else (v or 0.0))
-        if self.load is None and self.load_t and self.load_t[0] <= 0:
-            self.load = self.loads[0]
-            self.speed = self.speeds[0]
+            self.inputs.add_load(m, now)
+        inp = self.inputs
+        if self.load is None and inp.t and inp.t[0] <= 0:
+            self.load = inp.loads[0]
+            self.speed = inp.speeds[0]
 
     def horizon_ok(self, t_ns) -> bool:
         """Whether the input for t_ns is known: a sample stamped at or after it has arrived."""
-        return bool(self.load_t) and self.load_t[-1] >= t_ns and self.load_t[0] <= t_ns
+        return self.inputs.known(t_ns)
 
     def apply_inputs(self, t_ns):
         """The load and speed stamped at or before t_ns take effect (for step k at t_k)."""
-        i = bisect.bisect_right(self.load_t, t_ns) - 1
+        inp = self.inputs
+        i = inp.at(t_ns)
         if i < 0:
             return
         if i != self._load_i:
             self._load_i = i
-            self.load = self.loads[i]
-            self.speed = self.speeds[i]
+            self.load = inp.loads[i]
+            self.speed = inp.speeds[i]
             self.plant.set_load(self.load)
             self.plant.set_speed(self.speed)    # carries the car body along the guideway
-        if i > 512:             # forget what can no longer apply
-            del self.load_t[:i], self.loads[:i], self.speeds[:i]
-            self._load_i = 0
+        self._load_i = inp.forget_before(i)     # forget what can no longer apply
+
+    # ---- neighbours ----------------------------------------------------------
+    #: the topics only this run's plant publishes
+    OWN_TOPICS = (contract.CLOCK, contract.GAPS, contract.CURRENTS, contract.LOOP, contract.GUIDEWAY,
+                  contract.CAR_BODY)
+
+    def foreign_publishers(self) -> dict:
+        """Topic -> the nodes other than this plant that publish on a topic only the plant
+        publishes (another plant, another clock: a replay, a second run, a tool)."""
+        mine = {contract.CLOCK, contract.GAPS, contract.CURRENTS, contract.LOOP}
+        if self.pub_gw is not None:
+            mine.add(contract.GUIDEWAY)
+        if self.pub_body is not None:
+            mine.add(contract.CAR_BODY)
+        me = (self.get_namespace(), self.get_name())
+        out = {}
+        for topic in self.OWN_TOPICS:
+            try:
+                infos = self.io.get_publishers_info_by_topic(self.io.resolve_topic_name(contract.local(topic)))
+            except Exception:  # noqa: BLE001 - counted by the server's queries; never fatal here
+                self.server.graph_errors += 1
+                continue
+            # this plant has one publisher on each topic it publishes; any other endpoint is
+            # someone else's (another plant of the same name too: names are not unique on a domain)
+            others = [i for i in infos]
+            if topic in mine:
+                for n, i in enumerate(others):
+                    if (i.node_namespace, i.node_name) == me:
+                        del others[n]
+                        break
+            if others:
+                out[topic] = sorted({(i.node_namespace.rstrip("/") + "/" + i.node_name) for i in others})
+        return out
+
+    def watch_neighbours(self):
+        """Every diagnostics period: name the publishers of another run on this run's topics (their
+        messages carry another identity and are ignored by this run's nodes)."""
+        now = time.monotonic()
+        if now < self._next_watch:
+            return
+        self._next_watch = now + max(self.diag_period, 1.0)
+        for topic, nodes in self.foreign_publishers().items():
+            new = [n for n in nodes if n not in self.neighbours.get(topic, [])]
+            if new:
+                self.neighbours[topic] = sorted(set(self.neighbours.get(topic, [])) | set(new))
+                self.get_logger().warning(f"another publisher on {topic}: {', '.join(new)} "
+                                          f"({ros_domain()}); its messages are not this run's and are ignored")
 
     # ---- outputs ----------------------------------------------------------
     def publish_step(self, t_ns, new_step=True):
@@ -283,14 +331,22 @@ class PlantNode(Node):
         if self.error:
             level = DiagnosticStatus.ERROR
             msg = self.error
+        if self.neighbours:
+            level = max(level, DiagnosticStatus.WARN)
+            msg += ", other publishers on this run's topics: " + "; ".join(
+                f"{t}: {', '.join(n)}" for t, n in self.neighbours.items())
         vals = {"step": self.step, "sim_time_s": self.plant.time, "model": self.model_kind,
+                "run_id": self.run_id, "ignored_total": self.rejects.ignored_total,
                 "republished_steps": self.server.republish_count,
                 "mode": self.mode, "rejected_total": self.rejects.total,
                 "graph_query_errors": self.server.graph_errors,
                 "locked_magnets": ",".join(self.locked_magnets)}
         for (topic, reason), n in self.rejects.counts.items():
             vals[f"rejected {topic} {reason}"] = n
+        for (topic, reason), n in self.rejects.ignored.items():
+            vals[f"ignored {topic} {reason}"] = n
         arr = DiagnosticArray()
+        arr.header.frame_id = self.run_id
         set_stamp(arr.header.stamp, self.step * self.T_ns)
         arr.status = [diagnostic_status("maglev plant", "maglev_plant", level, msg, vals)]
         if self.context.ok():
@@ -298,19 +354,30 @@ class PlantNode(Node):
 
     # ---- run --------------------------------------------------------------
     def _wait_startup(self):
-        """Wait for the participants (by name) and the load stamped 0."""
+        """Wait for the participants (by name) and the load stamped 0; refuse to start beside
+        another plant or clock."""
         t0 = time.monotonic()
+        first_seen = None
         while True:
             if stop_requested():
                 raise lockstep.Interrupted
             self.server.loop.wait(0.02)
             self.server.take_progress()
             self._drain_aero()
+            others = self.foreign_publishers()
+            if others and first_seen is None:
+                first_seen = time.monotonic()
+            unnamed = any("_NODE_NAME_UNKNOWN_" in n for v in others.values() for n in v)
+            if others and (not unnamed or time.monotonic() - first_seen > NEIGHBOUR_SETTLE_S):
+                # (an endpoint is discovered before its node's name: wait a moment to name it)
+                raise NeighbourError("another plant or clock is on this domain (" + ros_domain() + "): "
+                                 + "; ".join(f"{t} is published by {', '.join(n)}" for t, n in others.items())
+                                 + "; stop it or give this run another ROS_DOMAIN_ID")
             what = self.server.unready(self.step_publishers())
             if self.load is None:
-                what.append(f"no message on {contract.AERO} stamped 0" if self.load_t
-                            else f"no message on {contract.AERO}")
-            if not what:
+                what.append(f"no message on {contract.AERO} stamped 0" if self.inputs.t
+                            else f"no message on {contract.AERO} of this run ({self.run_id})")
+            if not what and not others and time.monotonic() - self._created >= NEIGHBOUR_SETTLE_S:
                 break
             if time.monotonic() - t0 > self.startup_timeout:
                 subs = [(self.server.v_topics[j], self.server.sub_v[j]) for j in self.server.frames
@@ -342,9 +409,10 @@ class PlantNode(Node):
         except PlantError as exc:
             self.error = str(exc)
             self.get_logger().error(self.error)
-            self.status = "startup failed"
+            refused = isinstance(exc, NeighbourError)
+            self.status = "startup refused: another plant on the domain" if refused else "startup failed"
             self._diagnostics(force=True)
-            return EXIT_TIMEOUT
+            return EXIT_CONFIG if refused else EXIT_TIMEOUT
         steps = int(round(self.duration * self.rate)) if self.duration > 0 else None
         self.get_logger().info(
             f"running {self.model_kind} plant, {self.mode}, {self.rate:g} Hz"
@@ -417,7 +485,9 @@ class PlantNode(Node):
 
     def _open_step(self, k, t_ns):
         """Before step k: the window and the load stamped for t_k; a pause of the participants
-        pauses the loop, and pacing goes on from now."""
+        pauses the loop, and pacing goes on from now. The stamped inputs are taken every step
+        (a neighbour flooding their topics must not overrun the reader's queue)."""
+        self._drain_aero()
         waited = self.server.wait_window(k, lambda: self.horizon_ok(t_ns), max(self.voltage_timeout, 5.0))
         if waited > lockstep.PACE_SLACK_S and self.pace_origin is not None:
             self.pace_origin += waited
@@ -454,6 +524,7 @@ class PlantNode(Node):
             if not self.check_state():
                 break
             self._diagnostics()
+            self.watch_neighbours()
         t_ns = k * self.T_ns
         self._open_step(k, t_ns)
         self.apply_inputs(t_ns)
@@ -480,7 +551,10 @@ class PlantNode(Node):
                 "republished_at_s": sorted(ns * 1e-9 for ns in s.republished)[:200],
                 "delay_samples": self.delay_samples, "ack_from": self.ack_from,
                 "ack_window_steps": s.ack_window, "ack_wait_s": s.ack_wait_s,
-                "ack_waits": s.ack_waits, "stale_acknowledgements": s.stale_acks,
+                "ack_waits": s.ack_waits,
+                "stale_acknowledgements": s.stale_acks,
+                "run_id": self.run_id, "ignored": self.rejects.ignored_dict(),
+                "ignored_total": self.rejects.ignored_total, "neighbours": self.neighbours,
                 "graph_query_errors": s.graph_errors,
                 "acknowledged_s": {a: ns * 1e-9 for a, ns in s.acked.items()},
                 "real_time_factor_target": self.rtf_target,

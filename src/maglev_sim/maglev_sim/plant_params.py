@@ -3,7 +3,7 @@ defaults, ranges, units and descriptions (maglev_interfaces.parameters). The pla
 loop's run-wide facts (``owner``): the control rate, the computation delay, the vehicle file
 and the model, which it declares on ``/maglev/loop`` for every other node."""
 from maglev_interfaces import contract
-from maglev_interfaces.parameters import Param, ParameterTable
+from maglev_interfaces.parameters import Param, ParameterTable, run_id_param
 
 #: the control (and plant step) rates a run, a scenario and the maglev CLI accept (Hz): below
 #: 1 Hz nothing about a maglev loop is meaningful, above 20 kHz the sampled loop is the
@@ -57,4 +57,5 @@ PLANT = ParameterTable("maglev_plant", [
           "tabulate", unit="s", range=(0.0, 1e9)),
     Param("publish_car_body", "bool", False, "publish /maglev/car_body every step (always with a "
           "guideway)"),
+    run_id_param(plant=True),
 ], summary="integrates the 36-state vehicle and serves the lock-step loop")

@@ -15,6 +15,13 @@ time (see :mod:`maglev_log.mcap_log` for the file layout). BEST_EFFORT topics
 are read RELIABLE with a deep queue (``sensor_depth``, default 10000 = 10 s at 1 kHz;
 REP 2003: the plant publishes them reliable).
 
+Only this run's messages (maglev_interfaces.identity): a message of a contract topic that
+carries another run's identity is not recorded, and counted (``ignored``). The run is
+``run_id`` (``maglev run`` gives it), or else the one of the latest ``/maglev/loop``
+declaration (everything before the first). ``/clock`` is not subscribed: the log's ``/clock``
+is the run's, written from the stamp of every gaps message recorded (the plant publishes
+``/clock`` with that time each step), so another clock on the domain never enters the log.
+
 Lossless by design: the recorder acknowledges on ``/maglev/progress`` (std_msgs/Header,
 frame_id = its node name, stamp = the oldest of the latest stamps it has taken on /clock,
 the gaps, the currents and each frame's voltages) after every batch, and a plant started
@@ -53,7 +60,7 @@ import struct as _struct
 
 
 from maglev_core import jsonio
-from maglev_interfaces import contract
+from maglev_interfaces import contract, identity
 from maglev_log import mcap_log
 from maglev_interfaces import lockstep
 from maglev_interfaces.codecs import set_stamp
@@ -75,6 +82,11 @@ class RecorderError(MaglevError, ValueError):
     pass
 
 
+#: the types whose header.frame_id is the run identity
+_FRAMED = ("sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/TwistStamped",
+           "diagnostic_msgs/msg/DiagnosticArray")
+
+
 def _offered_profile(qos) -> dict:
     """An rclpy QoSProfile (as offered by a publisher) in rosbag2's YAML spelling."""
     rel, dur = policy_names(qos)
@@ -90,7 +102,7 @@ def _offered_profile(qos) -> dict:
 
 class _Topic:
     __slots__ = ("name", "type", "msg_class", "sub", "qos_class", "request", "rec", "count",
-                 "last_seq", "lost", "last_stamp", "stamped")
+                 "last_seq", "lost", "last_stamp", "stamped", "contract", "framed")
 
     def __init__(self, name, type_name, msg_class, qos_class, request):
         self.name, self.type, self.msg_class = name, type_name, msg_class
@@ -103,6 +115,9 @@ class _Topic:
         self.last_stamp = -1
         # the lock-step streams carry the sim time in bytes 4..12 of their CDR (Clock, Header)
         self.stamped = qos_class == "sensor"
+        self.contract = False     # a contract topic: only this run's messages are recorded
+        # its run identity is the header's frame_id (a fast byte comparison)
+        self.framed = type_name in _FRAMED
 
 
 class RecorderNode(Node):
@@ -130,7 +145,14 @@ class RecorderNode(Node):
             raise RecorderError(f"parameter output/compression/chunk_size_bytes: {exc}") from exc
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos_for(contract.DIAGNOSTICS, "publisher"))
-        self.ack = lockstep.Acknowledger(self, period_s=P["ack_period_s"])
+        try:
+            self.fixed_run = identity.check_run_id(P["run_id"])
+        except ValueError as exc:
+            raise RecorderError(str(exc)) from None
+        self.run = self.fixed_run or None   # the run recorded (None: everything, until declared)
+        self._frame_block = None
+        self.ack = lockstep.Acknowledger(self, period_s=P["ack_period_s"], run=self.fixed_run)
+        self._set_run(self.run)
         self.io = io_node(self)
         self.rejects = Rejects(self.get_logger())
         self.topics = {}          # fully qualified name -> _Topic
@@ -138,11 +160,24 @@ class RecorderNode(Node):
         self._loop = None
         self._skipped = {}        # topics seen but not recordable: name -> reason
         self.drain_error = None   # why taking the last messages at close failed, if it did
+        self.clock = None         # the run's /clock, written from the gaps recorded
+        self._gaps_name = self.resolve_topic_name(contract.local(contract.GAPS))
+        self._loop_name = self.resolve_topic_name(contract.local(contract.LOOP))
         for topic, type_name in contract.all_topics().items():
             name = self.resolve_topic_name(contract.local(topic))
-            if self._wanted(name):
-                cls = contract.qos_class(topic) or "reliable"
-                self._subscribe(name, type_name, self._contract_request(cls, name), cls)
+            if not self._wanted(name):
+                continue
+            cls = contract.qos_class(topic) or "reliable"
+            if topic == contract.CLOCK:
+                self.clock = _Topic(name, type_name, None, cls, self._contract_request(cls, name))
+                self.clock.contract = True
+                self.topics[name] = self.clock
+                from maglev_interfaces.codecs import ClockCodec
+                self._clock_codec = ClockCodec()
+                continue
+            self._subscribe(name, type_name, self._contract_request(cls, name), cls)
+            if name in self.topics:
+                self.topics[name].contract = True
         self._rebuild_loop()
         self._lower_main_thread()
         self.get_logger().info(f"recording to {self.writer.path} ({len(self.topics)} topics so far)")
@@ -208,14 +243,39 @@ class RecorderNode(Node):
     def _rebuild_loop(self):
         if self._loop is not None:
             self._loop.destroy()
-        self._loop = WaitLoop(self.io, [t.sub for t in self.topics.values()])
+        self._loop = WaitLoop(self.io, [t.sub for t in self.topics.values() if t.sub is not None])
+
+    # ---- the run recorded ---------------------------------------------------
+    def _set_run(self, run):
+        self.run = run
+        self._frame_block = None if run is None else (
+            _struct.pack("<I", len(run.encode()) + 1) + run.encode() + b"\0")
+        if run is not None:
+            self.ack.set_run(run)
+
+    def _ours(self, t: _Topic, data) -> bool:
+        """Whether a contract topic's message is this run's (and follow a new declared run)."""
+        if t.name == self._loop_name:
+            rid = identity.identity_of(t.type, data)
+            if self.fixed_run:
+                return rid == self.fixed_run
+            if rid is not None and rid != self.run:
+                self._set_run(rid)
+            return True
+        if self.run is None:
+            return True
+        if t.framed:
+            fb = self._frame_block
+            return data[12:12 + len(fb)] == fb
+        rid = identity.identity_of(t.type, data)
+        return rid is None or rid == self.run
 
     def _adapt(self):
         """A contract stream read RELIABLE whose publisher offers BEST_EFFORT (a controller may
         publish its voltages so) would not match: read it best effort from then on."""
         changed = False
         for t in list(self.topics.values()):
-            if t.request["reliability"] != "reliable" or t.qos_class != "sensor":
+            if t.request["reliability"] != "reliable" or t.qos_class != "sensor" or t.sub is None:
                 continue
             try:
                 infos = self.io.get_publishers_info_by_topic(t.name)
@@ -262,7 +322,7 @@ class RecorderNode(Node):
         """The channel of a topic, made at its first message with the publishers' offered QoS."""
         profiles, type_hash = [], ""
         try:
-            for p in self.get_publishers_info_by_topic(t.name):
+            for p in ([] if t is self.clock else self.get_publishers_info_by_topic(t.name)):
                 profiles.append(_offered_profile(p.qos_profile))
                 type_hash = type_hash or str(getattr(p, "topic_type_hash", "") or "")
         except Exception as exc:  # noqa: BLE001 - a graph query failing at shutdown
@@ -277,6 +337,8 @@ class RecorderNode(Node):
     def _take(self, t: _Topic, batch: list) -> int:
         """Append every message waiting on ``t`` to ``batch`` as (receive time, topic, data,
         source time, sequence)."""
+        if t.sub is None:
+            return 0
         take = t.sub.handle.take_message
         cls = t.msg_class
         n = 0
@@ -285,6 +347,9 @@ class RecorderNode(Node):
             if r is None:
                 break
             data, info = r
+            if t.contract and not self._ours(t, data):
+                self.rejects.ignore(t.name, "another run")
+                continue
             recv = info.get("received_timestamp") or time.time_ns()
             seq = info.get("publication_sequence_number") or 0
             batch.append((recv, n, t, data, info.get("source_timestamp") or recv, seq))
@@ -301,8 +366,19 @@ class RecorderNode(Node):
                     ns = sec * 1_000_000_000 + nsec
                     if ns > t.last_stamp:
                         t.last_stamp = ns
+                    if self.clock is not None and t.name == self._gaps_name:
+                        self._clock_of(ns, recv, batch, n)
         t.count += n
         return n
+
+    def _clock_of(self, ns, recv, batch, n):
+        """The run's /clock at a step (the gaps stamp), as the plant publishes it (just after
+        the gaps)."""
+        c = self.clock
+        batch.append((recv, n - 0.5, c, self._clock_codec.encode(ns), recv, c.count + 1))
+        c.count += 1
+        if ns > c.last_stamp:
+            c.last_stamp = ns
 
     def _ack(self, force=False):
         """Acknowledge the oldest latest stamp over the lock-step streams taken so far."""
@@ -330,6 +406,9 @@ class RecorderNode(Node):
             self._skipped[t.name] = why
             self.get_logger().warning(f"cannot record {t.name}: {why}")
             del self.topics[t.name]
+            if t is self.clock:
+                self.clock = None
+                return
             self._by_ptr.pop(t.sub.handle.pointer, None)
             self.io.destroy_subscription(t.sub)
             self._rebuild_loop()
@@ -384,6 +463,7 @@ class RecorderNode(Node):
                            for n, t in sorted(self.topics.items()) if t.count},
                 "lost": {n: t.lost for n, t in sorted(self.topics.items()) if t.lost},
                 "drain_error": self.drain_error, "rejected": self.rejects.as_dict(),
+                "ignored": self.rejects.ignored_dict(), "run_id": self.run,
                 "acknowledged_s": self.ack.acked_ns * 1e-9 if self.ack.acked_ns >= 0 else None,
                 "subscribed": sorted(self.topics), "not_recorded": dict(self._skipped),
                 "publishers": self._publisher_counts(),
@@ -393,6 +473,8 @@ class RecorderNode(Node):
         """Matched publishers per subscribed topic (``maglev run`` waits on these)."""
         out = {}
         for n, t in self.topics.items():
+            if t.sub is None:
+                continue          # written, not subscribed (the run's /clock)
             try:
                 out[n] = t.sub.get_publisher_count()
             except Exception:  # noqa: BLE001 - after shutdown
@@ -421,6 +503,7 @@ class RecorderNode(Node):
                 **{f"lost {n}": v for n, v in st["lost"].items()},
                 **{f"count {n}": v["count"] for n, v in st["topics"].items()}}
         arr = DiagnosticArray()
+        arr.header.frame_id = self.run or ""
         set_stamp(arr.header.stamp, time.time_ns())
         arr.status = [diagnostic_status(STATUS_NAME, "maglev_recorder", level, msg, vals)]
         if self.context.ok():

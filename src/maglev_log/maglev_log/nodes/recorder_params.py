@@ -1,5 +1,5 @@
 """The recorder's parameter table (``maglev_recorder``)."""
-from maglev_interfaces.parameters import Param, ParameterTable
+from maglev_interfaces.parameters import Param, ParameterTable, run_id_param
 
 #: the topics recorded by default (regexes of fully qualified names)
 DEFAULT_INCLUDE = [r"(/.+)?/maglev/.*", r"/diagnostics", r"/clock"]
@@ -26,4 +26,5 @@ RECORDER = ParameterTable("maglev_recorder", [
           "every batch); the last batch is always acknowledged", unit="s (wall)", range=(0.0, 1e6)),
     Param("diagnostics_period_s", "double", 1.0, "period of /diagnostics", unit="s (wall)",
           range=(0.0, 1e6), exclusive_low=True),
+    run_id_param(),
 ], summary="records every contract topic to a rosbag2-style MCAP bag, losslessly")
