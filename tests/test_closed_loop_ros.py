@@ -344,3 +344,20 @@ def test_controller_gains_at_runtime(install_dir):
         rclpy.shutdown()
         p.send_signal(signal.SIGINT)
         p.wait(timeout=10)
+
+
+def test_a_diverged_state_is_an_error_with_valid_json(maglev_exe, tmp_path):
+    """Issue 26 case 16: a loop that diverges (the linear plant, kp = 1e7, kd = 0: a sampled-loop
+    pole far outside the unit circle) stops when the state is no longer finite: the plant exits 4,
+    maglev run 2 naming it, and summary.json is valid JSON (no bare NaN)."""
+    sc = scenario(400.0, 0.6, 1.0e7, 0.0, model="linear", duration=5.0)
+    sc["plant"]["stop_on_lock_s"] = None          # never stop at the stop: the linear state grows on
+    p, out = run(maglev_exe, tmp_path, sc, "div", check=False)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert "diverged" in p.stderr, p.stderr
+
+    def no_nan(x):
+        raise AssertionError(f"not JSON: {x}")
+    s = json.loads((out / "summary.json").read_text(), parse_constant=no_nan)
+    assert s["plant_exit_code"] == 4 and s["plant_status"] == "stopped: state diverged", s
+    assert 0 < s["steps"] < 5000

@@ -194,3 +194,29 @@ def test_analyze_log_with_guideway(tmp_path):
     plain = write_synthetic_log(tmp_path / "plain", duration_s=3.0, speed_kmh=300.0, with_monitor=False)
     rep2, _ = analyze_log_file(plain["path"], tmp_path / "out2", plots=False)
     assert rep2.ride is None
+
+
+@pytest.mark.parametrize("f0", [1.0, 1.5, 1.13, 2.37, 4.9, 7.3])
+def test_a_sinusoids_index_does_not_depend_on_where_its_frequency_falls(f0):
+    """Issue 26 case 18: a 0.2 m/s^2 RMS sinusoid (20 s at 1 kHz) reads the W_z of its one line
+    (sperling_index at f0, amplitude 0.2 sqrt 2) within 0.1 %, on the 0.2 Hz lines of the 5 s
+    records (1.0, 4.9) or between them (1.5 read 2.14 before); ISO a_w = W_k(f0) 0.2 within 0.5 %."""
+    t = np.arange(0.0, 20.0, 1e-3)
+    a = 0.2 * math.sqrt(2.0) * np.sin(2 * math.pi * f0 * t + 0.3)
+    ix = ride.indices_from_signal(t, a)
+    assert ix.sperling_wz == pytest.approx(ride.sperling_index(f0, 0.2 * math.sqrt(2.0)), rel=1e-3)
+    assert ix.iso_aw_mps2 == pytest.approx(0.2 * float(ride.iso_weighting(f0)), rel=5e-3)
+
+
+def test_two_tones_and_noise_read_as_their_lines():
+    """Two tones off the lines over a weak broadband floor: W_z within 1 % of the two lines' (the
+    floor adds its own small share, bounded here by the index of the floor alone)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 40.0, 1e-3)
+    a1, a2 = 0.15, 0.08
+    floor = 0.005 * rng.standard_normal(len(t))
+    a = a1 * np.sin(2 * math.pi * 1.33 * t) + a2 * np.sin(2 * math.pi * 6.71 * t + 1.0) + floor
+    lines = ride.sperling_index([1.33, 6.71], [a1, a2])
+    wz = ride.indices_from_signal(t, a).sperling_wz
+    wz_floor = ride.indices_from_signal(t, floor).sperling_wz
+    assert lines <= wz * 1.01 and wz ** 10 <= (lines ** 10 + wz_floor ** 10) * 1.05

@@ -1,5 +1,6 @@
 """maglev run's output folder: nothing that the run did not write is deleted (issue: nothing on
 disk is lost). Tested on the function that prepares the folder, before any node starts."""
+import json
 import pytest
 
 from maglev_bringup.runner import RUN_MARK, RunError, prepare_output
@@ -32,7 +33,10 @@ def test_run_files_of_something_else_need_overwrite(tmp_path):
         prepare_output(out, record=False)
     assert (out / "summary.json").exists()
     removed = prepare_output(out, record=False, overwrite=True)
-    assert [p.name for p in removed] == ["summary.json"] and not (out / "summary.json").exists()
+    assert [p.name for p in removed] == ["summary.json"]
+    # the user's summary.json is gone; in its place the room the run's summary will be written into
+    assert json.loads((out / "summary.json").read_text()) == {
+        "status": "running", "note": "maglev run writes its summary here at the end"}
     assert (out / RUN_MARK).is_file()
 
 
@@ -48,7 +52,9 @@ def test_an_earlier_runs_files_are_replaced_and_the_folder_kept(tmp_path):
     (out / "plant_history.npz").write_bytes(b"x")
     (out / "notes.txt").write_text("keep")
     removed = prepare_output(out, record=True)
-    assert sorted(p.name for p in removed) == ["metadata.yaml", "plant_history.npz", "recording_0.mcap"]
+    # (the first run's placeholder summary.json goes too)
+    assert sorted(p.name for p in removed) == ["metadata.yaml", "plant_history.npz", "recording_0.mcap",
+                                               "summary.json"]
     assert rec.is_dir() and not any(rec.iterdir())
     assert (out / "notes.txt").read_text() == "keep"
 

@@ -27,7 +27,7 @@ from maglev_core.analysis.observe import judge_record
 from maglev_core.model.params import load_vehicle_params
 from maglev_bringup.scenario import Scenario, load_scenario
 from maglev_core.analysis.search import CriticalSpeedSolver
-from maglev_sim.history import read_history, recover as recover_history
+from maglev_sim.history import HistoryError, read_history, recover as recover_history
 
 from maglev_core.errors import MaglevError
 from maglev_bringup.system import (EXECUTABLES, MODULES, RECORDER_STATS, RECORDING_DIR,  # noqa: F401
@@ -244,7 +244,37 @@ def prepare_output(out: Path, record: bool, overwrite: bool = False) -> list:
         p.unlink()
     (out / RUN_MARK).write_text(jsonio.dumps({"written_by": "maglev run", "files": list(RUN_FILES),
                                               "recording": RECORDING_DIR}) + "\n")
+    reserve_summary(out / "summary.json")
     return old + bag
+
+
+#: the room kept for summary.json from the start of a run (bytes): the run's end writes into it,
+#: so a disk that fills during the run still gets the summary of what was kept
+SUMMARY_RESERVE_BYTES = 256 * 1024
+
+
+def reserve_summary(path: Path):
+    """A placeholder summary (valid JSON: the run has not ended), padded to SUMMARY_RESERVE_BYTES."""
+    head = jsonio.dumps({"status": "running", "note": "maglev run writes its summary here at the end"})
+    with open(path, "w") as f:
+        f.write(head + " " * max(0, SUMMARY_RESERVE_BYTES - len(head) - 1) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def write_summary(path: Path, text: str):
+    """Write the summary into the room reserved for it (no new disk space needed while it fits);
+    :class:`RunError` names the file when it cannot be written."""
+    data = (text + "\n").encode()
+    try:
+        if path.exists() and len(data) <= path.stat().st_size:
+            with open(path, "r+b") as f:
+                f.write(data)
+                f.truncate(len(data))
+        else:
+            path.write_bytes(data)
+    except OSError as exc:
+        raise RunError(f"{path}: the summary cannot be written: {exc}") from exc
 
 
 def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=False) -> dict:
@@ -327,7 +357,11 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
     summary["ros_automatic_discovery_range"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     if run_error is not None:
         summary["error"] = str(run_error)
-    (out / "summary.json").write_text(jsonio.dumps(summary, indent=1))
+    try:
+        write_summary(out / "summary.json", jsonio.dumps(summary, indent=1))
+    except RunError as exc:
+        run_error = run_error or exc
+        summary["error"] = f"{summary.get('error') or ''}; {exc}".lstrip("; ")
     if run_error is not None:
         raise run_error
     if plant_code not in (0, None) and not interrupted:
@@ -353,8 +387,12 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
         summary.update(_recording_summary(out))
     if not hist.exists():
         # a killed plant leaves its stream (plant_history.npz.part): the .npz up to its last flush
-        recover_history(hist)
-    if not hist.exists():
+        # (on a full disk the .npz cannot be made: the stream is read as it is)
+        try:
+            recover_history(hist)
+        except HistoryError as exc:
+            summary["history_note"] = f"the history stays a stream: {exc}"
+    if not hist.exists() and not (out / (hist.name + ".part")).exists():
         summary["error"] = "the plant wrote no history"
         return summary
     mon = out / "monitor_result.json"
@@ -388,8 +426,19 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    controller_process=(getattr(sc, "controller_process", None)
                                        if sc.controller_type != "external" else None),
                    error=meta.get("error"))
+    if plant_code == 5 and not summary["history_complete"]:
+        # the plant stopped on a full disk: it could not close its history; its log names why
+        summary["plant_status"] = "stopped: history write failed"
+        why = [ln for ln in _read_lines(out / "plant.log") if "history_file:" in ln]
+        summary["error"] = (why[-1].split("]: ", 1)[-1] if why else
+                            "the plant could not write its history (a full disk?); see plant.log")
+    if plant_code == 5 or summary.get("recording_error"):
+        summary["kept"] = {"history_samples": int(len(t)),
+                           "history_to_s": float(t[-1]) if len(t) else None,
+                           "recording": summary.get("mcap"), "recording_error": summary.get("recording_error")}
     if sc.record and summary.get("recorded") is not None:
-        summary["recording_complete"] = bool(summary.get("recording_closed")) and all(
+        summary["recording_complete"] = not summary.get("recording_error") and bool(
+            summary.get("recording_closed")) and all(
             r >= p for r, p in recording_complete(summary).values()) and not any(
             (summary.get("recording_lost") or {}).values())
     if len(t) > 1:
@@ -420,6 +469,8 @@ def _recording_summary(out: Path) -> dict:
         res["recorded_messages"] = st.get("message_count")
         res["recording_lost"] = st.get("lost", {})
         res["recording_ignored"] = st.get("ignored", {})
+        res["recording_error"] = st.get("write_error")
+        res["recording_not_written"] = st.get("not_written", 0)
     return res
 
 
@@ -457,6 +508,13 @@ def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
         time.sleep(0.05)
     raise RunError(f"the recorder did not match publishers of {', '.join(missing)} within "
                    f"{timeout_s or sc.startup_timeout_s:g} s; see {out / 'recorder.log'}")
+
+
+def _read_lines(path: Path) -> list:
+    try:
+        return path.read_text(errors="replace").splitlines()
+    except OSError:
+        return []
 
 
 def recording_complete(summary: dict) -> dict:

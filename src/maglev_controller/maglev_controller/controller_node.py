@@ -148,12 +148,12 @@ class ControllerNode(Node):
     def declaration(self, g=None) -> dict:
         g = g or {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki}
         return {"frame": self.frame, "law": self.law_kind, **g, "node": self.get_fully_qualified_name(),
-                "run": self.run}
+                "run": self.run or ""}
 
     def _publish_gains(self, g=None):
-        """Declare the gains (latched) once the run is known: a declaration names its run."""
-        if self.run is not None:
-            self.pub_gains.publish(String(data=json.dumps(self.declaration(g))))
+        """Declare the gains (latched), naming the run answered ("" before one is known; declared
+        again when it is)."""
+        self.pub_gains.publish(String(data=json.dumps(self.declaration(g))))
 
     # ---- data -----------------------------------------------------------
     def answer(self, ns, pos, vel, load_stamp, load, eq=None):

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -324,8 +325,18 @@ class MonitorNode(Node):
                "eigen_updates": self.core.n_updates, "rejected": self.rejects.as_dict(),
                "ignored": self.rejects.ignored_dict(), "prediction_errors": self.prediction_errors,
                "rejected_by_other_nodes": self.others_rejected}
-        with open(self.result_file, "w") as f:
-            f.write(jsonio.dumps(out, indent=1))
+        # written whole or not at all (a full disk leaves no empty or cut file): a sibling, renamed
+        tmp = self.result_file + ".tmp"
+        try:
+            with open(tmp, "w") as f:
+                f.write(jsonio.dumps(out, indent=1))
+            os.replace(tmp, self.result_file)
+        except OSError as exc:
+            self.get_logger().error(f"result_file {self.result_file}: cannot write: {exc}")
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
     def destroy_node(self):
         try:

@@ -57,6 +57,10 @@ EXIT_CONFIG = 2
 EXIT_TIMEOUT = 3
 #: the state became non-finite: no result of the run can be trusted
 EXIT_DIVERGED = 4
+#: the history could not be written on (a full disk): the run stopped there
+EXIT_DISK = 5
+#: a gap this far from nominal (m) is a diverged state of the linear plant (100 times the gap)
+DIVERGED_GAP_M = 1.0
 
 
 #: the plant looks for another plant or clock on its domain for at least this long (wall s, from
@@ -441,6 +445,13 @@ class PlantNode(Node):
                 raise
             self.status = "interrupted"     # shut down (SIGINT/SIGTERM) in the middle of a publish
             code = EXIT_OK
+        except HistoryError as exc:
+            # a full disk: the run stops, its stream keeps the samples up to its last flush
+            self.error = (f"history_file: {exc}; the run stopped at t = {self.plant.time:.3f} s and "
+                          f"its history keeps {self._hist.flushed_rows} samples (the last flushed)")
+            self.get_logger().error(self.error)
+            self.status = "stopped: history write failed"
+            code = EXIT_DISK
         finally:
             self.wall_loop = (self._loop_end or time.monotonic()) - self.wall_start
             self._diagnostics(force=True)
@@ -454,6 +465,15 @@ class PlantNode(Node):
             self.error = f"state diverged to non-finite values at t = {self.plant.time:.3f} s"
             self.status = "stopped: state diverged"
             return False
+        if self.model_kind == "linear":
+            dev = float(np.max(np.abs(self.plant.gaps() - self.params.delta0)))
+            if dev > DIVERGED_GAP_M:
+                # the linearised plant has no stop: past this its numbers describe no vehicle
+                self.error = (f"state diverged at t = {self.plant.time:.3f} s: a gap {dev:.3g} m from "
+                              f"nominal (the linear model holds for deviations well below the "
+                              f"{self.params.delta0 * 1e3:g} mm gap; stopped beyond {DIVERGED_GAP_M:g} m)")
+                self.status = "stopped: state diverged"
+                return False
         if self.plant.min_gap() > self.plant_stop_check:
             return True
         at = self.plant.at_stop()
@@ -562,7 +582,11 @@ class PlantNode(Node):
                 "final_ack_wait_s": self.final_ack_wait_s,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
                 "names": self.names}
-        self._hist.close(meta)
+        try:
+            self._hist.close(meta)
+        except HistoryError as exc:
+            self.get_logger().error(f"history_file: cannot close: {exc}; the stream "
+                                    f"{self.history_file}.part keeps what was flushed")
 
     def destroy_node(self):
         """Write the history, then destroy the data path, this node and the co-hosted ones."""

@@ -38,8 +38,9 @@ Ride indices (:func:`sperling_index`, :func:`iso_weighting`):
   (m/s^2), vertical F = 0.325 f^2 (0.5 <= f < 5.9 Hz), 400/f^2 (5.9 <= f < 20),
   1 (f >= 20), 0 below 0.5 Hz. From a PSD or a record: harmonics of an
   analysis record of ``record_s`` (5 s) in 0.5..40 Hz, A_k = sqrt(2 S_a(f_k) df),
-  df = 1/record_s; a record is cut into such windows and their mean squared
-  FFT amplitudes used (the model and a recorded run then compare).
+  df = 1/record_s; a recorded signal is cut into such windows (Hann, half overlap) and their
+  mean squared amplitudes used, a tone gathered into one line at its frequency (the model and a
+  recorded run then compare, and a sinusoid reads the same wherever its frequency falls).
 * ISO 2631-1 W_k-weighted RMS a_w (Annex A filter: band limiting 0.4/100 Hz,
   a-v transition 12.5 Hz, upward step 2.37/3.35 Hz) over 0.5..80 Hz.
 """
@@ -404,12 +405,24 @@ def sperling_from_psd(freq_hz, psd, record_s: float = SPERLING_RECORD_S, band_hz
     return sperling_index(fk, np.sqrt(2.0 * np.maximum(Sk, 0.0) * df))
 
 
-def indices_from_signal(t, a, record_s: float = SPERLING_RECORD_S) -> RideIndices:
-    """Ride indices of a recorded acceleration a(t) (m/s^2, evenly sampled).
+#: a spectral peak whose Hann main lobe (5 lines) carries this many times the mean power of the
+#: lines around it is a tone: its power is given to one line at its frequency
+TONE_PROMINENCE = 10.0
+#: half-width (lines) of the Hann window's main lobe, and of the neighbourhood a tone stands out of
+_LOBE, _AROUND = 2, 8
 
-    RMS over the record (mean removed); Sperling and ISO from the mean squared FFT
-    amplitudes of consecutive ``record_s`` windows (mean removed in each); a record
-    shorter than ``record_s`` is one window.
+
+def record_lines(t, a, record_s: float = SPERLING_RECORD_S):
+    """The spectral lines of a recorded acceleration a(t) (m/s^2, evenly sampled) on the harmonics
+    of a ``record_s`` record: ``(f (Hz), amplitude^2 ((m/s^2)^2))``.
+
+    Welch: Hann-windowed ``record_s`` windows overlapping by half (mean removed in each; a record
+    shorter than ``record_s`` is one window), power normalised so the lines' mean squares sum to
+    the signal's. A tone between two harmonics leaks into several lines of any window; since W_z
+    grows with the cube of each line's amplitude, split energy would lower it (a 1.5 Hz tone on the
+    0.2 Hz lines of 5 s records read 2.14 instead of 2.27). So each tone (a peak whose main lobe
+    stands :data:`TONE_PROMINENCE` times above the lines around it) is estimated as one line: the
+    lobe's power, at the lobe's power-weighted frequency. A broadband spectrum keeps its lines.
     """
     t = np.asarray(t, float)
     a = np.asarray(a, float)
@@ -417,22 +430,58 @@ def indices_from_signal(t, a, record_s: float = SPERLING_RECORD_S) -> RideIndice
         raise ValueError("need at least 4 acceleration samples")
     dt = float(np.median(np.diff(t)))
     n = max(4, min(len(a), int(round(record_s / dt))))
-    segs = [a[i:i + n] for i in range(0, len(a) - n + 1, n)] or [a]
+    step = max(1, n // 2)
+    segs = [a[i:i + n] for i in range(0, len(a) - n + 1, step)] or [a]
     n = len(segs[0])
+    w = np.hanning(n + 2)[1:-1]                  # no zero end points (n = 4 still works)
+    norm = 4.0 / (n * float(np.sum(w * w)))
     power = np.zeros(n // 2 + 1)
     for sg in segs:
-        X = np.fft.rfft(sg - sg.mean()) / n
-        amp2 = np.abs(X) ** 2 * 4.0              # amplitude^2 of each harmonic
-        amp2[0] = 0.0
-        if n % 2 == 0:
-            amp2[-1] /= 4.0
-        power += amp2
+        X = np.fft.rfft(w * (sg - sg.mean()))
+        power += norm * np.abs(X) ** 2           # amplitude^2 of each harmonic
     power /= len(segs)
+    power[0] = 0.0
+    if n % 2 == 0:
+        power[-1] /= 2.0
     f = np.fft.rfftfreq(n, dt)
-    sel = (f >= SPERLING_BAND_HZ[0]) & (f <= SPERLING_BAND_HZ[1])
+    return _tones_as_lines(f, power)
+
+
+def _tones_as_lines(f, power):
+    """Each tone's main lobe gathered into one line (see :func:`record_lines`)."""
+    p = power.copy()
+    fl = f.copy()
+    m = len(p)
+    taken = np.zeros(m, bool)
+    peaks = [k for k in range(1, m - 1) if p[k] > 0 and p[k] >= p[k - 1] and p[k] >= p[k + 1]]
+    for k in sorted(peaks, key=lambda k: -power[k]):
+        lo, hi = max(1, k - _LOBE), min(m, k + _LOBE + 1)
+        if taken[lo:hi].any():
+            continue
+        around = np.r_[power[max(1, k - _AROUND):lo], power[hi:min(m, k + _AROUND + 1)]]
+        lobe = power[lo:hi]
+        if not len(around) or lobe.mean() < TONE_PROMINENCE * max(around.mean(), 1e-300):
+            continue
+        tot = float(lobe.sum())
+        fl[k] = float(np.sum(f[lo:hi] * lobe) / tot)
+        p[lo:hi] = 0.0
+        p[k] = tot
+        taken[lo:hi] = True
+    return fl, p
+
+
+def indices_from_signal(t, a, record_s: float = SPERLING_RECORD_S) -> RideIndices:
+    """Ride indices of a recorded acceleration a(t) (m/s^2, evenly sampled).
+
+    RMS over the record (mean removed); Sperling and ISO from the lines of
+    :func:`record_lines` (Welch-averaged Hann windows of ``record_s``, a tone as one line at its
+    frequency, so a sinusoid's index does not depend on where its frequency falls on the lines).
+    """
+    f, power = record_lines(t, a, record_s)
+    sel = (f >= SPERLING_BAND_HZ[0]) & (f <= SPERLING_BAND_HZ[1]) & (power > 0)
     wz = sperling_index(f[sel], np.sqrt(power[sel]))
     aw = iso_rms_lines(f, power / 2.0)
-    return RideIndices(float(np.std(a)), wz, aw)
+    return RideIndices(float(np.std(np.asarray(a, float))), wz, aw)
 
 
 # --------------------------------------------------------------------------

@@ -160,6 +160,8 @@ class RecorderNode(Node):
         self._loop = None
         self._skipped = {}        # topics seen but not recordable: name -> reason
         self.drain_error = None   # why taking the last messages at close failed, if it did
+        self.write_error = None   # why the log could not be written on (a full disk), if so
+        self.not_written = 0      # messages taken after that (counted, acknowledged, not written)
         self.clock = None         # the run's /clock, written from the gaps recorded
         self._gaps_name = self.resolve_topic_name(contract.local(contract.GAPS))
         self._loop_name = self.resolve_topic_name(contract.local(contract.LOOP))
@@ -391,6 +393,24 @@ class RecorderNode(Node):
         received while the previous batch was being taken)."""
         batch.sort(key=lambda m: (m[0], m[1]))
         w = self.writer
+        if self.write_error is not None:
+            self.not_written += len(batch)
+            return
+        try:
+            self._write_batch(w, batch)
+        except OSError as exc:
+            self._failed(exc)
+
+    def _failed(self, exc):
+        """The log cannot be written on (ENOSPC, EIO ...): stop writing, say so once, and go on
+        taking and acknowledging (the run is not held up by a log that can no longer grow); the
+        file keeps what its completed chunks hold."""
+        if self.write_error is None:
+            self.write_error = f"{self.writer.path}: {type(exc).__name__}: {exc}"
+            self.get_logger().error(f"recording stopped: cannot write {self.write_error}; the log keeps "
+                                    "its completed chunks (readable without its summary)")
+
+    def _write_batch(self, w, batch):
         for recv, _, t, data, src, seq in batch:
             if t.rec is None:
                 try:
@@ -432,7 +452,11 @@ class RecorderNode(Node):
             now = time.monotonic()
             if now >= self._next_flush:
                 self._next_flush = now + self.flush_period
-                self.writer.flush()
+                if self.write_error is None:
+                    try:
+                        self.writer.flush()
+                    except OSError as exc:
+                        self._failed(exc)
                 self.write_stats()
             if now >= self._next_discovery:
                 self._next_discovery = now + self.discovery_period
@@ -462,7 +486,8 @@ class RecorderNode(Node):
                 "topics": {n: {"type": t.type, "count": t.count}
                            for n, t in sorted(self.topics.items()) if t.count},
                 "lost": {n: t.lost for n, t in sorted(self.topics.items()) if t.lost},
-                "drain_error": self.drain_error, "rejected": self.rejects.as_dict(),
+                "drain_error": self.drain_error, "write_error": self.write_error,
+                "not_written": self.not_written, "rejected": self.rejects.as_dict(),
                 "ignored": self.rejects.ignored_dict(), "run_id": self.run,
                 "acknowledged_s": self.ack.acked_ns * 1e-9 if self.ack.acked_ns >= 0 else None,
                 "subscribed": sorted(self.topics), "not_recorded": dict(self._skipped),
@@ -485,8 +510,17 @@ class RecorderNode(Node):
         if not self.stats_file:
             return
         tmp = Path(self.stats_file).with_suffix(".tmp")
-        tmp.write_text(jsonio.dumps(self.stats(), indent=1))
-        tmp.replace(self.stats_file)
+        try:
+            tmp.write_text(jsonio.dumps(self.stats(), indent=1))
+            tmp.replace(self.stats_file)
+        except OSError as exc:          # a full disk: the last stats written stay; said once
+            if not getattr(self, "_stats_failed", False):
+                self._stats_failed = True
+                self.get_logger().error(f"stats_file {self.stats_file}: cannot write: {exc}")
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
 
     def _diagnostics(self):
         st = self.stats()
@@ -497,6 +531,9 @@ class RecorderNode(Node):
         if lost:
             level = DiagnosticStatus.ERROR
             msg += f"; LOST {lost} messages: " + ", ".join(f"{n} {v}" for n, v in st["lost"].items())
+        if self.write_error:
+            level = DiagnosticStatus.ERROR
+            msg += f"; RECORDING STOPPED ({self.write_error}), {self.not_written} messages not written"
         vals = {"output": st["output"], "message_count": st["message_count"],
                 "rejected_total": self.rejects.total, "lost_total": lost,
                 "acknowledged_s": st["acknowledged_s"],
@@ -540,7 +577,17 @@ class RecorderNode(Node):
             self.drain_error = f"{type(exc).__name__}: {exc}"
             print(f"recorder: taking the last messages failed ({self.drain_error}); "
                   "closing the file with what was taken", file=sys.stderr, flush=True)
-        self.writer.close()
+        try:
+            if self.write_error is None:
+                self.writer.close()
+        except OSError as exc:
+            self._failed(exc)
+        if self.write_error is not None:
+            self.writer.closed = True
+            try:
+                self.writer._file.close()
+            except OSError:
+                pass
         self.write_stats()
         st = self.stats()
         print(f"recorder: closed {st['output']}: {st['message_count']} messages on "
