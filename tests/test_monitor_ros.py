@@ -97,12 +97,16 @@ def test_runtime_gain_change_moves_prediction(install_dir):
         ps.publish(sp)
         pred = []
 
+        rejected_gains = []
+
         def on_diag(arr):
             for s in arr.status:
                 if s.name == "maglev stability monitor":
                     vals = {kv.key: kv.value for kv in s.values}
                     if vals.get("predicted_critical_speed_kmh") not in (None, "None"):
                         pred.append(float(vals["predicted_critical_speed_kmh"]))
+                    if "rejected /maglev/frame2/gains gain out of range" in vals:
+                        rejected_gains.append(int(vals["rejected /maglev/frame2/gains gain out of range"]))
 
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
 
@@ -124,6 +128,15 @@ def test_runtime_gain_change_moves_prediction(install_dir):
         t_set = time.time()
         assert wait_for(lambda: pred and abs(pred[-1] - 592.3) < 0.5, timeout=10.0), pred[-3:]
         assert time.time() - t_set < 3.0
+        # issue 26 case 4: a declaration {kp: 1e308, kd: -1e308} of this run (run "", the loop's)
+        # on frame 2 is rejected and counted; the monitor keeps running and predicting the loop
+        pg = node.create_publisher(String, "/maglev/frame2/gains", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        pg.publish(String(data=json.dumps({"frame": 2, "law": "pd", "kp": 1e308, "kd": -1e308, "run": ""})))
+        assert wait_for(lambda: rejected_gains and rejected_gains[-1] >= 1, timeout=10.0), rejected_gains
+        n = len(pred)
+        assert wait_for(lambda: len(pred) > n, timeout=10.0) and abs(pred[-1] - 592.3) < 0.5, pred[-3:]
+        assert mon.poll() is None
     finally:
         node.destroy_node()
         rclpy.shutdown()
