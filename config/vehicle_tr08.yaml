@@ -38,3 +38,17 @@ aero:
   frontal_area:             {value: 11.86,    unit: m^2,     source: "Sec. 4 (A_v)"}
   reference_height:         {value: 4.1,      unit: m,       source: "Sec. 4 (L)"}
   air_density:              {value: 1.225,    unit: kg/m^3,  source: "Sec. 2.2 / Sec. 4 (rho)"}
+
+# A train of cars (maglev_core.model.train): the vertical coupler between the rear of car i
+# and the front of car i + 1, at x = -e and x = +e from each car body's centre.
+train:
+  coupler_stiffness:        {value: 1000000.0, unit: N/m,    source: "chosen (issue: A train of cars)"}
+  coupler_damping:          {value: 50000.0,  unit: N*s/m,  source: "chosen (issue: A train of cars)"}
+  coupler_offset:           {value: 12.5,     unit: m,       source: "chosen (issue: A train of cars): half a car length"}
+
+# A train of cars (maglev_core.model.train): the vertical coupler between the rear of car i
+# and the front of car i + 1, at x = -e and x = +e from each car body's centre.
+train:
+  coupler_stiffness:        {value: 1000000.0, unit: N/m,    source: "chosen (issue: A train of cars)"}
+  coupler_damping:          {value: 50000.0,  unit: N*s/m,  source: "chosen (issue: A train of cars)"}
+  coupler_offset:           {value: 12.5,     unit: m,       source: "chosen (issue: A train of cars): half a car length"}

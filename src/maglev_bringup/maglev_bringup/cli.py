@@ -40,6 +40,11 @@ def _build_parser():
     add_common(p)
     p.add_argument("--max-speed", type=positive("--max-speed"), default=5000.0, metavar="KMH",
                    help="top of the search when no magnet can lock (km/h)")
+    p.add_argument("--cars", default=None, metavar="CL/CTH,CL/CTH,...",
+                   help="a train: each car's C_L/C_theta, car 1 leading, or a train file "
+                   "(config/train_tr08_3car.yaml); --cl/--cth are then unused")
+    p.add_argument("--coupler", default=None, metavar="K/C",
+                   help="the train's coupler stiffness (N/m) / damping (N s/m); default: the vehicle file's")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("tables", help="the paper's Tables 1 and 2")
@@ -133,9 +138,57 @@ def _gains_text(gains) -> str:
     return f"gains per frame: {g}"
 
 
+def _train_of(args, params):
+    from maglev_core.errors import ParameterError
+    from maglev_core.model.train import cars_from_file, parse_cars, train_from
+    k = c = None
+    if args.cars.endswith((".yaml", ".yml")):
+        cars, k, c = cars_from_file(args.cars)
+    else:
+        cars = parse_cars(args.cars)
+    if args.coupler is not None:
+        bits = args.coupler.split("/")
+        try:
+            k, c = float(bits[0]), float(bits[1])
+            if len(bits) != 2:
+                raise ValueError
+        except (ValueError, IndexError):
+            raise ParameterError(f"--coupler: expected K/C (N/m / N s/m), got {args.coupler!r}") from None
+    return train_from(params, cars, k, c)
+
+
+def cmd_critical_train(args, params):
+    from maglev_core.analysis.train import train_critical_speed
+    train = _train_of(args, params)
+    g = gains_from_args(args)
+    check_delay(args)
+    r = train_critical_speed(params, train, g, args.control_rate, args.delay_samples, args.max_speed)
+    out = r.to_dict()
+    if args.json:
+        print(jsonio.dumps(out, indent=1))
+        return 0
+    if r.critical_speed_kmh is None:
+        print(f"train of {r.n_cars} cars: stable up to {r.max_speed_kmh:g} km/h")
+    else:
+        f = "" if r.frequency_hz is None else f", {r.frequency_hz:.3f} Hz"
+        print(f"train of {r.n_cars} cars: critical speed {r.critical_speed_kmh:.1f} km/h: "
+              f"{r.mode.replace('_', ' ')} (car {r.car}, frame {r.frame}{f})")
+    locks = ", ".join("never" if v is None else f"{v:.1f}" for v in r.magnet_lock_speeds_kmh)
+    print(f"  magnet lock per car (km/h): {locks}")
+    print(f"  cars (C_L/C_theta): {', '.join(f'{a:g}/{b:g}' for a, b in r.cars)}; coupler "
+          f"{r.coupler_stiffness:g} N/m, {r.coupler_damping:g} N s/m; "
+          + (f"sampled at {r.control_rate_hz:g} Hz" if r.control_rate_hz else "continuous control"))
+    return 0
+
+
 def cmd_critical(args):
     from maglev_core.analysis.search import CriticalSpeedSolver
     params = vehicle_params(args)
+    if args.cars is not None:
+        return cmd_critical_train(args, params)
+    if args.coupler is not None:
+        from maglev_core.errors import ParameterError
+        raise ParameterError("--coupler: only with --cars (a train)")
     solver = CriticalSpeedSolver(params, max_speed_kmh=args.max_speed)
     g = gains_from_args(args)
     check_delay(args)

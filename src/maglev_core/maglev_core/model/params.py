@@ -75,6 +75,10 @@ class VehicleParams:
     L_ref: float
     rho: float
     source: str = field(default="<built-in>", compare=False)
+    #: a train's couplers (optional section ``train``; maglev_core.model.train)
+    coupler_stiffness: float = 1.0e6
+    coupler_damping: float = 5.0e4
+    coupler_offset: float = 12.5
 
     # ---- derived quantities -------------------------------------------------
     @property
@@ -209,7 +213,36 @@ def params_from_dict(data, source: str = "<dict>") -> VehicleParams:
             if kind == "nonnegative" and v < 0.0:
                 raise ParameterError(f"{where}: must be non-negative (in {unit}), got {v}")
             values[attr] = v
+    tr = data.get("train", {})
+    if not isinstance(tr, dict):
+        raise ParameterError(f"{source}: section 'train' must be a mapping, got {type(tr).__name__}")
+    for attr, (key, unit, kind) in _TRAIN_SCHEMA.items():
+        if key not in tr:
+            continue
+        where = f"{source}: train.{key}"
+        entry = tr[key]
+        if isinstance(entry, dict):
+            if entry.get("unit") is not None and str(entry["unit"]) != unit:
+                raise ParameterError(f"{where}: unit is {entry['unit']!r}, expected {unit!r}")
+            entry = entry.get("value")
+        v = _number(entry, where, unit)
+        if (kind == "positive" and v <= 0.0) or (kind == "nonnegative" and v < 0.0):
+            raise ParameterError(f"{where}: must be {'positive' if kind == 'positive' else 'non-negative'} "
+                                 f"(in {unit}), got {v}")
+        values[attr] = v
+    unknown = sorted(set(tr) - {k for k, _, _ in _TRAIN_SCHEMA.values()})
+    if unknown:
+        raise ParameterError(f"{source}: train: unknown key(s) {', '.join(unknown)} (known: "
+                             f"{', '.join(k for k, _, _ in _TRAIN_SCHEMA.values())})")
     return VehicleParams(source=source, **values)
+
+
+#: the optional ``train`` section: attr -> (key, unit, kind); absent keys keep the defaults
+_TRAIN_SCHEMA = {
+    "coupler_stiffness": ("coupler_stiffness", "N/m", "nonnegative"),
+    "coupler_damping": ("coupler_damping", "N*s/m", "nonnegative"),
+    "coupler_offset": ("coupler_offset", "m", "positive"),
+}
 
 
 def load_vehicle_params(path=None) -> VehicleParams:

@@ -1,0 +1,188 @@
+"""Eigen-analysis and critical speed of a train of cars (:mod:`maglev_core.model.train`).
+
+Every car's load is proportional to the dynamic pressure, so, as for one car, the train has one
+critical speed along its load direction. The search:
+
+* magnet lock (Eq. 14) per car, from its effective load (aero plus couplers): the speed at which
+  one of its magnets loses its load, decided from the force;
+* the first eigenvalue crossing (continuous: Re = 0; sampled: |z| = 1) on a grid of speeds up to
+  the first magnet lock (or ``max_speed_kmh``), refined by Brent's method to ``tol_kmh``.
+
+A train of one car is the lone vehicle: :func:`train_critical_speed` hands it to
+:class:`maglev_core.analysis.search.CriticalSpeedSolver`, so its numbers are today's, bit for bit.
+The failure names its mode, the car and the frame whose gaps move most in the crossing
+eigenvector, and its frequency.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from maglev_core import model
+from maglev_core.model import KMH
+from maglev_core.model.params import VehicleParams
+from maglev_core.model.train import Train, car_frame_of, car_gains, sampled_closed_loop, train_system
+from maglev_core.modes import MAGNET_LOCK, STABLE
+
+from maglev_core.analysis.bracket import brent
+from maglev_core.analysis.eigen import DEFAULT_MAX_SPEED_KMH, check_delay, classify_eigenvalue
+
+#: speeds of the first scan for a crossing, evenly up to the search's top speed
+SCAN_POINTS = 48
+#: the crossing speed is refined to this (km/h)
+TOL_KMH = 0.01
+
+
+@dataclass(frozen=True)
+class TrainCriticalSpeed:
+    """The train's first failure.
+
+    critical_speed_kmh : None when stable up to ``max_speed_kmh``
+    mode : dynamic_instability | static_instability | magnet_lock | stable
+    car, frame : 1-based, the car and frame whose gaps move most in the crossing eigenvector (of
+        the first car to lock, and its frame, for magnet lock)
+    frequency_hz : of the crossing eigenvalue (0 for a real one, None for magnet lock)
+    magnet_lock_speeds_kmh : per car (None: never)
+    """
+
+    n_cars: int
+    critical_speed_kmh: float | None
+    mode: str
+    car: int | None
+    frame: int | None
+    frequency_hz: float | None
+    eigenvalue: complex | None
+    magnet_lock_speeds_kmh: tuple
+    locked_magnet: str | None
+    control_rate_hz: float | None
+    delay_samples: int
+    max_speed_kmh: float
+    cars: tuple
+    coupler_stiffness: float
+    coupler_damping: float
+
+    def to_dict(self) -> dict:
+        return {"n_cars": self.n_cars, "cars": [{"cl": a, "cth": b} for a, b in self.cars],
+                "coupler_stiffness": self.coupler_stiffness, "coupler_damping": self.coupler_damping,
+                "critical_speed_kmh": self.critical_speed_kmh, "mode": self.mode, "car": self.car,
+                "frame": self.frame, "frequency_hz": self.frequency_hz,
+                "eigenvalue": None if self.eigenvalue is None else
+                {"real": float(self.eigenvalue.real), "imag": float(self.eigenvalue.imag)},
+                "magnet_lock_speeds_kmh": list(self.magnet_lock_speeds_kmh),
+                "locked_magnet": self.locked_magnet, "control_rate_hz": self.control_rate_hz,
+                "delay_samples": self.delay_samples, "max_speed_kmh": self.max_speed_kmh}
+
+
+def train_eigen(params: VehicleParams, train: Train, speed_kmh: float, gains, control_rate_hz=None,
+                delay_samples: int = 0):
+    """``(lam, vectors, z)``: the train loop's s-plane eigenvalues (log z / T when sampled), right
+    eigenvectors and z (None when continuous)."""
+    sysm = train_system(params, train, speed_kmh * KMH, gains)
+    if not control_rate_hz:
+        lam, V = np.linalg.eig(sysm.A_cl)
+        return lam, V, None
+    T = 1.0 / control_rate_hz
+    F = sampled_closed_loop(sysm, T, delay_samples)
+    z, V = np.linalg.eig(F)
+    with np.errstate(divide="ignore"):
+        lam = np.log(z.astype(complex)) / T
+    return lam, V, z
+
+
+def _margin(params, train, gains, rate, delay, speed_kmh) -> tuple:
+    """(margin, index, lam, V): > 0 unstable. Continuous: the largest real part; sampled:
+    max |z| - 1."""
+    lam, V, z = train_eigen(params, train, speed_kmh, gains, rate, delay)
+    if z is None:
+        m = lam.real
+    else:
+        m = np.abs(z) - 1.0
+    i = int(np.argmax(m))
+    return float(m[i]), i, lam, V
+
+
+def _lock_speeds(params: VehicleParams, train: Train):
+    """Per car: (speed km/h or None, locked magnet) from its effective coefficients (Eq. 14)."""
+    out = []
+    for a, b in train.effective_coefficients(params):
+        s = math.hypot(a, b)
+        if s == 0:
+            out.append((None, None))
+            continue
+        q, mag = model.magnet_lock_pressure(params, a / s, b / s)
+        if math.isinf(q):
+            out.append((None, None))
+        else:
+            out.append((model.speed_from_dynamic_pressure(params, q / s) / KMH, f"f{mag[0]}m{mag[1]}"))
+    return out
+
+
+def train_critical_speed(params: VehicleParams, train: Train, gains, control_rate_hz=None,
+                         delay_samples: int = 0, max_speed_kmh: float = DEFAULT_MAX_SPEED_KMH,
+                         tol_kmh: float = TOL_KMH) -> TrainCriticalSpeed:
+    """The train's critical speed (see the module docstring)."""
+    rate = float(control_rate_hz) if control_rate_hz else None
+    dly = check_delay(delay_samples, None if rate is None else 1.0 / rate)
+    gl = car_gains(gains, train.n_cars)
+    base = dict(n_cars=train.n_cars, control_rate_hz=rate, delay_samples=dly, max_speed_kmh=max_speed_kmh,
+                cars=train.cars, coupler_stiffness=train.coupler_stiffness,
+                coupler_damping=train.coupler_damping)
+    if train.n_cars == 1:
+        from maglev_core.analysis.search import CriticalSpeedSolver
+        (cl, cth), = train.cars
+        r = CriticalSpeedSolver(params, max_speed_kmh=max_speed_kmh).critical_speed(cl, cth, gl[0], rate, dly)
+        frame = None
+        if r.eigenvalue is not None and r.critical_speed_kmh is not None:
+            lam, V, _ = train_eigen(params, train, r.critical_speed_kmh, gl[0], rate, dly)
+            ev = r.eigenvalue.value
+            k = int(np.argmin(np.abs(lam - complex(ev.real, abs(ev.imag)))))
+            frame = car_frame_of(V[:, k], params, 1)[1]
+        elif r.locked_magnet:
+            frame = int(r.locked_magnet[1])
+        return TrainCriticalSpeed(
+            critical_speed_kmh=r.critical_speed_kmh, mode=r.mode, car=1 if r.mode != STABLE else None,
+            frame=frame, frequency_hz=None if r.eigenvalue is None else r.eigenvalue.frequency_hz,
+            eigenvalue=None if r.eigenvalue is None else complex(r.eigenvalue.value.real,
+                                                                 abs(r.eigenvalue.value.imag)),
+            magnet_lock_speeds_kmh=(r.magnet_lock_speed_kmh,), locked_magnet=r.locked_magnet, **base)
+    locks = _lock_speeds(params, train)
+    lock_v = [v for v, _ in locks if v is not None]
+    v_lock = min(lock_v) if lock_v else None
+    top = min(max_speed_kmh, v_lock) if v_lock is not None else max_speed_kmh
+
+    def f(v):
+        return _margin(params, train, gl, rate, dly, v)[0]
+
+    found = None
+    f0 = f(0.0)
+    if f0 > 0:
+        found = 0.0
+    else:
+        prev, fprev = 0.0, f0
+        for v in np.linspace(top / SCAN_POINTS, top, SCAN_POINTS):
+            fv = f(float(v))
+            if fv > 0:
+                found = brent(f, prev, float(v), fprev, fv, tol_kmh)
+                break
+            prev, fprev = float(v), fv
+    if found is None and v_lock is None:
+        return TrainCriticalSpeed(critical_speed_kmh=None, mode=STABLE, car=None, frame=None, frequency_hz=None,
+                                  eigenvalue=None, magnet_lock_speeds_kmh=tuple(v for v, _ in locks),
+                                  locked_magnet=None, **base)
+    if found is None or (v_lock is not None and v_lock <= found):
+        i = int(np.argmin([math.inf if v is None else v for v, _ in locks]))
+        mag = locks[i][1]
+        return TrainCriticalSpeed(critical_speed_kmh=v_lock, mode=MAGNET_LOCK, car=i + 1, frame=int(mag[1]),
+                                  frequency_hz=None, eigenvalue=None,
+                                  magnet_lock_speeds_kmh=tuple(v for v, _ in locks), locked_magnet=mag, **base)
+    # the crossing eigenvalue just past the crossing
+    v_at = found + 2 * tol_kmh if found > 0 else 0.0
+    _, i, lam, V = _margin(params, train, gl, rate, dly, v_at)
+    ev = complex(lam[i].real, abs(lam[i].imag))
+    mode = classify_eigenvalue(lam[i])
+    car, frame = car_frame_of(V[:, i], params, train.n_cars)
+    return TrainCriticalSpeed(critical_speed_kmh=found, mode=mode, car=car, frame=frame,
+                              frequency_hz=abs(ev.imag) / (2 * math.pi), eigenvalue=ev,
+                              magnet_lock_speeds_kmh=tuple(v for v, _ in locks), locked_magnet=None, **base)

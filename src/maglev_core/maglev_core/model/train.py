@@ -1,0 +1,300 @@
+"""A train of N cars: each the 36-state vehicle of Eq. (15) with its own aerodynamic load (Eq. 4),
+adjacent car bodies joined by a vertical coupler.
+
+Geometry and signs (those of the single car): x is measured forward from each car body's
+centre, car 1 leads; heave z is positive downward, pitch theta positive with the front down, so
+a point x of car body i moves down by z_i + x theta_i. The coupler between car i and car i + 1
+is a spring k and a damper c between the point x = -e of car i (its rear) and x = +e of car
+i + 1 (its front): its extension is
+
+    delta_i = (z_i - e theta_i) - (z_(i+1) + e theta_(i+1)) = g_i . q,
+    g_i = [1, -e, -1, -e] on (z_i, theta_i, z_(i+1), theta_(i+1)),
+
+and it adds k g g^T to the stiffness and c g g^T to the damping of the car bodies' degrees of
+freedom. k = c = 0 gives independent cars.
+
+The equilibrium of a train: the controllers' feedforward holds every gap at delta_0, so the
+frames sit where they do on a lone car; the car bodies settle on their secondary springs under
+their aero loads and the coupler. Solving that static problem gives each coupler's static
+force, which acts on the car bodies like an extra lift and pitching moment: every car is
+linearised at Eqs. (6), (12)-(13) with its *effective* load. All of it is linear in the dynamic
+pressure, so each car's effective load is Eq. (4) with effective coefficients
+(:meth:`Train.effective_coefficients`), and a load on car 3 alone reaches cars 1 and 2 only
+through the couplers.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from maglev_core.errors import ParameterError
+from maglev_core.model.equilibrium import aero_load, equilibrium
+from maglev_core.model.gains import simplify_gains
+from maglev_core.model.params import N_DOF, N_MAGNETS, N_STATES, VehicleParams
+from maglev_core.model.statespace import state_space, structure
+
+#: the state-space index of the car body's heave and pitch positions (Eq. 16: q_d at 2 d)
+_BODY_POS = (0, 2)
+_BODY_VEL = (1, 3)
+
+
+@dataclass(frozen=True)
+class Train:
+    """N cars with their coefficients (C_L, C_theta), car 1 leading, and their couplers.
+
+    ``coupler_stiffness`` (N/m), ``coupler_damping`` (N s/m), ``coupler_offset`` e (m): the
+    vehicle file's ``train`` section gives the defaults (:func:`train_from`)."""
+
+    cars: tuple
+    coupler_stiffness: float
+    coupler_damping: float
+    coupler_offset: float
+
+    def __post_init__(self):
+        if not self.cars:
+            raise ParameterError("a train needs at least one car")
+        for i, c in enumerate(self.cars, 1):
+            if len(c) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in c):
+                raise ParameterError(f"car {i}: expected (C_L, C_theta), two finite numbers, got {c!r}")
+        for name in ("coupler_stiffness", "coupler_damping"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"{name}: expected a finite number >= 0, got {v!r}")
+        if not (math.isfinite(self.coupler_offset) and self.coupler_offset > 0):
+            raise ParameterError(f"coupler_offset: expected a length > 0 m, got {self.coupler_offset!r}")
+
+    @property
+    def n_cars(self) -> int:
+        return len(self.cars)
+
+    def coupler_vectors(self) -> np.ndarray:
+        """(N - 1, 2N): row i is g_i over the car bodies' (z_1, theta_1, ..., z_N, theta_N)."""
+        n, e = self.n_cars, self.coupler_offset
+        G = np.zeros((max(n - 1, 0), 2 * n))
+        for i in range(n - 1):
+            G[i, 2 * i:2 * i + 4] = (1.0, -e, -1.0, -e)
+        return G
+
+    def coupler_matrices(self):
+        """``(K_c, C_c)`` (2N, 2N) on the car bodies' degrees of freedom."""
+        G = self.coupler_vectors()
+        return self.coupler_stiffness * G.T @ G, self.coupler_damping * G.T @ G
+
+    def effective_coefficients(self, params: VehicleParams) -> np.ndarray:
+        """(N, 2): the (C_L, C_theta) whose Eq. (4) load equals each car's aero load plus what the
+        couplers exert on its body at equilibrium (see the module docstring)."""
+        n = self.n_cars
+        cl = np.array([c[0] for c in self.cars], float)
+        cth = np.array([c[1] for c in self.cars], float)
+        if n == 1 or self.coupler_stiffness == 0.0:
+            return np.column_stack([cl, cth])
+        # per unit dynamic pressure: generalised forces on (z_i, theta_i), down and front-down +
+        f = np.empty(2 * n)
+        f[0::2] = -cl * params.A_v
+        f[1::2] = cth * params.A_v * params.L_ref
+        Kb = _body_stiffness(params)
+        K = np.kron(np.eye(n), Kb) + self.coupler_matrices()[0]
+        q = np.linalg.solve(K, f)
+        fc = -self.coupler_matrices()[0] @ q          # what the couplers exert, same signs
+        return np.column_stack([cl - fc[0::2] / params.A_v, cth + fc[1::2] / (params.A_v * params.L_ref)])
+
+    def loads(self, params: VehicleParams, speed_mps: float) -> list:
+        """Each car's effective load (AeroLoad) at a speed."""
+        return [aero_load(params, speed_mps, float(a), float(b)) for a, b in self.effective_coefficients(params)]
+
+
+def _body_stiffness(params: VehicleParams) -> np.ndarray:
+    """(2, 2) stiffness of the car body's (z_c, theta_c) on its secondary springs, frames held."""
+    st = structure(params)
+    return st.Ks[:2, :2]
+
+
+def train_from(params: VehicleParams, cars, coupler_stiffness=None, coupler_damping=None) -> Train:
+    """A :class:`Train` of ``cars`` [(C_L, C_theta), ...] with the vehicle file's couplers
+    (``coupler_stiffness`` / ``coupler_damping`` given here override them)."""
+    return Train(tuple((float(a), float(b)) for a, b in cars),
+                 float(params.coupler_stiffness if coupler_stiffness is None else coupler_stiffness),
+                 float(params.coupler_damping if coupler_damping is None else coupler_damping),
+                 float(params.coupler_offset))
+
+
+def parse_cars(text: str, where: str = "--cars") -> list:
+    """``"CL/CTH,CL/CTH,..."`` -> [(C_L, C_theta), ...]; ParameterError names the car."""
+    out = []
+    for i, part in enumerate(str(text).split(","), 1):
+        bits = part.strip().split("/")
+        try:
+            if len(bits) != 2:
+                raise ValueError
+            a, b = float(bits[0]), float(bits[1])
+            if not (math.isfinite(a) and math.isfinite(b)):
+                raise ValueError
+        except ValueError:
+            raise ParameterError(f"{where}: car {i}: expected CL/CTH (two finite numbers), got {part!r}") from None
+        out.append((a, b))
+    return out
+
+
+def cars_from_file(path) -> tuple:
+    """``(cars, coupler_stiffness or None, coupler_damping or None)`` of a train file (YAML:
+    ``cars: [{cl, cth}, ...]``, optional ``coupler_stiffness``, ``coupler_damping``)."""
+    import yaml
+    from maglev_core.files import read_text
+    text = read_text(path, "train file", ParameterError)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("cars"), list) or not data["cars"]:
+        raise ParameterError(f"{path}: expected a mapping with a non-empty list 'cars'")
+    unknown = sorted(set(data) - {"cars", "coupler_stiffness", "coupler_damping"})
+    if unknown:
+        raise ParameterError(f"{path}: unknown key(s) {', '.join(unknown)}")
+    cars = []
+    for i, c in enumerate(data["cars"], 1):
+        if not isinstance(c, dict) or set(c) != {"cl", "cth"}:
+            raise ParameterError(f"{path}: cars[{i}]: expected {{cl, cth}}, got {c!r}")
+        try:
+            a, b = float(c["cl"]), float(c["cth"])
+            if not (math.isfinite(a) and math.isfinite(b)) or isinstance(c["cl"], bool) or isinstance(c["cth"], bool):
+                raise ValueError
+        except (TypeError, ValueError):
+            raise ParameterError(f"{path}: cars[{i}]: cl and cth must be finite numbers, got {c!r}") from None
+        cars.append((a, b))
+
+    def opt(key):
+        v = data.get(key)
+        if v is None:
+            return None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ParameterError(f"{path}: {key}: expected a finite number >= 0, got {v!r}")
+        return float(v)
+    return cars, opt("coupler_stiffness"), opt("coupler_damping")
+
+
+def car_gains(gains, n_cars: int) -> list:
+    """One gains object per car: a single one (every car's), or a list of N."""
+    if isinstance(gains, (list, tuple)):
+        if len(gains) != n_cars:
+            raise ParameterError(f"gains: {len(gains)} given for a train of {n_cars} cars")
+        return [simplify_gains(g) for g in gains]
+    return [simplify_gains(gains)] * n_cars
+
+
+@dataclass(frozen=True)
+class TrainSystem:
+    """The linearised train at one speed: the continuous plant x' = A x + B u (N blocks of Eq. 15,
+    coupled), the feedback u = K x + K_i xi with xi' = C_s x (the gap integrals of PID frames),
+    the closed loop :attr:`A_cl`, and each car's equilibrium.
+
+    State order: car by car, each in the order of Eq. (16) (36 states); then, with integral
+    action, the 16 gap integrals of each car."""
+
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    Ki: np.ndarray
+    Cs: np.ndarray
+    A_cl: np.ndarray
+    equilibria: tuple
+    n_cars: int
+
+    @property
+    def has_integral(self) -> bool:
+        return self.Ki.shape[1] > 0
+
+
+def train_system(params: VehicleParams, train: Train, speed_mps: float, gains) -> TrainSystem:
+    """Assemble the train's linear model at ``speed_mps`` (see :class:`TrainSystem`)."""
+    n = train.n_cars
+    gl = car_gains(gains, n)
+    eqs = tuple(equilibrium(params, ld) for ld in train.loads(params, speed_mps))
+    N = N_STATES * n
+    A = np.zeros((N, N))
+    B = np.zeros((N, N))
+    K = np.zeros((N, N))
+    st = structure(params)
+    integ = [g.has_integral for g in gl]
+    n_int = N_MAGNETS * sum(integ)
+    Ki = np.zeros((N, n_int))
+    Cs = np.zeros((n_int, N))
+    col = 0
+    for i, (eq, g) in enumerate(zip(eqs, gl)):
+        ss = state_space(params, eq, g)
+        s = slice(N_STATES * i, N_STATES * (i + 1))
+        A[s, s], B[s, s], K[s, s] = ss.A, ss.B, ss.K
+        if integ[i]:
+            # the car's integral block of Eq. (15) with PID: u_n += ki_n xi_n, xi' = s (= H q)
+            cur = N_STATES * i + np.arange(20, 36)
+            ki_gain = ss.A_cl[20:36, 36:52] * params.inductance     # diag(ki) (A_cl holds ki / L0)
+            Ki[cur, col:col + N_MAGNETS] = ki_gain
+            Cs[col:col + N_MAGNETS, N_STATES * i + np.arange(N_DOF) * 2] = st.H
+            col += N_MAGNETS
+    # the couplers act on the car bodies' velocity rows
+    Kc, Cc = train.coupler_matrices()
+    m_inv = st.M_inv[:2]
+    pos = np.array([N_STATES * i + p for i in range(n) for p in _BODY_POS])
+    vel = np.array([N_STATES * i + v for i in range(n) for v in _BODY_VEL])
+    minv = np.tile(m_inv, n)[:, None]
+    A[np.ix_(vel, pos)] -= minv * Kc
+    A[np.ix_(vel, vel)] -= minv * Cc
+    A_pd = A + B @ K
+    if n_int:
+        A_cl = np.zeros((N + n_int, N + n_int))
+        A_cl[:N, :N] = A_pd
+        A_cl[:N, N:] = B @ Ki
+        A_cl[N:, :N] = Cs
+    else:
+        A_cl = A_pd
+    return TrainSystem(A, B, K, Ki, Cs, A_cl, eqs, n)
+
+
+def sampled_closed_loop(sysm: TrainSystem, T: float, delay_samples: int = 0) -> np.ndarray:
+    """Transition matrix of the sampled train loop: zero-order hold of the voltages computed
+    from the state at t_(k-d) (as :func:`maglev_core.analysis.eigen.reduced_discrete_closed_loop`
+    for one car), integral action as the controller's forward-Euler sum xi_(k+1) = xi_k + T s_k.
+    State: plant, integrals, then d queued inputs."""
+    from maglev_core.model.statespace import zoh
+    N = sysm.A.shape[0]
+    r = sysm.Ki.shape[1]
+    coils = np.array([N_STATES * i + k for i in range(sysm.n_cars) for k in range(20, 36)])
+    Bu, Ku, Kiu = sysm.B[:, coils], sysm.K[coils, :], sysm.Ki[coils, :]
+    m = len(coils)                     # the coil voltages
+    Phi, Gam = zoh(sysm.A, Bu, T)
+    d = int(delay_samples)
+    total = N + r + m * d
+    F = np.zeros((total, total))
+    iz = slice(N, N + r)
+    if d == 0:
+        F[:N, :N] = Phi + Gam @ Ku
+        F[:N, iz] = Gam @ Kiu
+    else:
+        F[:N, :N] = Phi
+        F[:N, total - m:total] = Gam
+        c1 = slice(N + r, N + r + m)
+        F[c1, :N] = Ku
+        F[c1, iz] = Kiu
+        for i in range(1, d):
+            F[N + r + m * i:N + r + m * (i + 1), N + r + m * (i - 1):N + r + m * i] = np.eye(m)
+    if r:
+        F[iz, :N] = T * sysm.Cs
+        F[iz, iz] = np.eye(r)
+    return F
+
+
+def car_frame_of(vector: np.ndarray, params: VehicleParams, n_cars: int) -> tuple:
+    """``(car, frame)`` (1-based) whose gaps move most in a (right) eigenvector of the train's
+    continuous or sampled loop: the largest norm of a frame's four gap fluctuations s = H q."""
+    st = structure(params)
+    best, where = -1.0, (1, 1)
+    for i in range(n_cars):
+        q = vector[N_STATES * i + np.arange(N_DOF) * 2]
+        s = st.H @ q
+        for j in range(params.n_frames):
+            v = float(np.linalg.norm(s[4 * j:4 * j + 4]))
+            if v > best:
+                best, where = v, (i + 1, j + 1)
+    return where
+
