@@ -157,3 +157,31 @@ def test_the_vehicle_files_train_section_is_checked(train, match):
     with pytest.raises(ParameterError, match=match):
         params_from_dict(data, "v.yaml")
     assert (P.coupler_stiffness, P.coupler_damping, P.coupler_offset) == (1.0e6, 5.0e4, 12.5)
+
+
+@pytest.mark.parametrize("gains", [Gains(1800, 200), Gains(1800, 200, 50)], ids=["pd", "pid"])
+def test_the_searchs_reduced_train_loop_is_the_full_one_less_its_structural_modes(gains):
+    """The search works on the reduced train loop (28 states per car, + 8 integrals with PID): its
+    eigenvalues are among the full loop's (to 1e-8 relative), and what it leaves out is the
+    structural modes, the currents at -R/L0 and (PID) gap integrals at 0."""
+    from maglev_core.model.train import reduced_train
+    tr = train_from(P, PAPER_CARS)
+    full = np.linalg.eigvals(train_system(P, tr, 500 / 3.6, gains).A_cl)
+    red = np.linalg.eigvals(reduced_train(P, tr, 500 / 3.6, gains).continuous())
+    scale = np.max(np.abs(full))
+    left = list(full)
+    for lam in red:
+        k = int(np.argmin(np.abs(np.array(left) - lam)))
+        assert abs(left[k] - lam) < 1e-8 * scale, lam
+        left.pop(k)
+    structural = [-P.R / P.inductance, 0.0]
+    assert all(min(abs(lam - s) for s in structural) < 1e-6 for lam in left), left
+
+
+def test_a_pid_train_is_not_unstable_at_rest():
+    """Two uncoupled PID cars fail where one does (the integrators that never reach the
+    mechanics sit at 0 in the full loop; the search must not read them as a crossing)."""
+    g = Gains(1800, 200, 50)
+    r = train_critical_speed(P, train_from(P, [(0.6, 0.0), (0.6, 0.0)], 0.0, 0.0), g)
+    assert r.critical_speed_kmh == pytest.approx(CriticalSpeedSolver(P).critical_speed(0.6, 0.0, g).critical_speed_kmh,
+                                                 abs=0.02)

@@ -23,14 +23,14 @@ import numpy as np
 from maglev_core import model
 from maglev_core.model import KMH
 from maglev_core.model.params import VehicleParams
-from maglev_core.model.train import Train, car_frame_of, car_gains, sampled_closed_loop, train_system
+from maglev_core.model.train import Train, car_gains, reduced_car_frame_of, reduced_train
 from maglev_core.modes import MAGNET_LOCK, STABLE
 
-from maglev_core.analysis.bracket import brent
+from maglev_core.analysis.bracket import brent, refine_bumps
 from maglev_core.analysis.eigen import DEFAULT_MAX_SPEED_KMH, check_delay, classify_eigenvalue
 
 #: speeds of the first scan for a crossing, evenly up to the search's top speed
-SCAN_POINTS = 48
+SCAN_POINTS = 16
 #: the crossing speed is refined to this (km/h)
 TOL_KMH = 0.01
 
@@ -75,32 +75,86 @@ class TrainCriticalSpeed:
                 "delay_samples": self.delay_samples, "max_speed_kmh": self.max_speed_kmh}
 
 
+class _TrainLoop:
+    """The train's loop matrix at any speed for one search: continuous, the cars' reduced loops
+    from their cached builders (:class:`maglev_core.model.ReducedLoop`, state [q, q', y, Y] per
+    car) with the couplers on the car bodies; sampled, :meth:`ReducedTrain.sampled`."""
+
+    def __init__(self, params, train, gains, rate, delay):
+        self.params, self.train, self.rate, self.delay = params, train, rate, delay
+        self.gains = car_gains(gains, train.n_cars)
+        self.eff = train.effective_coefficients(params)
+        self.builders = None if rate else [model.ReducedLoop(params, g) for g in self.gains]
+        self.Kc, self.Cc = train.coupler_matrices()
+        self.m_inv = model.structure(params).M_inv[:2]
+
+    def matrix(self, speed_kmh):
+        p, v = self.params, speed_kmh * KMH
+        if self.rate:
+            return reduced_train(p, self.train, v, self.gains).sampled(1.0 / self.rate, self.delay)
+        blocks = []
+        for b, (cl, cth) in zip(self.builders, self.eff):
+            eq = model.equilibrium(p, model.aero_load(p, v, float(cl), float(cth)))
+            blocks.append(b.matrix(eq.k_i, eq.k_c))
+        off = np.cumsum([0] + [x.shape[0] for x in blocks])
+        A = np.zeros((off[-1], off[-1]))
+        for o, x in zip(off, blocks):
+            A[o:o + x.shape[0], o:o + x.shape[0]] = x
+        pos = np.array([o + k for o in off[:-1] for k in (0, 1)])
+        vel = np.array([o + k for o in off[:-1] for k in (10, 11)])
+        minv = np.tile(self.m_inv, self.train.n_cars)[:, None]
+        A[np.ix_(vel, pos)] -= minv * self.Kc
+        A[np.ix_(vel, vel)] -= minv * self.Cc
+        self.offsets = off
+        return A
+
+    def margin(self, speed_kmh) -> float:
+        """> 0 unstable: the largest real part (continuous) or max |z| - 1 (sampled)."""
+        ev = np.linalg.eigvals(self.matrix(speed_kmh))
+        return float(np.max(np.abs(ev)) - 1.0) if self.rate else float(np.max(ev.real))
+
+    def crossing(self, speed_kmh):
+        """(s-plane eigenvalue, car, frame) of the least stable mode at a speed."""
+        M = self.matrix(speed_kmh)
+        ev, V = np.linalg.eig(M)
+        if self.rate:
+            i = int(np.argmax(np.abs(ev)))
+            with np.errstate(divide="ignore"):
+                lam = complex(np.log(complex(ev[i])) * self.rate)
+            car, frame = reduced_car_frame_of(V[:, i], self.params, self.train.n_cars)
+        else:
+            i = int(np.argmax(ev.real))
+            lam = complex(ev[i])
+            car, frame = _car_frame(V[:, i], self.params, self.offsets)
+        return complex(lam.real, abs(lam.imag)), car, frame
+
+
+def _car_frame(vector, params, offsets):
+    st = model.structure(params)
+    best, where = -1.0, (1, 1)
+    for i, o in enumerate(offsets[:-1]):
+        s = st.H @ vector[o:o + 10]
+        for j in range(params.n_frames):
+            v = float(np.linalg.norm(s[4 * j:4 * j + 4]))
+            if v > best:
+                best, where = v, (i + 1, j + 1)
+    return where
+
+
 def train_eigen(params: VehicleParams, train: Train, speed_kmh: float, gains, control_rate_hz=None,
                 delay_samples: int = 0):
-    """``(lam, vectors, z)``: the train loop's s-plane eigenvalues (log z / T when sampled), right
-    eigenvectors and z (None when continuous)."""
-    sysm = train_system(params, train, speed_kmh * KMH, gains)
+    """``(lam, vectors, z)``: the eigenvalues of the train loop without its structural modes
+    (the reduced loop, :func:`maglev_core.model.train.reduced_train`) in the s-plane (log z / T
+    when sampled), right eigenvectors and z (None when continuous)."""
+    red = reduced_train(params, train, speed_kmh * KMH, gains)
     if not control_rate_hz:
-        lam, V = np.linalg.eig(sysm.A_cl)
+        lam, V = np.linalg.eig(red.continuous())
         return lam, V, None
     T = 1.0 / control_rate_hz
-    F = sampled_closed_loop(sysm, T, delay_samples)
-    z, V = np.linalg.eig(F)
+    z, V = np.linalg.eig(red.sampled(T, delay_samples))
     with np.errstate(divide="ignore"):
         lam = np.log(z.astype(complex)) / T
     return lam, V, z
-
-
-def _margin(params, train, gains, rate, delay, speed_kmh) -> tuple:
-    """(margin, index, lam, V): > 0 unstable. Continuous: the largest real part; sampled:
-    max |z| - 1."""
-    lam, V, z = train_eigen(params, train, speed_kmh, gains, rate, delay)
-    if z is None:
-        m = lam.real
-    else:
-        m = np.abs(z) - 1.0
-    i = int(np.argmax(m))
-    return float(m[i]), i, lam, V
 
 
 def _lock_speeds(params: VehicleParams, train: Train):
@@ -138,7 +192,7 @@ def train_critical_speed(params: VehicleParams, train: Train, gains, control_rat
             lam, V, _ = train_eigen(params, train, r.critical_speed_kmh, gl[0], rate, dly)
             ev = r.eigenvalue.value
             k = int(np.argmin(np.abs(lam - complex(ev.real, abs(ev.imag)))))
-            frame = car_frame_of(V[:, k], params, 1)[1]
+            frame = reduced_car_frame_of(V[:, k], params, 1)[1]
         elif r.locked_magnet:
             frame = int(r.locked_magnet[1])
         return TrainCriticalSpeed(
@@ -151,38 +205,38 @@ def train_critical_speed(params: VehicleParams, train: Train, gains, control_rat
     lock_v = [v for v, _ in locks if v is not None]
     v_lock = min(lock_v) if lock_v else None
     top = min(max_speed_kmh, v_lock) if v_lock is not None else max_speed_kmh
-
-    def f(v):
-        return _margin(params, train, gl, rate, dly, v)[0]
-
+    loop = _TrainLoop(params, train, gl, rate, dly)
+    f = loop.margin
     found = None
     f0 = f(0.0)
     if f0 > 0:
         found = 0.0
     else:
-        prev, fprev = 0.0, f0
+        rs, fs = [0.0], [f0]
+        bracket = None
         for v in np.linspace(top / SCAN_POINTS, top, SCAN_POINTS):
             fv = f(float(v))
             if fv > 0:
-                found = brent(f, prev, float(v), fprev, fv, tol_kmh)
+                bracket = (rs[-1], float(v), fs[-1], fv)
                 break
-            prev, fprev = float(v), fv
+            rs.append(float(v))
+            fs.append(fv)
+        if bracket is None:
+            bracket = refine_bumps(f, rs, fs)     # a window of instability between two samples
+        if bracket is not None:
+            found = brent(f, *bracket, tol_kmh)
+    locks_kmh = tuple(v for v, _ in locks)
     if found is None and v_lock is None:
         return TrainCriticalSpeed(critical_speed_kmh=None, mode=STABLE, car=None, frame=None, frequency_hz=None,
-                                  eigenvalue=None, magnet_lock_speeds_kmh=tuple(v for v, _ in locks),
-                                  locked_magnet=None, **base)
+                                  eigenvalue=None, magnet_lock_speeds_kmh=locks_kmh, locked_magnet=None, **base)
     if found is None or (v_lock is not None and v_lock <= found):
         i = int(np.argmin([math.inf if v is None else v for v, _ in locks]))
         mag = locks[i][1]
         return TrainCriticalSpeed(critical_speed_kmh=v_lock, mode=MAGNET_LOCK, car=i + 1, frame=int(mag[1]),
-                                  frequency_hz=None, eigenvalue=None,
-                                  magnet_lock_speeds_kmh=tuple(v for v, _ in locks), locked_magnet=mag, **base)
+                                  frequency_hz=None, eigenvalue=None, magnet_lock_speeds_kmh=locks_kmh,
+                                  locked_magnet=mag, **base)
     # the crossing eigenvalue just past the crossing
-    v_at = found + 2 * tol_kmh if found > 0 else 0.0
-    _, i, lam, V = _margin(params, train, gl, rate, dly, v_at)
-    ev = complex(lam[i].real, abs(lam[i].imag))
-    mode = classify_eigenvalue(lam[i])
-    car, frame = car_frame_of(V[:, i], params, train.n_cars)
-    return TrainCriticalSpeed(critical_speed_kmh=found, mode=mode, car=car, frame=frame,
+    ev, car, frame = loop.crossing(found + 2 * tol_kmh if found > 0 else 0.0)
+    return TrainCriticalSpeed(critical_speed_kmh=found, mode=classify_eigenvalue(ev), car=car, frame=frame,
                               frequency_hz=abs(ev.imag) / (2 * math.pi), eigenvalue=ev,
-                              magnet_lock_speeds_kmh=tuple(v for v, _ in locks), locked_magnet=None, **base)
+                              magnet_lock_speeds_kmh=locks_kmh, locked_magnet=None, **base)

@@ -298,3 +298,108 @@ def car_frame_of(vector: np.ndarray, params: VehicleParams, n_cars: int) -> tupl
                 best, where = v, (i + 1, j + 1)
     return where
 
+
+
+# --------------------------------------------------------------------------
+# the reduced train loop (what the search uses)
+# --------------------------------------------------------------------------
+#: the car body's heave and pitch in the reduced state X = [q, q', y] of one car
+_R_POS, _R_VEL, _R_N = (0, 1), (10, 11), 2 * N_DOF + 8
+
+
+@dataclass(frozen=True)
+class ReducedTrain:
+    """The train in the reduced coordinates of :func:`maglev_core.model.reduced_open_loop`
+    (28 states per car: the spectrum of Eq. 15 less its structural modes, the currents at
+    -R/L0 and the gap integrals that never reach the mechanics): X' = A X + B v with v = Kx X +
+    Kz Z, and the controllers' integrals Z' = Zx X. The couplers act on the car bodies as in
+    :func:`train_system`."""
+
+    A: np.ndarray
+    B: np.ndarray
+    Kx: np.ndarray
+    Kz: np.ndarray
+    Zx: np.ndarray
+
+    def continuous(self) -> np.ndarray:
+        n, r = self.A.shape[0], self.Kz.shape[1]
+        M = np.zeros((n + r, n + r))
+        M[:n, :n] = self.A + self.B @ self.Kx
+        if r:
+            M[:n, n:] = self.B @ self.Kz
+            M[n:, :n] = self.Zx
+        return M
+
+    def sampled(self, T: float, delay_samples: int = 0) -> np.ndarray:
+        """Transition matrix with zero-order hold and a delay of d samples (as
+        :func:`maglev_core.analysis.eigen.reduced_discrete_closed_loop` for one car)."""
+        from maglev_core.model.statespace import zoh
+        Phi, Gam = zoh(self.A, self.B, T)
+        n, m, r = self.A.shape[0], self.B.shape[1], self.Kz.shape[1]
+        d = int(delay_samples)
+        N = n + r + m * d
+        F = np.zeros((N, N))
+        iz = slice(n, n + r)
+        if d == 0:
+            F[:n, :n] = Phi + Gam @ self.Kx
+            F[:n, iz] = Gam @ self.Kz
+        else:
+            F[:n, :n] = Phi
+            F[:n, N - m:N] = Gam
+            c1 = slice(n + r, n + r + m)
+            F[c1, :n] = self.Kx
+            F[c1, iz] = self.Kz
+            for i in range(1, d):
+                F[n + r + m * i:n + r + m * (i + 1), n + r + m * (i - 1):n + r + m * i] = np.eye(m)
+        if r:
+            F[iz, :n] = T * self.Zx
+            F[iz, iz] = np.eye(r)
+        return F
+
+
+def reduced_train(params: VehicleParams, train: Train, speed_mps: float, gains) -> ReducedTrain:
+    from maglev_core.model.statespace import reduced_feedback, reduced_open_loop
+    n = train.n_cars
+    gl = car_gains(gains, n)
+    eqs = [equilibrium(params, ld) for ld in train.loads(params, speed_mps)]
+    parts = []
+    for eq, g in zip(eqs, gl):
+        A, B, _ = reduced_open_loop(params, eq.k_i, eq.k_c)
+        Kx, Kz, Zx = reduced_feedback(params, eq.k_i, g)
+        parts.append((A, B, Kx, Kz, Zx))
+    rs = [p[3].shape[1] for p in parts]
+    N, M, R = _R_N * n, 8 * n, sum(rs)
+    A = np.zeros((N, N))
+    B = np.zeros((N, M))
+    Kx = np.zeros((M, N))
+    Kz = np.zeros((M, R))
+    Zx = np.zeros((R, N))
+    o = 0
+    for i, (a, b, kx, kz, zx) in enumerate(parts):
+        s, u = slice(_R_N * i, _R_N * (i + 1)), slice(8 * i, 8 * (i + 1))
+        A[s, s], B[s, u], Kx[u, s] = a, b, kx
+        if rs[i]:
+            Kz[u, o:o + rs[i]] = kz
+            Zx[o:o + rs[i], s] = zx
+            o += rs[i]
+    Kc, Cc = train.coupler_matrices()
+    m_inv = structure(params).M_inv[:2]
+    pos = np.array([_R_N * i + p for i in range(n) for p in _R_POS])
+    vel = np.array([_R_N * i + v for i in range(n) for v in _R_VEL])
+    minv = np.tile(m_inv, n)[:, None]
+    A[np.ix_(vel, pos)] -= minv * Kc
+    A[np.ix_(vel, vel)] -= minv * Cc
+    return ReducedTrain(A, B, Kx, Kz, Zx)
+
+
+def reduced_car_frame_of(vector: np.ndarray, params: VehicleParams, n_cars: int) -> tuple:
+    """:func:`car_frame_of` for an eigenvector of the reduced train loop."""
+    st = structure(params)
+    best, where = -1.0, (1, 1)
+    for i in range(n_cars):
+        s = st.H @ vector[_R_N * i:_R_N * i + N_DOF]
+        for j in range(params.n_frames):
+            v = float(np.linalg.norm(s[4 * j:4 * j + 4]))
+            if v > best:
+                best, where = v, (i + 1, j + 1)
+    return where
