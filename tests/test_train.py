@@ -185,3 +185,21 @@ def test_a_pid_train_is_not_unstable_at_rest():
     r = train_critical_speed(P, train_from(P, [(0.6, 0.0), (0.6, 0.0)], 0.0, 0.0), g)
     assert r.critical_speed_kmh == pytest.approx(CriticalSpeedSolver(P).critical_speed(0.6, 0.0, g).critical_speed_kmh,
                                                  abs=0.02)
+
+
+def test_the_trains_locus_agrees_with_its_search_and_with_one_car():
+    """``maglev locus --cars``: for one car the train locus is the single car's (same eigenvalues,
+    1e-9 relative); for the three cars its largest real part changes sign at the train's critical
+    speed (continuous) within a km/h either side."""
+    from maglev_core.analysis.sweeps import eigenvalue_locus
+    from maglev_core.analysis.train import train_locus
+    speeds = [300.0, 450.0, 510.0]
+    one = train_locus(P, train_from(P, [(0.6, 0.0)]), speeds, G)
+    ref = eigenvalue_locus(P, speeds, 0.6, 0.0, G)
+    assert one.eigenvalues.shape == ref.eigenvalues.shape
+    np.testing.assert_allclose(np.sort_complex(one.eigenvalues), np.sort_complex(ref.eigenvalues),
+                               rtol=1e-9, atol=1e-9)
+    tr = train_from(P, PAPER_CARS)
+    v = train_critical_speed(P, tr, G).critical_speed_kmh
+    lo = train_locus(P, tr, [v - 1.0, v + 1.0], G).largest_real_part
+    assert lo[0] < 0 < lo[1]

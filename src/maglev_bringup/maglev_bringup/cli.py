@@ -28,6 +28,14 @@ from maglev_bringup.cli_common import (EXIT_ERROR, EXIT_USAGE, CliError, Parser,
 EXTENSIONS = ("maglev_bringup.cli_ride", "maglev_bringup.cli_history", "maglev_bringup.cli_study")
 
 
+def add_train(p):
+    p.add_argument("--cars", default=None, metavar="CL/CTH,CL/CTH,...",
+                   help="a train: each car's C_L/C_theta, car 1 leading, or a train file "
+                   "(config/train_tr08_3car.yaml); --cl/--cth are then unused")
+    p.add_argument("--coupler", default=None, metavar="K/C",
+                   help="the train's coupler stiffness (N/m) / damping (N s/m); default: the vehicle file's")
+
+
 def _build_parser():
     top = Parser(prog="maglev", description="Vertical stability of an EMS maglev vehicle "
                  "under steady aerodynamic lift and pitching moment.")
@@ -40,11 +48,7 @@ def _build_parser():
     add_common(p)
     p.add_argument("--max-speed", type=positive("--max-speed"), default=5000.0, metavar="KMH",
                    help="top of the search when no magnet can lock (km/h)")
-    p.add_argument("--cars", default=None, metavar="CL/CTH,CL/CTH,...",
-                   help="a train: each car's C_L/C_theta, car 1 leading, or a train file "
-                   "(config/train_tr08_3car.yaml); --cl/--cth are then unused")
-    p.add_argument("--coupler", default=None, metavar="K/C",
-                   help="the train's coupler stiffness (N/m) / damping (N s/m); default: the vehicle file's")
+    add_train(p)
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("tables", help="the paper's Tables 1 and 2")
@@ -71,6 +75,7 @@ def _build_parser():
     p.add_argument("--plot", metavar="FILE.png", help="save a plot")
     p.add_argument("--kind", choices=["locus", "max_real"], default="locus",
                    help="root locus (Figs. 7-9) or largest real part vs speed (Fig. 2)")
+    add_train(p)
 
     p = sub.add_parser("response", help="linear time history after the z_b1 = 0.1 mm disturbance")
     p.add_argument("--speed", required=True, type=number("--speed"), metavar="KMH")
@@ -250,8 +255,16 @@ def cmd_locus(args):
     if any(v < 0 for v in args.speeds):
         raise CliError("--speeds: speeds must be non-negative (km/h)")
     check_delay(args)
-    res = eigenvalue_locus(vehicle_params(args), args.speeds, args.cl, args.cth,
-                           gains_from_args(args), args.control_rate, args.delay_samples)
+    params = vehicle_params(args)
+    if args.cars is not None:
+        from maglev_core.analysis.train import train_locus
+        res = train_locus(params, _train_of(args, params), args.speeds, gains_from_args(args),
+                          args.control_rate, args.delay_samples)
+    else:
+        if args.coupler is not None:
+            raise CliError("--coupler: only with --cars (a train)")
+        res = eigenvalue_locus(params, args.speeds, args.cl, args.cth,
+                               gains_from_args(args), args.control_rate, args.delay_samples)
     if args.out:
         write_rows(args.out, res.to_rows())
     else:

@@ -115,6 +115,8 @@ class LocusResult:
     gains: object
     control_rate_hz: float | None
     delay_samples: int = 0
+    #: a train's cars ((C_L, C_theta) each, car 1 leading; cl, cth are then the front car's)
+    cars: tuple | None = None
 
     @property
     def largest_real_part(self) -> np.ndarray:
