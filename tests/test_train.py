@@ -203,3 +203,23 @@ def test_the_trains_locus_agrees_with_its_search_and_with_one_car():
     v = train_critical_speed(P, tr, G).critical_speed_kmh
     lo = train_locus(P, tr, [v - 1.0, v + 1.0], G).largest_real_part
     assert lo[0] < 0 < lo[1]
+
+
+def test_a_gain_sweep_of_the_train(tmp_path):
+    """``maglev sweep --cars``: each row is the train's critical speed at that gain (as the core
+    computes it), with its mode, car and frame."""
+    from maglev_core.analysis.sweeps import critical_speed_sweep
+    tr = train_from(P, PAPER_CARS)
+    res = critical_speed_sweep(P, "kd", [180.0, 220.0], 0.0, 0.0, G, train=tr)
+    rows = res.to_rows()
+    for kd, row in zip((180.0, 220.0), rows):
+        ref = train_critical_speed(P, tr, Gains(1800.0, kd))
+        assert row["critical_speed_kmh"] == ref.critical_speed_kmh and row["car"] == ref.car
+        assert row["frequency_hz"] == ref.frequency_hz
+    out = tmp_path / "kd.json"
+    p = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "sweep", "--param", "kd", "--values",
+                        "180,220", "--cars", "0.6/1.0,0.1/0.035,0.35/0.78", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(out.read_text())
+    assert [r["critical_speed_kmh"] for r in got] == [r["critical_speed_kmh"] for r in rows]

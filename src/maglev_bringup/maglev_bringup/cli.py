@@ -65,6 +65,7 @@ def _build_parser():
     add_common(p)
     p.add_argument("--out", metavar="FILE", help="write .csv or .json (default: print a table)")
     p.add_argument("--plot", metavar="FILE.png", help="save a plot")
+    add_train(p)
 
     p = sub.add_parser("locus", help="closed-loop eigenvalues versus speed")
     p.add_argument("--speeds", required=True, type=number_range("--speeds"), metavar="KMH",
@@ -234,9 +235,13 @@ def cmd_sweep(args):
             raise CliError("maglev sweep: --param delay-samples needs --control-rate")
     else:
         check_delay(args)
-    res = critical_speed_sweep(vehicle_params(args), param, args.values, args.cl, args.cth,
+    params = vehicle_params(args)
+    if args.cars is None and args.coupler is not None:
+        raise CliError("--coupler: only with --cars (a train)")
+    res = critical_speed_sweep(params, param, args.values, args.cl, args.cth,
                                gains_from_args(args), args.control_rate,
-                               delay_samples=args.delay_samples)
+                               delay_samples=args.delay_samples,
+                               train=None if args.cars is None else _train_of(args, params))
     rows = res.to_rows()
     if args.out:
         write_rows(args.out, rows)

@@ -46,8 +46,9 @@ class SweepResult:
         for v, r in zip(self.values, self.results):
             d = r.to_dict()
             d.pop("eigenvalue")
-            rows.append({self.parameter: v, **d,
-                         "frequency_hz": None if r.eigenvalue is None else r.eigenvalue.frequency_hz})
+            f = getattr(r, "frequency_hz", None) if not hasattr(r.eigenvalue, "frequency_hz") else (
+                r.eigenvalue.frequency_hz)
+            rows.append({self.parameter: v, **d, "frequency_hz": f})
         return rows
 
     def plot(self, ax=None, title=None):
@@ -68,10 +69,12 @@ def with_gain(gains, name: str, value: float):
 def critical_speed_sweep(params: VehicleParams, parameter: str, values, cl: float, cth: float,
                          gains, control_rate_hz=None,
                          solver: CriticalSpeedSolver | None = None,
-                         delay_samples: int = 0) -> SweepResult:
+                         delay_samples: int = 0, train=None) -> SweepResult:
     """Critical speed for each value of ``parameter`` with the others fixed.
 
     A gain sweep sets that gain on every magnet (per-frame gains keep their other gains).
+    ``train`` (a :class:`maglev_core.model.train.Train`): the train's critical speed
+    (:func:`maglev_core.analysis.train.train_critical_speed`) instead of one car's (cl, cth).
     """
     if parameter not in SWEEP_PARAMETERS:
         raise ValueError(f"cannot sweep {parameter!r}; choose one of {', '.join(SWEEP_PARAMETERS)}")
@@ -88,7 +91,11 @@ def critical_speed_sweep(params: VehicleParams, parameter: str, values, cl: floa
             d = int(v)
         else:
             g = with_gain(gains, parameter, v)
-        results.append(solver.critical_speed(cl, cth, g, rate, d))
+        if train is not None:
+            from maglev_core.analysis.train import train_critical_speed
+            results.append(train_critical_speed(params, train, g, rate, d, solver.max_speed_kmh))
+        else:
+            results.append(solver.critical_speed(cl, cth, g, rate, d))
     return SweepResult(parameter, tuple(float(v) for v in values), tuple(results))
 
 
