@@ -223,3 +223,31 @@ def test_a_gain_sweep_of_the_train(tmp_path):
     assert p.returncode == 0, p.stderr
     got = json.loads(out.read_text())
     assert [r["critical_speed_kmh"] for r in got] == [r["critical_speed_kmh"] for r in rows]
+
+
+@pytest.mark.parametrize("rate,gains", [(None, Gains(1800, 200)), (1000.0, Gains(1800, 200, 50))],
+                         ids=["continuous-pd", "1kHz-pid"])
+def test_one_cars_train_response_is_the_lone_vehicles(rate, gains):
+    """``maglev response --cars``: a train of one car responds as the lone vehicle does (same
+    gaps and currents to 1e-12 of their largest)."""
+    from maglev_core.analysis.response import linear_response
+    from maglev_core.analysis.train import train_response
+    a = train_response(P, train_from(P, [(0.6, 0.0)]), 450.0, gains, 1.0, control_rate_hz=rate)
+    b = linear_response(P, 450.0, 0.6, 0.0, gains, 1.0, control_rate_hz=rate)
+    assert a.names == b.names
+    np.testing.assert_allclose(a.gap, b.gap, rtol=0, atol=1e-12 * np.abs(b.gap).max())
+    np.testing.assert_allclose(a.current, b.current, rtol=0, atol=1e-12 * np.abs(b.current).max())
+
+
+def test_a_disturbance_of_the_front_car_reaches_the_others_only_through_the_couplers():
+    """z_b1 = 0.1 mm on car 1: uncoupled, cars 2 and 3 stay at rest (exactly); coupled, they move,
+    less than car 1; and the front car's growth rate past the train's critical speed is positive."""
+    from maglev_core.analysis.train import train_response
+    free = train_response(P, train_from(P, PAPER_CARS, 0.0, 0.0), 400.0, G, 2.0)
+    assert np.all(free.gap[:, 16:] == 0.0) and np.abs(free.gap[:, :16]).max() > 1e-5
+    tied = train_response(P, train_from(P, PAPER_CARS), 400.0, G, 2.0)
+    m1, m2 = np.abs(tied.gap[:, :16]).max(), np.abs(tied.gap[:, 16:32]).max()
+    assert 0 < m2 < m1
+    v = train_critical_speed(P, train_from(P, PAPER_CARS), G).critical_speed_kmh
+    past = train_response(P, train_from(P, PAPER_CARS), v + 20.0, G, 20.0, dt=5e-3)
+    assert past.envelope_growth_rate("car3/f4m4") > 0

@@ -88,6 +88,7 @@ def _build_parser():
     p.add_argument("--magnet", default="5", help="magnet number 1..16 or f{j}m{k} for --plot")
     p.add_argument("--out", metavar="FILE", help="write .csv or .json")
     p.add_argument("--plot", metavar="FILE.png", help="save a plot")
+    add_train(p)
 
     p = sub.add_parser("run", help="run a scenario over ROS 2 (plant, aero, controllers)")
     p.add_argument("scenario", help="scenario YAML (see config/scenarios/)")
@@ -284,18 +285,34 @@ def cmd_locus(args):
 def cmd_response(args):
     from maglev_core.analysis.response import linear_response
     params = vehicle_params(args)
+    train = None if args.cars is None else _train_of(args, params)
+    if train is None and args.coupler is not None:
+        raise CliError("--coupler: only with --cars (a train)")
+    if train is not None and train.n_cars > 1:
+        from maglev_core.analysis.train import magnet_names
+        names, form = magnet_names(params, train.n_cars), "car{i}/f{j}m{k}"
+    else:
+        names, form = tuple(params.magnet_names()), "f{j}m{k}"
     magnet = args.magnet
     if magnet.isdigit():
         magnet = int(magnet)
-        if not 1 <= magnet <= params.n_magnets:
-            raise CliError(f"--magnet: expected 1..{params.n_magnets} or f{{j}}m{{k}}, got {args.magnet!r}")
-    elif magnet not in params.magnet_names():
-        raise CliError(f"--magnet: expected 1..{params.n_magnets} or f{{j}}m{{k}}, got {args.magnet!r}")
+        if not 1 <= magnet <= len(names):
+            raise CliError(f"--magnet: expected 1..{len(names)} or {form}, got {args.magnet!r}")
+    elif magnet not in names:
+        if train is not None and train.n_cars > 1 and magnet in params.magnet_names():
+            magnet = f"car1/{magnet}"          # the front car's, as for one car
+        else:
+            raise CliError(f"--magnet: expected 1..{len(names)} or {form}, got {args.magnet!r}")
     try:
         check_delay(args)
-        res = linear_response(params, args.speed, args.cl, args.cth, gains_from_args(args),
-                              args.duration, args.dt, args.control_rate,
-                              delay_samples=args.delay_samples)
+        if train is not None:
+            from maglev_core.analysis.train import train_response
+            res = train_response(params, train, args.speed, gains_from_args(args), args.duration, args.dt,
+                                 args.control_rate, args.delay_samples)
+        else:
+            res = linear_response(params, args.speed, args.cl, args.cth, gains_from_args(args),
+                                  args.duration, args.dt, args.control_rate,
+                                  delay_samples=args.delay_samples)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     if args.out:

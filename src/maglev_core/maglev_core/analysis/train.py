@@ -272,3 +272,59 @@ def train_locus(params: VehicleParams, train: Train, speeds_kmh, gains, control_
     (cl, cth) = train.cars[0]
     return LocusResult(speeds, eig, np.array(fmin), cl, cth, car_gains(gains, train.n_cars)[0], rate, dly,
                        cars=tuple(train.cars))
+
+
+def magnet_names(params: VehicleParams, n_cars: int) -> tuple:
+    """``f{j}m{k}`` of every magnet, ``car{i}/f{j}m{k}`` for a train of more than one car."""
+    names = params.magnet_names()
+    if n_cars == 1:
+        return tuple(names)
+    return tuple(f"car{i}/{n}" for i in range(1, n_cars + 1) for n in names)
+
+
+def train_response(params: VehicleParams, train: Train, speed_kmh: float, gains, duration_s: float,
+                   dt: float = 1e-3, control_rate_hz=None, delay_samples: int = 0, car: int = 1,
+                   initial: dict | None = None):
+    """The train's closed-loop response (the full linear model) to an initial displacement of
+    car ``car`` (default the paper's z_b1 = 0.1 mm), as a
+    :class:`maglev_core.analysis.response.TimeResponse` with a column per magnet of every car
+    (``car{i}/f{j}m{k}``). Continuous: exact over ``dt``; sampled: one step per control period
+    (zero-order hold, delay, forward-Euler integrals)."""
+    from scipy.linalg import expm
+    from maglev_core.analysis.response import TimeResponse
+    from maglev_core.model.params import DOF_NAMES, N_DOF, N_STATES
+    from maglev_core.model.train import sampled_closed_loop, train_system
+    if duration_s <= 0 or dt <= 0:
+        raise ValueError("duration_s and dt must be positive")
+    if not 1 <= int(car) <= train.n_cars:
+        raise ValueError(f"car: expected 1..{train.n_cars}, got {car!r}")
+    sysm = train_system(params, train, speed_kmh * KMH, gains)
+    for i, eq in enumerate(sysm.equilibria, 1):
+        if eq.locked:
+            j, k = eq.weakest_magnet
+            raise ValueError(f"car {i}: magnet f{j}m{k} has no equilibrium force at {speed_kmh} km/h "
+                             "(Eq. 14 violated): no linearisation exists")
+    rate = float(control_rate_hz) if control_rate_hz else None
+    if rate is None:
+        check_delay(delay_samples, None)
+        F, step = expm(sysm.A_cl * dt), dt
+    else:
+        F, step = sampled_closed_loop(sysm, 1.0 / rate, check_delay(delay_samples, 1.0 / rate)), 1.0 / rate
+    x = np.zeros(F.shape[0])
+    for name, value in (initial if initial is not None else {"z_b1": 1e-4}).items():
+        if name not in DOF_NAMES:
+            raise ValueError(f"unknown degree of freedom {name!r}; choose from {', '.join(DOF_NAMES)}")
+        x[N_STATES * (int(car) - 1) + 2 * DOF_NAMES.index(name)] = float(value)
+    steps = int(round(duration_s / step))
+    X = np.empty((steps + 1, F.shape[0]))
+    X[0] = x
+    for i in range(steps):
+        X[i + 1] = F @ X[i]
+    H = model.structure(params).H
+    n = train.n_cars
+    gap = np.hstack([X[:, N_STATES * i + 2 * np.arange(N_DOF)] @ H.T for i in range(n)])
+    cur = np.hstack([X[:, N_STATES * i + 20:N_STATES * i + 36] for i in range(n)])
+    (cl, cth) = train.cars[0]
+    return TimeResponse(t=np.arange(steps + 1) * step, gap=gap, current=cur, names=magnet_names(params, n),
+                        speed_kmh=float(speed_kmh), cl=cl, cth=cth, gains=gains, control_rate_hz=rate,
+                        delay_samples=int(delay_samples))
