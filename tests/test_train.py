@@ -192,7 +192,7 @@ def test_the_trains_locus_agrees_with_its_search_and_with_one_car():
     1e-9 relative); for the three cars its largest real part changes sign at the train's critical
     speed (continuous) within a km/h either side."""
     from maglev_core.analysis.sweeps import eigenvalue_locus
-    from maglev_core.analysis.train import train_locus
+    from maglev_core.analysis.sweeps import train_locus
     speeds = [300.0, 450.0, 510.0]
     one = train_locus(P, train_from(P, [(0.6, 0.0)]), speeds, G)
     ref = eigenvalue_locus(P, speeds, 0.6, 0.0, G)

@@ -263,7 +263,7 @@ def cmd_locus(args):
     check_delay(args)
     params = vehicle_params(args)
     if args.cars is not None:
-        from maglev_core.analysis.train import train_locus
+        from maglev_core.analysis.sweeps import train_locus
         res = train_locus(params, _train_of(args, params), args.speeds, gains_from_args(args),
                           args.control_rate, args.delay_samples)
     else:

@@ -171,6 +171,41 @@ def eigenvalue_locus(params: VehicleParams, speeds_kmh, cl: float, cth: float, g
                        int(delay_samples))
 
 
+def train_locus(params: VehicleParams, train, speeds_kmh, gains, control_rate_hz=None,
+                delay_samples: int = 0):
+    """The train loop's eigenvalues (structural modes left out; s-plane, continuous equivalents
+    when sampled) at each speed, and the smallest equilibrium magnet force over all cars: a
+    :class:`LocusResult` with ``cars`` set (NaN past a magnet lock); ``train`` a
+    :class:`maglev_core.model.train.Train`."""
+    from maglev_core.analysis.eigen import check_delay
+    from maglev_core.analysis.train import _TrainLoop
+    from maglev_core.model.train import car_gains
+    rate = float(control_rate_hz) if control_rate_hz else None
+    dly = check_delay(delay_samples, None if rate is None else 1.0 / rate)
+    loop = _TrainLoop(params, train, car_gains(gains, train.n_cars), rate, dly)
+    speeds = np.asarray(speeds_kmh, dtype=float)
+    rows, fmin = [], []
+    for v in speeds:
+        eqs = [model.equilibrium(params, ld) for ld in train.loads(params, float(v) * model.KMH)]
+        fmin.append(min(eq.min_force for eq in eqs))
+        if any(eq.locked for eq in eqs):
+            rows.append(None)
+            continue
+        ev = np.linalg.eigvals(loop.matrix(float(v)))
+        if rate:
+            with np.errstate(divide="ignore"):
+                ev = np.log(ev.astype(complex)) * rate
+        rows.append(ev[np.lexsort((ev.imag, ev.real))])
+    n = max((len(r) for r in rows if r is not None), default=0)
+    eig = np.full((len(speeds), n), np.nan, dtype=complex)
+    for i, r in enumerate(rows):
+        if r is not None:
+            eig[i] = r
+    (cl, cth) = train.cars[0]
+    return LocusResult(speeds, eig, np.array(fmin), cl, cth, car_gains(gains, train.n_cars)[0], rate, dly,
+                       cars=tuple(train.cars))
+
+
 # --------------------------------------------------------------------------
 # the paper's tables
 # --------------------------------------------------------------------------
