@@ -11,7 +11,7 @@ import numpy as np
 from maglev_core import model
 from maglev_core.model import Gains, KMH
 from maglev_core.model.params import VehicleParams
-from maglev_core.model.statespace import zoh
+from maglev_core.model.statespace import sampled_loop, zoh
 from maglev_core.modes import DYNAMIC, MAGNET_LOCK, STABLE, STATIC
 
 #: An eigenvalue with |Im| below this (rad/s) counts as real.
@@ -112,25 +112,7 @@ def reduced_discrete_closed_loop(params: VehicleParams, k_i, k_c, gains, T: floa
         F[n:, n:] = np.eye(8)
         return F
     Kx, Kz, Zx = model.reduced_feedback(params, k_i, gains)
-    n, r = A.shape[0], Kz.shape[1]
-    N = n + r + 8 * d
-    F = np.zeros((N, N))
-    iz = slice(n, n + r)
-    if d == 0:
-        F[:n, :n] = Phi + Gam @ Kx
-        F[:n, iz] = Gam @ Kz
-    else:
-        F[:n, :n] = Phi
-        F[:n, N - 8:N] = Gam                      # applied now: computed d samples ago
-        c1 = slice(n + r, n + r + 8)               # computed now, from this sample
-        F[c1, :n] = Kx
-        F[c1, iz] = Kz
-        for i in range(1, d):                      # the queue moves on by one sample
-            F[n + r + 8 * i:n + r + 8 * (i + 1), n + r + 8 * (i - 1):n + r + 8 * i] = np.eye(8)
-    if r:
-        F[iz, :n] = T * Zx
-        F[iz, iz] = np.eye(r)
-    return F
+    return sampled_loop(Phi, Gam, Kx, Kz, Zx, T, d)
 
 
 def loop_matrix(params: VehicleParams, k_i, k_c, gains, control_period=None, delay_samples=0,

@@ -393,6 +393,35 @@ def zoh(A: np.ndarray, B: np.ndarray, T: float):
     return E[:n, :n], E[:n, n:]
 
 
+def sampled_loop(Phi, Gam, Kx, Kz, Zx, T: float, delay_samples: int = 0) -> np.ndarray:
+    """Transition matrix of a sampled-data loop: x_(k+1) = Phi x_k + Gam u_k with the input held
+    over a period, u computed as Kx x + Kz z from the sample d = ``delay_samples`` periods before,
+    and the controller's integrals z_(k+1) = z_k + T Zx x_k (forward Euler).
+
+    State: the plant's n, the r integrals, then the m d inputs computed but not yet applied (the
+    newest first)."""
+    n, m, r = Phi.shape[0], Gam.shape[1], Kz.shape[1]
+    d = int(delay_samples)
+    N = n + r + m * d
+    F = np.zeros((N, N))
+    iz = slice(n, n + r)
+    if d == 0:
+        F[:n, :n] = Phi + Gam @ Kx
+        F[:n, iz] = Gam @ Kz
+    else:
+        F[:n, :n] = Phi
+        F[:n, N - m:N] = Gam                      # applied now: computed d samples ago
+        c1 = slice(n + r, n + r + m)               # computed now, from this sample
+        F[c1, :n] = Kx
+        F[c1, iz] = Kz
+        for i in range(1, d):                      # the queue moves on by one sample
+            F[n + r + m * i:n + r + m * (i + 1), n + r + m * (i - 1):n + r + m * i] = np.eye(m)
+    if r:
+        F[iz, :n] = T * Zx
+        F[iz, iz] = np.eye(r)
+    return F
+
+
 def foh(A, B, dt):
     """x(dt) = Phi x + G0 w0 + G1 (w1 - w0) for w linear over the step."""
     from scipy.linalg import expm

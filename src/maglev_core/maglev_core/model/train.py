@@ -256,32 +256,10 @@ def sampled_closed_loop(sysm: TrainSystem, T: float, delay_samples: int = 0) -> 
     from the state at t_(k-d) (as :func:`maglev_core.analysis.eigen.reduced_discrete_closed_loop`
     for one car), integral action as the controller's forward-Euler sum xi_(k+1) = xi_k + T s_k.
     State: plant, integrals, then d queued inputs."""
-    from maglev_core.model.statespace import zoh
-    N = sysm.A.shape[0]
-    r = sysm.Ki.shape[1]
+    from maglev_core.model.statespace import sampled_loop, zoh
     coils = np.array([N_STATES * i + k for i in range(sysm.n_cars) for k in range(20, 36)])
-    Bu, Ku, Kiu = sysm.B[:, coils], sysm.K[coils, :], sysm.Ki[coils, :]
-    m = len(coils)                     # the coil voltages
-    Phi, Gam = zoh(sysm.A, Bu, T)
-    d = int(delay_samples)
-    total = N + r + m * d
-    F = np.zeros((total, total))
-    iz = slice(N, N + r)
-    if d == 0:
-        F[:N, :N] = Phi + Gam @ Ku
-        F[:N, iz] = Gam @ Kiu
-    else:
-        F[:N, :N] = Phi
-        F[:N, total - m:total] = Gam
-        c1 = slice(N + r, N + r + m)
-        F[c1, :N] = Ku
-        F[c1, iz] = Kiu
-        for i in range(1, d):
-            F[N + r + m * i:N + r + m * (i + 1), N + r + m * (i - 1):N + r + m * i] = np.eye(m)
-    if r:
-        F[iz, :N] = T * sysm.Cs
-        F[iz, iz] = np.eye(r)
-    return F
+    Phi, Gam = zoh(sysm.A, sysm.B[:, coils], T)
+    return sampled_loop(Phi, Gam, sysm.K[coils, :], sysm.Ki[coils, :], sysm.Cs, T, delay_samples)
 
 
 def car_frame_of(vector: np.ndarray, params: VehicleParams, n_cars: int) -> tuple:
@@ -333,28 +311,9 @@ class ReducedTrain:
     def sampled(self, T: float, delay_samples: int = 0) -> np.ndarray:
         """Transition matrix with zero-order hold and a delay of d samples (as
         :func:`maglev_core.analysis.eigen.reduced_discrete_closed_loop` for one car)."""
-        from maglev_core.model.statespace import zoh
+        from maglev_core.model.statespace import sampled_loop, zoh
         Phi, Gam = zoh(self.A, self.B, T)
-        n, m, r = self.A.shape[0], self.B.shape[1], self.Kz.shape[1]
-        d = int(delay_samples)
-        N = n + r + m * d
-        F = np.zeros((N, N))
-        iz = slice(n, n + r)
-        if d == 0:
-            F[:n, :n] = Phi + Gam @ self.Kx
-            F[:n, iz] = Gam @ self.Kz
-        else:
-            F[:n, :n] = Phi
-            F[:n, N - m:N] = Gam
-            c1 = slice(n + r, n + r + m)
-            F[c1, :n] = self.Kx
-            F[c1, iz] = self.Kz
-            for i in range(1, d):
-                F[n + r + m * i:n + r + m * (i + 1), n + r + m * (i - 1):n + r + m * i] = np.eye(m)
-        if r:
-            F[iz, :n] = T * self.Zx
-            F[iz, iz] = np.eye(r)
-        return F
+        return sampled_loop(Phi, Gam, self.Kx, self.Kz, self.Zx, T, delay_samples)
 
 
 def reduced_train(params: VehicleParams, train: Train, speed_mps: float, gains) -> ReducedTrain:
