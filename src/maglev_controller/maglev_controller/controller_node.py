@@ -196,10 +196,7 @@ class ControllerNode(Node):
         vals = {"frame": self.frame, "law": self.law_kind, "have_aero_load": self.load_stamp is not None,
                 "gaps_held_waiting_for_load": self.waiting_for_load, "kp": self.gains.kp,
                 "kd": self.gains.kd, "ki": self.gains.ki, "answered": self.n_answered,
-                "have_loop_declaration": self.params is not None, "rejected_total": self.rejects.total}
-        for (topic, reason), n in list(self.rejects.counts.items()):
-            vals[f"rejected {topic} {reason}"] = n
-        vals["ignored_total"] = self.rejects.ignored_total
+                "have_loop_declaration": self.params is not None, **self.rejects.diagnostic_values()}
         arr = DiagnosticArray()
         arr.header.frame_id = self.run or ""
         if self.last_ns is not None:

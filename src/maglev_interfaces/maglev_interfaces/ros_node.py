@@ -276,47 +276,53 @@ class Rejects:
         self._logger = logger
         self._period = log_period_s
         self._last = {}
-        self.counts = {}
+        self.counts = {}           # (topic, reason) -> rejected messages
         self.ignored = {}          # (topic, reason) -> messages of another run, ignored
+
+    def _count(self, table, verb, period, topic, reason, detail):
+        key = (topic, reason)
+        table[key] = table.get(key, 0) + 1
+        now = time.monotonic()
+        if now - self._last.get((verb,) + key, -1e9) >= period:
+            self._last[(verb,) + key] = now
+            self._logger.warning(f"{verb} message on {topic}: {reason}"
+                                 f"{(' (' + detail + ')') if detail else ''}; {table[key]} so far")
+
+    def reject(self, topic: str, reason: str, detail: str = ""):
+        self._count(self.counts, "rejected", self._period, topic, reason, detail)
 
     def ignore(self, topic: str, reason: str = "another run", detail: str = ""):
         """A message that is not this run's (another plant, a neighbour): ignored, counted."""
-        key = (topic, reason)
-        self.ignored[key] = self.ignored.get(key, 0) + 1
-        now = time.monotonic()
-        if now - self._last.get(("ignored",) + key, -1e9) >= 10 * self._period:
-            self._last[("ignored",) + key] = now
-            self._logger.warning(f"ignored a message on {topic}: {reason}"
-                                 f"{(' (' + detail + ')') if detail else ''}; {self.ignored[key]} so far")
-
-    @property
-    def ignored_total(self) -> int:
-        return sum(self.ignored.values())
-
-    def ignored_dict(self) -> dict:
-        out = {}
-        for (topic, reason), n in sorted(self.ignored.items()):
-            out.setdefault(topic, {})[reason] = n
-        return out
-
-    def reject(self, topic: str, reason: str, detail: str = ""):
-        key = (topic, reason)
-        self.counts[key] = self.counts.get(key, 0) + 1
-        now = time.monotonic()
-        if now - self._last.get(key, -1e9) >= self._period:
-            self._last[key] = now
-            n = self.counts[key]
-            self._logger.warning(f"rejected message on {topic}: {reason}"
-                                 f"{(' (' + detail + ')') if detail else ''}; {n} so far")
+        self._count(self.ignored, "ignored", 10 * self._period, topic, reason, detail)
 
     @property
     def total(self) -> int:
         return sum(self.counts.values())
 
-    def as_dict(self) -> dict:
+    @property
+    def ignored_total(self) -> int:
+        return sum(self.ignored.values())
+
+    @staticmethod
+    def _nested(table) -> dict:
         out = {}
-        for (topic, reason), n in sorted(self.counts.items()):
+        for (topic, reason), n in sorted(table.items()):
             out.setdefault(topic, {})[reason] = n
+        return out
+
+    def as_dict(self) -> dict:
+        return self._nested(self.counts)
+
+    def ignored_dict(self) -> dict:
+        return self._nested(self.ignored)
+
+    def diagnostic_values(self) -> dict:
+        """``rejected_total``, ``ignored_total`` and a ``rejected|ignored <topic> <reason>``
+        count each: what every node says of its inputs on /diagnostics."""
+        out = {"rejected_total": self.total, "ignored_total": self.ignored_total}
+        for verb, table in (("rejected", self.counts), ("ignored", self.ignored)):
+            for (topic, reason), n in list(table.items()):
+                out[f"{verb} {topic} {reason}"] = n
         return out
 
 

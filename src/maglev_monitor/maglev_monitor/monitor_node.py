@@ -278,13 +278,8 @@ class MonitorNode(Node):
                        f"gaps stale for {now - self.last_gaps_wall:.1f} s; ") + message
         vals = {**self.core.values(), "sim_time_s": self.sim_t, "gaps_received": self.n_gaps,
                 "inputs_stale": stale, "eigen_updates": self.core.n_updates,
-                "rejected_total": self.rejects.total, "ignored_total": self.rejects.ignored_total,
-                "prediction_errors": self.prediction_errors,
+                **self.rejects.diagnostic_values(), "prediction_errors": self.prediction_errors,
                 "rejected_by_other_nodes": json.dumps(self.others_rejected, sort_keys=True)}
-        for (topic, reason), n in list(self.rejects.counts.items()):
-            vals[f"rejected {topic} {reason}"] = n
-        for (topic, reason), n in list(self.rejects.ignored.items()):
-            vals[f"ignored {topic} {reason}"] = n
         arr = DiagnosticArray()
         arr.header.frame_id = self.loop_decl.run or ""
         set_stamp(arr.header.stamp, int(self.sim_t * 1e9))

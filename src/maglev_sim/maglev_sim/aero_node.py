@@ -157,10 +157,7 @@ class AeroNode(Node):
         vals = {"samples_published": self.next_m, "lead_periods": self.lead.lead,
                 "have_loop_declaration": self.params is not None,
                 "last_step_s": None if self.last_clock_ns is None else self.last_clock_ns * 1e-9,
-                "rejected_total": self.rejects.total, "ignored_total": self.rejects.ignored_total,
-                "run_id": self.loop_decl.run or ""}
-        for (topic, reason), n in list(self.rejects.counts.items()):
-            vals[f"rejected {topic} {reason}"] = n
+                "run_id": self.loop_decl.run or "", **self.rejects.diagnostic_values()}
         arr = DiagnosticArray()
         arr.header.frame_id = self.loop_decl.run or ""
         if self.last_clock_ns is not None:

@@ -340,15 +340,12 @@ class PlantNode(Node):
             msg += ", other publishers on this run's topics: " + "; ".join(
                 f"{t}: {', '.join(n)}" for t, n in self.neighbours.items())
         vals = {"step": self.step, "sim_time_s": self.plant.time, "model": self.model_kind,
-                "run_id": self.run_id, "ignored_total": self.rejects.ignored_total,
+                "run_id": self.run_id,
                 "republished_steps": self.server.republish_count,
-                "mode": self.mode, "rejected_total": self.rejects.total,
+                "mode": self.mode,
                 "graph_query_errors": self.server.graph_errors,
                 "locked_magnets": ",".join(self.locked_magnets)}
-        for (topic, reason), n in self.rejects.counts.items():
-            vals[f"rejected {topic} {reason}"] = n
-        for (topic, reason), n in self.rejects.ignored.items():
-            vals[f"ignored {topic} {reason}"] = n
+        vals.update(self.rejects.diagnostic_values())
         arr = DiagnosticArray()
         arr.header.frame_id = self.run_id
         set_stamp(arr.header.stamp, self.step * self.T_ns)

@@ -535,7 +535,7 @@ class RecorderNode(Node):
             level = DiagnosticStatus.ERROR
             msg += f"; RECORDING STOPPED ({self.write_error}), {self.not_written} messages not written"
         vals = {"output": st["output"], "message_count": st["message_count"],
-                "rejected_total": self.rejects.total, "lost_total": lost,
+                **self.rejects.diagnostic_values(), "lost_total": lost,
                 "acknowledged_s": st["acknowledged_s"],
                 **{f"lost {n}": v for n, v in st["lost"].items()},
                 **{f"count {n}": v["count"] for n, v in st["topics"].items()}}
