@@ -23,7 +23,8 @@ import numpy as np
 from maglev_core import model
 from maglev_core.model import KMH
 from maglev_core.model.params import VehicleParams
-from maglev_core.model.train import Train, car_gains, reduced_car_frame_of, reduced_train
+from maglev_core.model.train import (REDUCED_BODY_POS, REDUCED_BODY_VEL, REDUCED_CAR_STATES, Train,
+                                     car_gains, dominant_car_frame, reduced_train)
 from maglev_core.modes import MAGNET_LOCK, STABLE
 
 from maglev_core.analysis.bracket import brent, refine_bumps
@@ -85,8 +86,6 @@ class _TrainLoop:
         self.gains = car_gains(gains, train.n_cars)
         self.eff = train.effective_coefficients(params)
         self.builders = None if rate else [model.ReducedLoop(params, g) for g in self.gains]
-        self.Kc, self.Cc = train.coupler_matrices()
-        self.m_inv = model.structure(params).M_inv[:2]
 
     def matrix(self, speed_kmh):
         p, v = self.params, speed_kmh * KMH
@@ -100,12 +99,8 @@ class _TrainLoop:
         A = np.zeros((off[-1], off[-1]))
         for o, x in zip(off, blocks):
             A[o:o + x.shape[0], o:o + x.shape[0]] = x
-        pos = np.array([o + k for o in off[:-1] for k in (0, 1)])
-        vel = np.array([o + k for o in off[:-1] for k in (10, 11)])
-        minv = np.tile(self.m_inv, self.train.n_cars)[:, None]
-        A[np.ix_(vel, pos)] -= minv * self.Kc
-        A[np.ix_(vel, vel)] -= minv * self.Cc
-        self.offsets = off
+        self.train.add_couplers(A, p, off[:-1], REDUCED_BODY_POS, REDUCED_BODY_VEL)
+        self.offsets = off[:-1]
         return A
 
     def margin(self, speed_kmh) -> float:
@@ -121,24 +116,12 @@ class _TrainLoop:
             i = int(np.argmax(np.abs(ev)))
             with np.errstate(divide="ignore"):
                 lam = complex(np.log(complex(ev[i])) * self.rate)
-            car, frame = reduced_car_frame_of(V[:, i], self.params, self.train.n_cars)
+            car, frame = dominant_car_frame(V[:, i], self.params, REDUCED_CAR_STATES * np.arange(self.train.n_cars))
         else:
             i = int(np.argmax(ev.real))
             lam = complex(ev[i])
-            car, frame = _car_frame(V[:, i], self.params, self.offsets)
+            car, frame = dominant_car_frame(V[:, i], self.params, self.offsets)
         return complex(lam.real, abs(lam.imag)), car, frame
-
-
-def _car_frame(vector, params, offsets):
-    st = model.structure(params)
-    best, where = -1.0, (1, 1)
-    for i, o in enumerate(offsets[:-1]):
-        s = st.H @ vector[o:o + 10]
-        for j in range(params.n_frames):
-            v = float(np.linalg.norm(s[4 * j:4 * j + 4]))
-            if v > best:
-                best, where = v, (i + 1, j + 1)
-    return where
 
 
 def train_eigen(params: VehicleParams, train: Train, speed_kmh: float, gains, control_rate_hz=None,
@@ -192,7 +175,7 @@ def train_critical_speed(params: VehicleParams, train: Train, gains, control_rat
             lam, V, _ = train_eigen(params, train, r.critical_speed_kmh, gl[0], rate, dly)
             ev = r.eigenvalue.value
             k = int(np.argmin(np.abs(lam - complex(ev.real, abs(ev.imag)))))
-            frame = reduced_car_frame_of(V[:, k], params, 1)[1]
+            frame = dominant_car_frame(V[:, k], params, [0])[1]
         elif r.locked_magnet:
             frame = int(r.locked_magnet[1])
         return TrainCriticalSpeed(

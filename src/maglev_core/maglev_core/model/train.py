@@ -85,30 +85,37 @@ class Train:
     def effective_coefficients(self, params: VehicleParams) -> np.ndarray:
         """(N, 2): the (C_L, C_theta) whose Eq. (4) load equals each car's aero load plus what the
         couplers exert on its body at equilibrium (see the module docstring)."""
-        n = self.n_cars
         cl = np.array([c[0] for c in self.cars], float)
         cth = np.array([c[1] for c in self.cars], float)
-        if n == 1 or self.coupler_stiffness == 0.0:
+        if self.n_cars == 1 or self.coupler_stiffness == 0.0:
             return np.column_stack([cl, cth])
-        # per unit dynamic pressure: generalised forces on (z_i, theta_i), down and front-down +
-        f = np.empty(2 * n)
-        f[0::2] = -cl * params.A_v
-        f[1::2] = cth * params.A_v * params.L_ref
-        Kb = _body_stiffness(params)
-        K = np.kron(np.eye(n), Kb) + self.coupler_matrices()[0]
-        q = np.linalg.solve(K, f)
-        fc = -self.coupler_matrices()[0] @ q          # what the couplers exert, same signs
+        fc = -self.coupler_matrices()[0] @ self.body_positions(params)   # what the couplers exert
         return np.column_stack([cl - fc[0::2] / params.A_v, cth + fc[1::2] / (params.A_v * params.L_ref)])
+
+    def body_positions(self, params: VehicleParams, dynamic_pressure: float = 1.0) -> np.ndarray:
+        """(2N,): the car bodies' static (z_i, theta_i) (m, rad; down and front-down +) under the
+        cars' aero loads at ``dynamic_pressure`` (Pa), their secondary springs (frames at the
+        nominal gap) and the couplers."""
+        n = self.n_cars
+        f = np.empty(2 * n)            # generalised forces on (z_i, theta_i), down and front-down +
+        f[0::2] = [-c[0] * params.A_v * dynamic_pressure for c in self.cars]
+        f[1::2] = [c[1] * params.A_v * params.L_ref * dynamic_pressure for c in self.cars]
+        K = np.kron(np.eye(n), structure(params).Ks[:2, :2]) + self.coupler_matrices()[0]
+        return np.linalg.solve(K, f)
+
+    def add_couplers(self, A: np.ndarray, params: VehicleParams, offsets, pos, vel):
+        """Add the couplers' forces to a loop matrix ``A`` in place: car i's state starts at
+        ``offsets[i]``, its body's (z, theta) at ``pos`` and their rates at ``vel`` from there."""
+        Kc, Cc = self.coupler_matrices()
+        p = np.array([o + k for o in offsets for k in pos])
+        v = np.array([o + k for o in offsets for k in vel])
+        minv = np.tile(structure(params).M_inv[:2], self.n_cars)[:, None]
+        A[np.ix_(v, p)] -= minv * Kc
+        A[np.ix_(v, v)] -= minv * Cc
 
     def loads(self, params: VehicleParams, speed_mps: float) -> list:
         """Each car's effective load (AeroLoad) at a speed."""
         return [aero_load(params, speed_mps, float(a), float(b)) for a, b in self.effective_coefficients(params)]
-
-
-def _body_stiffness(params: VehicleParams) -> np.ndarray:
-    """(2, 2) stiffness of the car body's (z_c, theta_c) on its secondary springs, frames held."""
-    st = structure(params)
-    return st.Ks[:2, :2]
 
 
 def train_from(params: VehicleParams, cars, coupler_stiffness=None, coupler_damping=None) -> Train:
@@ -232,14 +239,7 @@ def train_system(params: VehicleParams, train: Train, speed_mps: float, gains) -
             Ki[cur, col:col + N_MAGNETS] = ki_gain
             Cs[col:col + N_MAGNETS, N_STATES * i + np.arange(N_DOF) * 2] = st.H
             col += N_MAGNETS
-    # the couplers act on the car bodies' velocity rows
-    Kc, Cc = train.coupler_matrices()
-    m_inv = st.M_inv[:2]
-    pos = np.array([N_STATES * i + p for i in range(n) for p in _BODY_POS])
-    vel = np.array([N_STATES * i + v for i in range(n) for v in _BODY_VEL])
-    minv = np.tile(m_inv, n)[:, None]
-    A[np.ix_(vel, pos)] -= minv * Kc
-    A[np.ix_(vel, vel)] -= minv * Cc
+    train.add_couplers(A, params, N_STATES * np.arange(n), _BODY_POS, _BODY_VEL)
     A_pd = A + B @ K
     if n_int:
         A_cl = np.zeros((N + n_int, N + n_int))
@@ -262,27 +262,11 @@ def sampled_closed_loop(sysm: TrainSystem, T: float, delay_samples: int = 0) -> 
     return sampled_loop(Phi, Gam, sysm.K[coils, :], sysm.Ki[coils, :], sysm.Cs, T, delay_samples)
 
 
-def car_frame_of(vector: np.ndarray, params: VehicleParams, n_cars: int) -> tuple:
-    """``(car, frame)`` (1-based) whose gaps move most in a (right) eigenvector of the train's
-    continuous or sampled loop: the largest norm of a frame's four gap fluctuations s = H q."""
-    st = structure(params)
-    best, where = -1.0, (1, 1)
-    for i in range(n_cars):
-        q = vector[N_STATES * i + np.arange(N_DOF) * 2]
-        s = st.H @ q
-        for j in range(params.n_frames):
-            v = float(np.linalg.norm(s[4 * j:4 * j + 4]))
-            if v > best:
-                best, where = v, (i + 1, j + 1)
-    return where
-
-
-
 # --------------------------------------------------------------------------
 # the reduced train loop (what the search uses)
 # --------------------------------------------------------------------------
-#: the car body's heave and pitch in the reduced state X = [q, q', y] of one car
-_R_POS, _R_VEL, _R_N = (0, 1), (10, 11), 2 * N_DOF + 8
+#: the car body's heave and pitch (and their rates) in the reduced state X = [q, q', y] of one car
+REDUCED_BODY_POS, REDUCED_BODY_VEL, REDUCED_CAR_STATES = (0, 1), (10, 11), 2 * N_DOF + 8
 
 
 @dataclass(frozen=True)
@@ -327,7 +311,7 @@ def reduced_train(params: VehicleParams, train: Train, speed_mps: float, gains) 
         Kx, Kz, Zx = reduced_feedback(params, eq.k_i, g)
         parts.append((A, B, Kx, Kz, Zx))
     rs = [p[3].shape[1] for p in parts]
-    N, M, R = _R_N * n, 8 * n, sum(rs)
+    N, M, R = REDUCED_CAR_STATES * n, 8 * n, sum(rs)
     A = np.zeros((N, N))
     B = np.zeros((N, M))
     Kx = np.zeros((M, N))
@@ -335,30 +319,21 @@ def reduced_train(params: VehicleParams, train: Train, speed_mps: float, gains) 
     Zx = np.zeros((R, N))
     o = 0
     for i, (a, b, kx, kz, zx) in enumerate(parts):
-        s, u = slice(_R_N * i, _R_N * (i + 1)), slice(8 * i, 8 * (i + 1))
+        s, u = slice(REDUCED_CAR_STATES * i, REDUCED_CAR_STATES * (i + 1)), slice(8 * i, 8 * (i + 1))
         A[s, s], B[s, u], Kx[u, s] = a, b, kx
         if rs[i]:
             Kz[u, o:o + rs[i]] = kz
             Zx[o:o + rs[i], s] = zx
             o += rs[i]
-    Kc, Cc = train.coupler_matrices()
-    m_inv = structure(params).M_inv[:2]
-    pos = np.array([_R_N * i + p for i in range(n) for p in _R_POS])
-    vel = np.array([_R_N * i + v for i in range(n) for v in _R_VEL])
-    minv = np.tile(m_inv, n)[:, None]
-    A[np.ix_(vel, pos)] -= minv * Kc
-    A[np.ix_(vel, vel)] -= minv * Cc
+    train.add_couplers(A, params, REDUCED_CAR_STATES * np.arange(n), REDUCED_BODY_POS, REDUCED_BODY_VEL)
     return ReducedTrain(A, B, Kx, Kz, Zx)
 
 
-def reduced_car_frame_of(vector: np.ndarray, params: VehicleParams, n_cars: int) -> tuple:
-    """:func:`car_frame_of` for an eigenvector of the reduced train loop."""
-    st = structure(params)
-    best, where = -1.0, (1, 1)
-    for i in range(n_cars):
-        s = st.H @ vector[_R_N * i:_R_N * i + N_DOF]
-        for j in range(params.n_frames):
-            v = float(np.linalg.norm(s[4 * j:4 * j + 4]))
-            if v > best:
-                best, where = v, (i + 1, j + 1)
-    return where
+def dominant_car_frame(vector: np.ndarray, params: VehicleParams, offsets) -> tuple:
+    """``(car, frame)`` (1-based) whose gaps move most in an eigenvector of a reduced train loop
+    (car i's q at ``offsets[i]``): the largest norm of a frame's four gap fluctuations s = H q."""
+    H = structure(params).H
+    norms = [[float(np.linalg.norm(s[4 * j:4 * j + 4])) for j in range(params.n_frames)]
+             for s in (H @ vector[o:o + N_DOF] for o in offsets)]
+    i, j = np.unravel_index(int(np.argmax(np.abs(np.array(norms)))), (len(norms), params.n_frames))
+    return int(i) + 1, int(j) + 1

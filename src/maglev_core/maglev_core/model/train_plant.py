@@ -46,16 +46,7 @@ class TrainPlant:
     def reset(self, speed_mps: float, displacements: dict | None = None, car: int = 1):
         """Start at the train's equilibrium at ``speed_mps`` plus displacements of car ``car``."""
         self.set_speed(speed_mps)
-        n = self.train.n_cars
-        q = model.dynamic_pressure(self.p, self.speed_mps)
-        # the car bodies' static positions under loads and couplers (as in Train.effective_coefficients)
-        cl = np.array([c[0] for c in self.train.cars])
-        cth = np.array([c[1] for c in self.train.cars])
-        f = np.empty(2 * n)
-        f[0::2] = -cl * self.p.A_v * q
-        f[1::2] = cth * self.p.A_v * self.p.L_ref * q
-        Kb = model.structure(self.p).Ks[:2, :2]
-        body = np.linalg.solve(np.kron(np.eye(n), Kb) + self._Kc, f)
+        body = self.train.body_positions(self.p, model.dynamic_pressure(self.p, self.speed_mps))
         y = np.zeros_like(self._y)
         for i, ld in enumerate(self.train.loads(self.p, self.speed_mps)):
             eq = model.equilibrium(self.p, ld)
