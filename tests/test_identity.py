@@ -5,7 +5,7 @@ from types import SimpleNamespace as NS
 import pytest
 
 from maglev_interfaces import cdr, identity
-from maglev_interfaces.lockstep import StampedInputs
+from maglev_interfaces.inputs import StampedInputs
 
 
 class _Counts:

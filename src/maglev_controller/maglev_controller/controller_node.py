@@ -50,6 +50,7 @@ from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
 from maglev_interfaces import contract, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
+from maglev_interfaces.inputs import StampedInputs
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
@@ -231,7 +232,7 @@ class ControllerIO:
         self.rejects = first.rejects
         # the run's stamped loads (another run's ignored; non-finite, out of order, beyond the
         # horizon rejected: all counted)
-        self.inputs = lockstep.StampedInputs(self.rejects, self._ours, with_speed=False)
+        self.inputs = StampedInputs(self.rejects, self._ours, with_speed=False)
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
         self._p_aero = self.sub_aero.handle.pointer
 

@@ -29,7 +29,6 @@ delay, vehicle file, model) are the plant's: it declares them, latched, on ``/ma
 """
 from __future__ import annotations
 
-import bisect
 import json
 import math
 import time
@@ -152,130 +151,6 @@ class LoopListener:
             if d != self.declaration:
                 self.declaration, changed = d, True
         return changed
-
-
-# --------------------------------------------------------------------------
-# the stamped inputs (the aero node's samples, as every consumer holds them)
-# --------------------------------------------------------------------------
-class StampedInputs:
-    """The aero node's stamped samples as a consumer holds them: the load (``/maglev/aero``,
-    WrenchStamped) and, with ``with_speed``, the speed (``/maglev/speed``, TwistStamped) of the
-    same stamp, paired by stamp. Only the run's own (``ours(frame_id)``), finite ones, each stamp
-    once, in stamp order and within :data:`contract.INPUT_HORIZON_S` of the step being taken
-    (``now_ns``): anything else is ignored (another run's) or rejected, and counted.
-
-    ``t`` (ns, increasing), ``loads`` (AeroLoad), ``speeds`` (m/s) are the samples held;
-    :meth:`at` gives the index applying at a sim time."""
-
-    #: pending halves kept for pairing (the aero node sends the speed just before the load)
-    MAX_PENDING = 4096
-    #: an incomplete earliest stamp is given up once this many later stamps are complete (fewer
-    #: than the aero node's lead, so the plant, waiting for it, is never held up for good)
-    UNPAIRED_AFTER = 3
-
-    def __init__(self, rejects, ours, with_speed: bool = True):
-        from maglev_core.model import AeroLoad
-        self._AeroLoad = AeroLoad
-        self.rejects, self.ours, self.with_speed = rejects, ours, with_speed
-        self.t, self.loads, self.speeds = [], [], []
-        self._load, self._speed = {}, {}
-        self.horizon_ns = int(contract.INPUT_HORIZON_S * 1e9)
-
-    def reset(self):
-        self.t, self.loads, self.speeds = [], [], []
-        self._load, self._speed = {}, {}
-
-    def _stamp_ok(self, topic, t, now_ns) -> bool:
-        if self.t and t <= self.t[-1]:
-            if t in self._seen_recent():
-                return False                 # a sample again (a late joiner's latched replay)
-            # (a new run is a new identity: the consumer resets when the run it follows changes)
-            self.rejects.reject(topic, "out-of-order stamp",
-                                f"{t * 1e-9:.6f} s after {self.t[-1] * 1e-9:.6f} s")
-            return False
-        if t > now_ns + self.horizon_ns:
-            self.rejects.reject(topic, "stamp beyond the input horizon",
-                                f"{t * 1e-9:.3f} s at step {now_ns * 1e-9:.3f} s "
-                                f"(horizon {contract.INPUT_HORIZON_S:g} s)")
-            return False
-        return True
-
-    def _seen_recent(self):
-        return set(self.t[-64:])
-
-    def add_load(self, m, now_ns: int):
-        if not self.ours(m.header.frame_id):
-            self.rejects.ignore(contract.AERO, "another run", repr(m.header.frame_id))
-            return
-        lift, mom = m.wrench.force.z, m.wrench.torque.y
-        t = stamp_to_ns(m.header.stamp)
-        if not (math.isfinite(lift) and math.isfinite(mom)):
-            self.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
-            return
-        if not self._stamp_ok(contract.AERO, t, now_ns):
-            return
-        self._load[t] = self._AeroLoad(float(lift), float(mom))
-        self._commit()
-
-    def add_speed(self, m, now_ns: int):
-        if not self.ours(m.header.frame_id):
-            self.rejects.ignore(contract.SPEED, "another run", repr(m.header.frame_id))
-            return
-        v = m.twist.linear.x
-        t = stamp_to_ns(m.header.stamp)
-        if not (math.isfinite(v) and v >= 0):
-            self.rejects.reject(contract.SPEED, "non-finite or negative speed", repr(v))
-            return
-        if not self._stamp_ok(contract.SPEED, t, now_ns):
-            return
-        self._speed[t] = float(v)
-        self._commit()
-
-    def _commit(self):
-        """Move the pending stamps to the samples held, in stamp order. The two topics arrive
-        independently, so a later stamp complete first waits for the earliest; an earliest stamp
-        still missing a half when :data:`UNPAIRED_AFTER` later ones are complete will not be
-        completed (its half was rejected, or lost): it is dropped and counted."""
-        load, speed = self._load, self._speed
-        while load:
-            t = min(load) if not self.with_speed else min(min(load), min(speed, default=math.inf))
-            if t in load and (not self.with_speed or t in speed):
-                v = speed.pop(t, 0.0)
-                x = load.pop(t)
-                if not self.t or t > self.t[-1]:
-                    self.t.append(t)
-                    self.loads.append(x)
-                    self.speeds.append(v)
-                continue
-            later = sum(1 for u in load if u > t and u in speed)
-            if later < self.UNPAIRED_AFTER:
-                break                               # waiting for its other half
-            topic = contract.SPEED if t in load else contract.AERO
-            load.pop(t, None)
-            speed.pop(t, None)
-            self.rejects.reject(topic, "sample without its pair",
-                                f"stamp {t * 1e-9:.6f} s: no {topic} of that stamp")
-        for d in (load, speed):
-            if len(d) > self.MAX_PENDING:        # halves that never pair (a broken publisher)
-                for t in sorted(d)[: len(d) - self.MAX_PENDING]:
-                    del d[t]
-
-    def at(self, t_ns: int) -> int:
-        """Index of the sample applying at ``t_ns`` (the latest stamped at or before it; -1:
-        none)."""
-        return bisect.bisect_right(self.t, t_ns) - 1
-
-    def known(self, t_ns: int) -> bool:
-        """Whether the input for ``t_ns`` is known: a sample stamped at or after it is held (and
-        one at or before it)."""
-        return bool(self.t) and self.t[-1] >= t_ns and self.t[0] <= t_ns
-
-    def forget_before(self, i: int) -> int:
-        """Drop the samples before index ``i`` (they can no longer apply); the new index of ``i``."""
-        if i > 512:
-            del self.t[:i], self.loads[:i], self.speeds[:i]
-            return 0
-        return i
 
 
 # --------------------------------------------------------------------------

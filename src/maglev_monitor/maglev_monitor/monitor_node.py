@@ -44,6 +44,7 @@ from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
 from maglev_interfaces import contract, identity, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
+from maglev_interfaces.inputs import StampedInputs
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
@@ -105,7 +106,7 @@ class MonitorNode(Node):
         self.last_gaps_wall = None
         self.n_gaps = 0
         # stamped inputs (the load and speed of a stamp, this run's), applied at their stamp
-        self.inputs = lockstep.StampedInputs(self.rejects, self.loop_decl.ours)
+        self.inputs = StampedInputs(self.rejects, self.loop_decl.ours)
         self._in_i = -1
         self._last_diag = -math.inf
         self._reported_first = False

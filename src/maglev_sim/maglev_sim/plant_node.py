@@ -44,6 +44,7 @@ from maglev_core.model.plant import STOP_TOLERANCE_M, make_plant
 from maglev_core.ride import guideway
 from maglev_interfaces import contract, identity, lockstep
 from maglev_interfaces.codecs import ClockCodec, JointStateCodec, set_stamp
+from maglev_interfaces.inputs import StampedInputs
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, ros_domain, run_node, stop_requested,
@@ -149,7 +150,7 @@ class PlantNode(Node):
         self.speed = 0.0
         self.load = None
         # stamped inputs (this run's, paired by stamp); the index applied now
-        self.inputs = lockstep.StampedInputs(self.rejects, lambda f: f == self.run_id)
+        self.inputs = StampedInputs(self.rejects, lambda f: f == self.run_id)
         self._load_i = None
         self._v_queue = collections.deque()   # delay_samples: answers not applied yet
         # hot topics go out as raw CDR patched into templates (same bytes as publish(msg))
@@ -218,7 +219,7 @@ class PlantNode(Node):
     # ---- inputs -----------------------------------------------------------
     def _drain_aero(self):
         """Take this run's speed and load samples (paired by stamp; another run's ignored, a bad
-        one rejected, both counted: lockstep.StampedInputs)."""
+        one rejected, both counted: maglev_interfaces.inputs)."""
         now = self.step * self.T_ns
         for m in take_all(self.sub_speed, TwistStamped):
             self.inputs.add_speed(m, now)
