@@ -143,7 +143,7 @@ CORE_ROOMS = {
 }
 #: the few arrows between rooms that are allowed for one module only
 CORE_MODULE_EXCEPTIONS = {("model", "ride"): {"model/plant.py": {"ride.guideway"}},
-                          ("analysis", "ride"): {"analysis/records.py": {"ride.quality"}}}
+                          ("analysis", "ride"): {"analysis/records.py": {"ride.indices"}}}
 
 
 def _core_imports():

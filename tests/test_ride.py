@@ -9,6 +9,7 @@ import pytest
 
 from maglev_core.ride import guideway as gw
 from maglev_core import model
+from maglev_core.ride import indices
 from maglev_core.ride import quality as ride
 from maglev_core.model.params import load_vehicle_params
 
@@ -18,20 +19,20 @@ G = model.Gains(1800.0, 200.0)
 
 def test_reference_sperling_1hz_sine():
     """Issue 13 reference: a pure 1 Hz sinusoid of 0.1 m/s^2 RMS has W_z = 1.774."""
-    assert ride.sperling_index([1.0], [0.1 * math.sqrt(2.0)]) == pytest.approx(1.774, abs=5e-4)
+    assert indices.sperling_index([1.0], [0.1 * math.sqrt(2.0)]) == pytest.approx(1.774, abs=5e-4)
     t = np.arange(0.0, 20.0, 1e-3)
-    ix = ride.indices_from_signal(t, 0.1 * math.sqrt(2.0) * np.sin(2 * math.pi * t))
+    ix = indices.indices_from_signal(t, 0.1 * math.sqrt(2.0) * np.sin(2 * math.pi * t))
     assert ix.sperling_wz == pytest.approx(1.774, abs=5e-4)
     assert ix.accel_rms_mps2 == pytest.approx(0.1, rel=1e-6)
 
 
 def test_sperling_weighting_gbt5599():
     """F(f) = 0.325 f^2 (0.5-5.9 Hz), 400/f^2 (5.9-20 Hz), 1 above."""
-    assert ride.sperling_weight([1.0, 5.0, 10.0, 30.0]) == pytest.approx([0.325, 8.125, 4.0, 1.0])
+    assert indices.sperling_weight([1.0, 5.0, 10.0, 30.0]) == pytest.approx([0.325, 8.125, 4.0, 1.0])
     # W_i = 3.57 (A^3 F/f)^0.1 and the 10th-power sum
     w1 = 3.57 * (0.2 ** 3 * 0.325 * 4 / 2.0) ** 0.1
     w2 = 3.57 * (0.1 ** 3 * 400 / 100 / 10.0) ** 0.1
-    assert ride.sperling_index([2.0, 10.0], [0.2, 0.1]) == pytest.approx((w1 ** 10 + w2 ** 10) ** 0.1)
+    assert indices.sperling_index([2.0, 10.0], [0.2, 0.1]) == pytest.approx((w1 ** 10 + w2 ** 10) ** 0.1)
 
 
 def test_iso2631_wk_weighting_table():
@@ -39,7 +40,7 @@ def test_iso2631_wk_weighting_table():
     8 Hz 1036, 16 Hz 768, 31.5 Hz 405, 63 Hz 186."""
     f = [0.5, 1.0, 2.0, 4.0, 5.0, 8.0, 16.0, 31.5, 63.0]
     ref = [0.418, 0.482, 0.531, 0.967, 1.039, 1.036, 0.768, 0.405, 0.186]
-    assert ride.iso_weighting(f) == pytest.approx(ref, abs=2e-3)
+    assert indices.iso_weighting(f) == pytest.approx(ref, abs=2e-3)
 
 
 def test_reference_body_centre_430kmh_100m_sine():
@@ -181,7 +182,7 @@ def test_analyze_log_with_guideway(tmp_path):
     pos = ride.point_positions(P)
     assert rep.failure_mode == "stable"
     for pt in ("centre", "front", "rear"):
-        ref = ride.indices_from_signal(t[sel], tr.accel[pt][k][sel])
+        ref = indices.indices_from_signal(t[sel], tr.accel[pt][k][sel])
         got = rep.ride["points"][pt]
         assert got["x_m"] == pos[pt]
         assert got["accel_rms_mps2"] == pytest.approx(ref.accel_rms_mps2, rel=1e-6), pt
@@ -203,9 +204,9 @@ def test_a_sinusoids_index_does_not_depend_on_where_its_frequency_falls(f0):
     records (1.0, 4.9) or between them (1.5 read 2.14 before); ISO a_w = W_k(f0) 0.2 within 0.5 %."""
     t = np.arange(0.0, 20.0, 1e-3)
     a = 0.2 * math.sqrt(2.0) * np.sin(2 * math.pi * f0 * t + 0.3)
-    ix = ride.indices_from_signal(t, a)
-    assert ix.sperling_wz == pytest.approx(ride.sperling_index(f0, 0.2 * math.sqrt(2.0)), rel=1e-3)
-    assert ix.iso_aw_mps2 == pytest.approx(0.2 * float(ride.iso_weighting(f0)), rel=5e-3)
+    ix = indices.indices_from_signal(t, a)
+    assert ix.sperling_wz == pytest.approx(indices.sperling_index(f0, 0.2 * math.sqrt(2.0)), rel=1e-3)
+    assert ix.iso_aw_mps2 == pytest.approx(0.2 * float(indices.iso_weighting(f0)), rel=5e-3)
 
 
 def test_two_tones_and_noise_read_as_their_lines():
@@ -216,7 +217,7 @@ def test_two_tones_and_noise_read_as_their_lines():
     a1, a2 = 0.15, 0.08
     floor = 0.005 * rng.standard_normal(len(t))
     a = a1 * np.sin(2 * math.pi * 1.33 * t) + a2 * np.sin(2 * math.pi * 6.71 * t + 1.0) + floor
-    lines = ride.sperling_index([1.33, 6.71], [a1, a2])
-    wz = ride.indices_from_signal(t, a).sperling_wz
-    wz_floor = ride.indices_from_signal(t, floor).sperling_wz
+    lines = indices.sperling_index([1.33, 6.71], [a1, a2])
+    wz = indices.indices_from_signal(t, a).sperling_wz
+    wz_floor = indices.indices_from_signal(t, floor).sperling_wz
     assert lines <= wz * 1.01 and wz ** 10 <= (lines ** 10 + wz_floor ** 10) * 1.05

@@ -21,7 +21,7 @@ the same attributes), so it needs no file and no ROS.
 * **Ride** (when the log carries a guideway, ``/maglev/guideway``, and the car
   body's accelerations, ``/maglev/car_body``): acceleration RMS, Sperling W_z and
   ISO 2631-1 a_w at the car body's centre and ends
-  (:func:`maglev_core.ride.quality.indices_from_signal`), after the first
+  (:func:`maglev_core.ride.indices.indices_from_signal`), after the first
   ``RIDE_SKIP_S`` (the start-up transient), up to a magnet's contact with the stop.
 """
 from __future__ import annotations
@@ -204,7 +204,7 @@ def ride_from_log(data, points: dict, skip_s: float = RIDE_SKIP_S, end_s: float 
 
     ``points``: name -> x (m, front positive) of the car-body points to judge.
     """
-    from maglev_core.ride.quality import indices_from_signal
+    from maglev_core.ride.indices import indices_from_signal
     tg = np.asarray(getattr(data, "t_guideway", np.zeros(0)))
     tb = np.asarray(getattr(data, "t_body", np.zeros(0)))
     if not len(tg) or len(tb) < 8:
