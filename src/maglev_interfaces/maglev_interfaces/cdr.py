@@ -173,20 +173,22 @@ def parse_header(c: Cursor) -> tuple:
     return c.stamp_ns(), c.string()
 
 
-def parse_wrench_stamped(b) -> dict:
-    """``{"stamp_ns", "frame_id", "force": (x, y, z), "torque": (x, y, z)}``."""
+def _parse_stamped_pair(b, first, second) -> dict:
+    """A Header and two 3-vectors (WrenchStamped, TwistStamped)."""
     c = Cursor(b)
     stamp, frame = parse_header(c)
     v = c.f64s(6)
-    return {"stamp_ns": stamp, "frame_id": frame, "force": v[:3], "torque": v[3:]}
+    return {"stamp_ns": stamp, "frame_id": frame, first: v[:3], second: v[3:]}
+
+
+def parse_wrench_stamped(b) -> dict:
+    """``{"stamp_ns", "frame_id", "force": (x, y, z), "torque": (x, y, z)}``."""
+    return _parse_stamped_pair(b, "force", "torque")
 
 
 def parse_twist_stamped(b) -> dict:
     """``{"stamp_ns", "frame_id", "linear": (x, y, z), "angular": (x, y, z)}``."""
-    c = Cursor(b)
-    stamp, frame = parse_header(c)
-    v = c.f64s(6)
-    return {"stamp_ns": stamp, "frame_id": frame, "linear": v[:3], "angular": v[3:]}
+    return _parse_stamped_pair(b, "linear", "angular")
 
 
 def parse_float64_multiarray(b) -> dict:
@@ -302,22 +304,21 @@ def encode_string(s) -> bytes:
     return _single("string", s)
 
 
-def encode_wrench_stamped(stamp_ns, force, torque, frame_id="") -> bytes:
+def _encode_stamped_pair(stamp_ns, first, second, frame_id) -> bytes:
     w = Builder()
     w.stamp(stamp_ns)
     w.string(frame_id)
-    for v in (*force, *torque):
+    for v in (*first, *second):
         w.f64(v)
     return bytes(w)
+
+
+def encode_wrench_stamped(stamp_ns, force, torque, frame_id="") -> bytes:
+    return _encode_stamped_pair(stamp_ns, force, torque, frame_id)
 
 
 def encode_twist_stamped(stamp_ns, linear, angular=(0.0, 0.0, 0.0), frame_id="") -> bytes:
-    w = Builder()
-    w.stamp(stamp_ns)
-    w.string(frame_id)
-    for v in (*linear, *angular):
-        w.f64(v)
-    return bytes(w)
+    return _encode_stamped_pair(stamp_ns, linear, angular, frame_id)
 
 
 def encode_float64_multiarray(data, dims=(), data_offset=0) -> bytes:

@@ -23,8 +23,7 @@ import numpy as np
 from maglev_core import model
 from maglev_core.model import KMH
 from maglev_core.model.params import VehicleParams
-from maglev_core.model.train import (REDUCED_BODY_POS, REDUCED_BODY_VEL, REDUCED_CAR_STATES, Train,
-                                     car_gains, dominant_car_frame, reduced_train)
+from maglev_core.model.train import REDUCED_CAR_STATES, Train, car_gains, dominant_car_frame, reduced_train
 from maglev_core.modes import MAGNET_LOCK, STABLE
 
 from maglev_core.analysis.bracket import brent, refine_bumps
@@ -77,31 +76,17 @@ class TrainCriticalSpeed:
 
 
 class _TrainLoop:
-    """The train's loop matrix at any speed for one search: continuous, the cars' reduced loops
-    from their cached builders (:class:`maglev_core.model.ReducedLoop`, state [q, q', y, Y] per
-    car) with the couplers on the car bodies; sampled, :meth:`ReducedTrain.sampled`."""
+    """The train's reduced loop (:func:`maglev_core.model.train.reduced_train`: no structural
+    modes) at any speed of one search: the continuous matrix, or the sampled transition matrix."""
 
     def __init__(self, params, train, gains, rate, delay):
         self.params, self.train, self.rate, self.delay = params, train, rate, delay
         self.gains = car_gains(gains, train.n_cars)
-        self.eff = train.effective_coefficients(params)
-        self.builders = None if rate else [model.ReducedLoop(params, g) for g in self.gains]
+        self.offsets = REDUCED_CAR_STATES * np.arange(train.n_cars)   # each car's q in the state
 
     def matrix(self, speed_kmh):
-        p, v = self.params, speed_kmh * KMH
-        if self.rate:
-            return reduced_train(p, self.train, v, self.gains).sampled(1.0 / self.rate, self.delay)
-        blocks = []
-        for b, (cl, cth) in zip(self.builders, self.eff):
-            eq = model.equilibrium(p, model.aero_load(p, v, float(cl), float(cth)))
-            blocks.append(b.matrix(eq.k_i, eq.k_c))
-        off = np.cumsum([0] + [x.shape[0] for x in blocks])
-        A = np.zeros((off[-1], off[-1]))
-        for o, x in zip(off, blocks):
-            A[o:o + x.shape[0], o:o + x.shape[0]] = x
-        self.train.add_couplers(A, p, off[:-1], REDUCED_BODY_POS, REDUCED_BODY_VEL)
-        self.offsets = off[:-1]
-        return A
+        red = reduced_train(self.params, self.train, speed_kmh * KMH, self.gains)
+        return red.sampled(1.0 / self.rate, self.delay) if self.rate else red.continuous()
 
     def margin(self, speed_kmh) -> float:
         """> 0 unstable: the largest real part (continuous) or max |z| - 1 (sampled)."""
@@ -110,34 +95,16 @@ class _TrainLoop:
 
     def crossing(self, speed_kmh):
         """(s-plane eigenvalue, car, frame) of the least stable mode at a speed."""
-        M = self.matrix(speed_kmh)
-        ev, V = np.linalg.eig(M)
+        ev, V = np.linalg.eig(self.matrix(speed_kmh))
         if self.rate:
             i = int(np.argmax(np.abs(ev)))
             with np.errstate(divide="ignore"):
                 lam = complex(np.log(complex(ev[i])) * self.rate)
-            car, frame = dominant_car_frame(V[:, i], self.params, REDUCED_CAR_STATES * np.arange(self.train.n_cars))
         else:
             i = int(np.argmax(ev.real))
             lam = complex(ev[i])
-            car, frame = dominant_car_frame(V[:, i], self.params, self.offsets)
+        car, frame = dominant_car_frame(V[:, i], self.params, self.offsets)
         return complex(lam.real, abs(lam.imag)), car, frame
-
-
-def train_eigen(params: VehicleParams, train: Train, speed_kmh: float, gains, control_rate_hz=None,
-                delay_samples: int = 0):
-    """``(lam, vectors, z)``: the eigenvalues of the train loop without its structural modes
-    (the reduced loop, :func:`maglev_core.model.train.reduced_train`) in the s-plane (log z / T
-    when sampled), right eigenvectors and z (None when continuous)."""
-    red = reduced_train(params, train, speed_kmh * KMH, gains)
-    if not control_rate_hz:
-        lam, V = np.linalg.eig(red.continuous())
-        return lam, V, None
-    T = 1.0 / control_rate_hz
-    z, V = np.linalg.eig(red.sampled(T, delay_samples))
-    with np.errstate(divide="ignore"):
-        lam = np.log(z.astype(complex)) / T
-    return lam, V, z
 
 
 def _lock_speeds(params: VehicleParams, train: Train):
@@ -172,10 +139,8 @@ def train_critical_speed(params: VehicleParams, train: Train, gains, control_rat
         r = CriticalSpeedSolver(params, max_speed_kmh=max_speed_kmh).critical_speed(cl, cth, gl[0], rate, dly)
         frame = None
         if r.eigenvalue is not None and r.critical_speed_kmh is not None:
-            lam, V, _ = train_eigen(params, train, r.critical_speed_kmh, gl[0], rate, dly)
-            ev = r.eigenvalue.value
-            k = int(np.argmin(np.abs(lam - complex(ev.real, abs(ev.imag)))))
-            frame = dominant_car_frame(V[:, k], params, [0])[1]
+            # the frame of the least stable mode just past the crossing
+            frame = _TrainLoop(params, train, gl, rate, dly).crossing(r.critical_speed_kmh + 2 * tol_kmh)[2]
         elif r.locked_magnet:
             frame = int(r.locked_magnet[1])
         return TrainCriticalSpeed(
