@@ -111,8 +111,7 @@ class JointStateCodec:
     def frame_ok(self, b) -> bool:
         """Whether a serialised JointState carries this codec's frame_id (the run identity,
         :mod:`maglev_interfaces.identity`)."""
-        return b[12:12 + len(self._frame_block)] == self._frame_block and (
-            len(b) > 12 + len(self._frame_block))
+        return b[12:12 + len(self._frame_block)] == self._frame_block
 
     def _decode_fast(self, b, fields):
         """Values when the message has the template's layout, else None."""

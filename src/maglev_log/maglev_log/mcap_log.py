@@ -481,6 +481,17 @@ class BagWriter:
             "ros_distro": ROS_DISTRO,
         }
 
+    def abandon(self):
+        """Stop writing without finishing the file (it cannot be written on: a full disk): the
+        file keeps its completed chunks and reads without its summary, as after a SIGKILL."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._file.close()
+        except OSError:
+            pass
+
     def close(self):
         """Write the rosbag2 metadata record, the summary and ``metadata.yaml``."""
         if self.closed:

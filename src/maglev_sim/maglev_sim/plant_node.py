@@ -60,7 +60,7 @@ EXIT_TIMEOUT = 3
 EXIT_DIVERGED = 4
 #: the history could not be written on (a full disk): the run stopped there
 EXIT_DISK = 5
-#: a gap this far from nominal (m) is a diverged state of the linear plant (100 times the gap)
+#: a gap this far from nominal (m) is a diverged state, whatever the model (100 times the gap)
 DIVERGED_GAP_M = 1.0
 
 
@@ -463,15 +463,13 @@ class PlantNode(Node):
             self.error = f"state diverged to non-finite values at t = {self.plant.time:.3f} s"
             self.status = "stopped: state diverged"
             return False
-        if self.model_kind == "linear":
-            dev = float(np.max(np.abs(self.plant.gaps() - self.params.delta0)))
-            if dev > DIVERGED_GAP_M:
-                # the linearised plant has no stop: past this its numbers describe no vehicle
-                self.error = (f"state diverged at t = {self.plant.time:.3f} s: a gap {dev:.3g} m from "
-                              f"nominal (the linear model holds for deviations well below the "
-                              f"{self.params.delta0 * 1e3:g} mm gap; stopped beyond {DIVERGED_GAP_M:g} m)")
-                self.status = "stopped: state diverged"
-                return False
+        dev = float(np.max(np.abs(self.plant.gaps() - self.params.delta0)))
+        if dev > DIVERGED_GAP_M:
+            # past this no number describes a vehicle (the linear plant has no stop to hold it)
+            self.error = (f"state diverged at t = {self.plant.time:.3f} s: a gap {dev:.3g} m from "
+                          f"nominal (the {self.params.delta0 * 1e3:g} mm gap; stopped beyond {DIVERGED_GAP_M:g} m)")
+            self.status = "stopped: state diverged"
+            return False
         if self.plant.min_gap() > self.plant_stop_check:
             return True
         at = self.plant.at_stop()

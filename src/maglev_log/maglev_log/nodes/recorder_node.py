@@ -583,11 +583,7 @@ class RecorderNode(Node):
         except OSError as exc:
             self._failed(exc)
         if self.write_error is not None:
-            self.writer.closed = True
-            try:
-                self.writer._file.close()
-            except OSError:
-                pass
+            self.writer.abandon()
         self.write_stats()
         st = self.stats()
         print(f"recorder: closed {st['output']}: {st['message_count']} messages on "
