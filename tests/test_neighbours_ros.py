@@ -15,6 +15,7 @@ itself reports and records:
 """
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -160,9 +161,12 @@ def test_a_run_survives_its_neighbours(install_dir, tmp_path):
         out_a, err_a = a.communicate(timeout=120)
     hc, _ = read_history(tmp_path / "clean" / "plant_history.npz")
     if b.returncode == 2:
-        # B refused at start, naming the other plant (A's; the neighbour's clock too once found)
+        # B refused at start, naming what it found publishing the run's topics: A's plant, the
+        # hostile neighbour, or both (which of them discovery has shown by then is the host's timing)
         assert "another plant or clock is on this domain" in b.stderr, b.stderr
-        assert "/clock is published by" in b.stderr and "/maglev_plant" in b.stderr, b.stderr
+        named = set(re.findall(r"is published by ([^;]+)", b.stderr))
+        found = {n.strip() for names in named for n in names.split(",")}
+        assert found and found <= {"/maglev_plant", "/hostile_neighbour"}, b.stderr
     else:
         # discovery was slower than B's start-up (a loaded host): B ran beside A, isolated by its
         # identity, named A's plant, and is the same run as alone
