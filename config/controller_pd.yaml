@@ -3,6 +3,8 @@
 # Gains of the per-frame controllers; the launch file sets `frame` per node.
 /**:
   ros__parameters:
+    car: 0  # car i of a train this node's frame belongs to (its topics under /maglev/car{i}/); 0 = the lone car (the one-car topics); [0, 8]
+    n_cars: 1  # cars of the train (with car > 0): the feedforward holds the car at the train's equilibrium, every car's load and the couplers; must be the plant's; [1, 8]
     kp: 1800.0  # proportional gain (V/m); [0.0, 10000000]
     kd: 200.0  # derivative gain (V s/m); [0.0, 10000000]
     ki: 50.0  # integral gain (pid only) (V/(m s)); [0.0, 10000000]

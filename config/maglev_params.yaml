@@ -14,6 +14,8 @@
     delay_samples: 0  # computation delay d: the answer to step k is applied from step k + d (samples); [0, 100]
     duration_s: 0.0  # sim time to run; 0 = until stopped (s); [0.0, 1000000000]
     substeps: 1  # integration substeps per control step; [1, 1000]
+    n_cars: 1  # cars of the train (1: the lone car, the one-car topics; N > 1: each car's topics under /maglev/car{i}/, the couplers of the vehicle file's train section; nonlinear model, lock-step, flat guideway); [1, 8]
+    disturbance_car: 1  # car i of the initial disturbance (a train); [1, 8]
     disturbance_frame: 1  # frame j of the initial heave disturbance; [1, 4]
     disturbance_dz_m: 0.0001  # initial heave disturbance of that frame (the paper's z_b1 = 0.1 mm); smaller than the 10 mm gap (m); (-0.009, 0.009)
     voltage_timeout_s: 2.0  # wall-clock wait for a step's voltages (s); [0.001, 1000000]

@@ -91,6 +91,7 @@ def _engine(args):
 
 
 def register(sub):
+    from maglev_bringup.cli import add_train
     p = sub.add_parser("map", help="stability map over two of kp, kd, ki, control rate, delay, C_L, C_theta")
     for dim, flag in MAP_FLAGS:
         kind = {"delay_samples": "control periods", "control_rate": "Hz"}.get(dim, "")
@@ -107,6 +108,7 @@ def register(sub):
     p.add_argument("--max-speed", type=positive("--max-speed"), default=5000.0, metavar="KMH",
                    help="top of the search when no magnet can lock (km/h)")
     add_common(p)
+    add_train(p)      # --cars/--coupler: every point is the train's critical speed
     p.add_argument("--out", metavar="FILE.nc", help="write the map (.nc netCDF3, or .zarr)")
     p.add_argument("--table", metavar="FILE", help="write the map as a table (.csv or .json)")
     p.add_argument("--plot", metavar="FILE.png", help="mode regions and critical-speed contours")
@@ -146,8 +148,28 @@ def register(sub):
 
 
 # ---------------------------------------------------------------------------
-def _map_spec(args):
+def _check_train_flags(args):
+    """--cars conflicts (before any work): each car has its own C_L/C_theta."""
+    if args.cars is None:
+        if args.coupler is not None:
+            raise CliError("--coupler: only with --cars (a train)")
+        return
+    for dim, flag in (("cl", "--cl"), ("cth", "--cth")):
+        v = getattr(args, f"map_{dim}")
+        if v is not None:
+            what = "sweep" if v[0] == "swept" else "fix"
+            raise CliError(f"maglev map: {flag} conflicts with --cars: each car of the train has its own "
+                           f"C_L/C_theta (given in --cars), so a map cannot {what} {flag}; "
+                           f"drop {flag} or --cars")
+    if args.load_case:
+        raise CliError("maglev map: --load-case conflicts with --cars: each car of the train has its own "
+                       "C_L/C_theta (given in --cars); drop --load-case or --cars")
+
+
+def _map_spec(args, params=None):
+    """The MapSpec of the arguments; ``params`` (the vehicle) is needed with --cars."""
     from maglev_core.study.maps import MapSpec
+    _check_train_flags(args)
     axes, fixed = [], {}
     for dim, flag in MAP_FLAGS:
         v = getattr(args, f"map_{dim}")
@@ -179,10 +201,14 @@ def _map_spec(args):
     if size > 4_000_000:
         raise CliError(f"maglev map: {size} points is too many (max 4 000 000)")
     fg = tuple(tuple(g) for g in args.frame_gains) if args.frame_gains else None
+    train = None
+    if args.cars is not None:
+        from maglev_bringup.cli import _train_of      # the parser of critical/sweep/locus/response
+        train = _train_of(args, params)
     try:
         return MapSpec(tuple(axes), tuple(fixed.items()), fg,
                        tuple(args.load_case) if args.load_case else None,
-                       args.operating_speed, args.max_speed)
+                       args.operating_speed, args.max_speed, train)
     except ValueError as exc:
         raise CliError(f"maglev map: {exc}") from None
 
@@ -190,7 +216,9 @@ def _map_spec(args):
 def cmd_map(args):
     from maglev_core.study.engine import MissingExtra
     from maglev_core.study.maps import compute_map, partial_dir_for
-    spec = _map_spec(args)
+    _check_train_flags(args)
+    params = vehicle_params(args) if args.cars is not None else None
+    spec = _map_spec(args, params)
     if args.out and not (args.out.endswith(".nc") or args.out.endswith(".zarr")):
         raise CliError(f"--out {args.out}: expected a .nc (netCDF) or .zarr file name")
     if args.table and not (args.table.endswith(".csv") or args.table.endswith(".json")):
@@ -206,7 +234,8 @@ def cmd_map(args):
             import xarray  # noqa: F401
         except ImportError:
             raise CliError("maglev map: --out needs xarray: pip install 'maglev_core[study]'") from None
-    params = vehicle_params(args)
+    if params is None:
+        params = vehicle_params(args)
     partial = None
     if args.out:
         partial = partial_dir_for(args.out)
@@ -240,10 +269,17 @@ def cmd_map(args):
         print(f"map over {' x '.join(f'{d} ({n})' for d, n in zip(m.spec.dims, m.spec.shape))}: "
               f"{m.spec.size} points on {m.info['engine']}, {m.info['chunks']} chunks"
               + (f" ({m.info['resumed_chunks']} resumed)" if m.info["resumed_chunks"] else ""))
+        if "train" in summary:
+            t = summary["train"]
+            print(f"  train of {t['n_cars']} car{'s' if t['n_cars'] > 1 else ''} (C_L/C_theta): "
+                  + ", ".join(f"{c['cl']:g}/{c['cth']:g}" for c in t["cars"])
+                  + f"; coupler {t['coupler_stiffness']:g} N/m, {t['coupler_damping']:g} N s/m")
         cs = summary["critical_speed_kmh"]
         if cs["min"] is not None:
             print(f"  critical speed {cs['min']:.1f} .. {cs['max']:.1f} km/h; best at "
-                  + ", ".join(f"{k} = {v:g}" for k, v in summary["best_point"].items()))
+                  + ", ".join(f"{k} = {v:g}" for k, v in summary["best_point"].items())
+                  + ("" if "best_point_failure" not in summary else
+                     " (fails at car {car}, frame {frame})".format(**summary["best_point_failure"])))
         print("  modes: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in summary["mode_counts"].items() if v))
         if args.operating_speed is not None:
             print(f"  safe at {args.operating_speed:g} km/h: {summary['safe_fraction'] * 100:.1f} % of the points")
@@ -256,6 +292,7 @@ def cmd_map(args):
 def _map_summary(m, args):
     import numpy as np
     from maglev_core.modes import MODES
+    from maglev_core.study.maps import train_summary
     v = m.critical_speed_kmh
     fin = np.isfinite(v)
     out = {"dims": list(m.spec.dims), "shape": list(m.spec.shape), "points": m.spec.size,
@@ -264,6 +301,8 @@ def _map_summary(m, args):
                                   "max": float(np.max(v[fin])) if fin.any() else None},
            "mode_counts": {k: int(np.sum(m.mode_code == i)) for i, k in enumerate(MODES)},
            "out": args.out}
+    if m.spec.train is not None:
+        out["train"] = train_summary(m.spec.train)
     if fin.any():
         vv = np.where(fin, v, -np.inf)
         ix = np.unravel_index(int(np.argmax(vv)), v.shape)
@@ -271,6 +310,8 @@ def _map_summary(m, args):
         for d, i in zip(m.spec.dims, ix):
             best[d] = float(m.coords()[d][i])
         out["best_point"] = best
+        if m.car is not None and m.car[ix]:
+            out["best_point_failure"] = {"car": int(m.car[ix]), "frame": int(m.frame[ix])}
     else:
         out["best_point"] = {}
     if args.operating_speed is not None:

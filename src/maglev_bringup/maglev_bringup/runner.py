@@ -28,6 +28,7 @@ from maglev_core.model.params import load_vehicle_params
 from maglev_bringup.scenario import Scenario, load_scenario
 from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_sim.history import HistoryError, read_history, recover as recover_history
+from maglev_interfaces import contract
 
 from maglev_core.errors import MaglevError
 from maglev_bringup.system import (EXECUTABLES, MODULES, RECORDER_STATS, RECORDING_DIR,  # noqa: F401
@@ -194,8 +195,10 @@ def _signal(p, sig):
 def predict(sc: Scenario, params) -> dict:
     """Critical speeds of the scenario's loop (per-frame gains, computation delay) from the
     model core."""
-    s = CriticalSpeedSolver(params)
     g = sc.gains
+    if sc.n_cars > 1:
+        return _predict_train(sc, params, g)
+    s = CriticalSpeedSolver(params)
     sampled = s.critical_speed(sc.cl, sc.cth, g, sc.control_rate_hz, sc.delay_samples)
     cont = s.critical_speed(sc.cl, sc.cth, g, None)
     return {"predicted_critical_speed_kmh": sampled.critical_speed_kmh,
@@ -204,6 +207,22 @@ def predict(sc: Scenario, params) -> dict:
             "predicted_eigenvalue": None if sampled.eigenvalue is None else sampled.eigenvalue.to_dict(),
             "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
             "predicted_continuous_mode": cont.mode}
+
+
+def _predict_train(sc: Scenario, params, gains) -> dict:
+    """The train's critical speeds (maglev_core.analysis.train): the loop that runs (every car's
+    frames with the scenario's gains, its control rate and delay) and the continuous one, with
+    the car and frame of the crossing."""
+    from maglev_core.analysis.train import train_critical_speed
+    from maglev_core.model.train import train_from
+    train = train_from(params, sc.cars)
+    sampled = train_critical_speed(params, train, gains, sc.control_rate_hz, sc.delay_samples)
+    cont = train_critical_speed(params, train, gains, None)
+    return {"predicted_critical_speed_kmh": sampled.critical_speed_kmh,
+            "predicted_mode": sampled.mode, "predicted_car": sampled.car, "predicted_frame": sampled.frame,
+            "predicted_frequency_hz": sampled.frequency_hz,
+            "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
+            "predicted_continuous_mode": cont.mode, "predicted_continuous_car": cont.car}
 
 
 #: written in an output folder by maglev run: it says the folder's run files are maglev run's
@@ -323,7 +342,7 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
             if sc.controller_type == "external":
                 ctl = []
             elif "controllers" in cmds:
-                ctl = [f"controller{j}" for j in range(1, 5)]
+                ctl = [(i, j) for i in contract.cars_of(sc.n_cars) for j in range(1, 5)]
             else:
                 ctl = None
             _wait_for_recorder(out, ctl, group, sc)
@@ -377,6 +396,8 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                "control_rate_hz": sc.control_rate_hz, "plant_model": sc.plant_model,
                "plant_mode": sc.plant_mode, "controller": sc.controller_type,
                "gains": {"kp": sc.kp, "kd": sc.kd, "ki": sc.ki}, "cl": sc.cl, "cth": sc.cth,
+               "n_cars": sc.n_cars,
+               "cars": None if sc.cars is None else [{"cl": a, "cth": b} for a, b in sc.cars],
                "frame_gains": None if sc.frame_gains is None else [list(g) for g in sc.frame_gains],
                "delay_samples": sc.delay_samples,
                "speed": sc.speed.to_dict(), **prediction,
@@ -478,18 +499,19 @@ def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
     """Before the plant starts: wait until the recorder has matched the publishers that are
     up already (aero, speed, each controller's voltage and gains), so the log misses no step
     (the plant itself waits for the recorder's subscriptions of /clock, gaps, currents).
-    ``controllers``: the controller process names, [] for external ones, None for controllers
-    in the plant's process (the plant waits for the recorder's match of their voltages; their
-    gains are latched, so a late match still records them)."""
-    from maglev_interfaces import contract
-    need = [contract.AERO, contract.SPEED]
-    for name in controllers or ():
-        j = int(name[len("controller"):])
-        need += [contract.voltage_topic(j), contract.gains_topic(j)]
+    ``controllers``: the (car, frame) of each controller node of their own process (car 0: the
+    lone car), [] for external ones, None for controllers in the plant's process (the plant waits
+    for the recorder's match of their voltages; their gains are latched, so a late match still
+    records them)."""
+    cars = contract.cars_of(sc.n_cars)
+    need = [contract.car_topic(contract.AERO, i) for i in cars] + [contract.SPEED]
+    for i, j in controllers or ():
+        need += [contract.car_topic(contract.voltage_topic(j), i), contract.car_topic(contract.gains_topic(j), i)]
     if controllers is None:  # co-hosted by the plant: it waits for these matches itself
         pass
     elif not controllers:    # external controllers: their voltages at least (gains are optional)
-        need += [contract.voltage_topic(j) for j in range(1, contract.N_FRAMES + 1)]
+        need += [contract.car_topic(contract.voltage_topic(j), i) for i in cars
+                 for j in range(1, contract.N_FRAMES + 1)]
     stats = out / RECORDER_STATS
     deadline = time.monotonic() + (timeout_s or sc.startup_timeout_s)
     missing = need
@@ -521,11 +543,11 @@ def recording_complete(summary: dict) -> dict:
     """``{topic: (recorded, at least expected)}``: /clock, gaps and currents as the plant
     published them, and each frame's voltages once per step (a re-published step may be
     answered twice)."""
-    from maglev_interfaces import contract
     rec, pub = summary.get("recorded") or {}, dict(summary.get("published") or {})
     steps = pub.get(contract.CLOCK, 0)
-    for j in range(1, contract.N_FRAMES + 1):
-        pub[contract.voltage_topic(j)] = steps
+    for car in contract.cars_of(summary.get("n_cars") or 1):
+        for j in range(1, contract.N_FRAMES + 1):
+            pub[contract.car_topic(contract.voltage_topic(j), car)] = steps
     return {t: (rec.get(t, 0), n) for t, n in pub.items()}
 
 

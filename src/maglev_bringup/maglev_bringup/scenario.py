@@ -14,6 +14,8 @@ Example (all keys; see config/scenarios/ and the README)::
     disturbance: {frame: 1, dz_m: 1.0e-4}
     guideway: {spectrum: german_low, band_m: [1, 200], seed: 1}   # optional (docs/guideway.md)
     record: false
+    train: {cars: [{cl: 0.6, cth: 1.0}, {cl: 0.1, cth: 0.035}, {cl: 0.35, cth: 0.78}],
+            disturbance_car: 1}   # optional: a train (or {file: train_tr08_3car.yaml}); docs/train.md
 
 Every error names the file and the key (``speed.rate_kmh_per_s``) and says
 what was expected.
@@ -107,6 +109,14 @@ class Scenario:
     extra: dict = field(default_factory=dict, compare=False)
     #: validated ``guideway`` section (maglev_core.ride.guideway.parse_spec), None: flat guideway
     guideway: dict | None = field(default=None, compare=False)
+    #: a train's cars ((C_L, C_theta), car 1 first), None: the lone car (cl, cth)
+    cars: tuple | None = None
+    #: the car of the initial disturbance (a train)
+    disturbance_car: int = 1
+
+    @property
+    def n_cars(self) -> int:
+        return 1 if self.cars is None else len(self.cars)
 
     @property
     def control_period_s(self) -> float:
@@ -170,7 +180,7 @@ def _choice(d, key, choices, src, path, default):
 
 
 TOP_KEYS = {"duration_s", "control_rate_hz", "vehicle", "plant", "speed", "aero", "controller",
-            "disturbance", "record", "monitor", "name", "description", "guideway"}
+            "disturbance", "record", "monitor", "name", "description", "guideway", "train"}
 
 
 def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
@@ -278,6 +288,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
         raise _err(src, "monitor.enabled", f"expected true or false, got {mon_enabled!r}")
     mon_params = {k: _param(monitor, k, src, "monitor.")
                   for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
+    cars, dist_car = _train(data, src, aero, plant, guideway_spec, mon_enabled)
     return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
@@ -288,7 +299,77 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     monitor_params=mon_params, source=src, frame_gains=frame_gains,
                     delay_samples=delay, controller_process=cprocess,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)},
-                    guideway=guideway_spec)
+                    guideway=guideway_spec, cars=cars, disturbance_car=dist_car)
+
+
+def _train(data, src, aero, plant, guideway_spec, monitor_enabled):
+    """The ``train`` section: ``(cars, disturbance_car)``, or ``(None, 1)`` for the lone car.
+    ``cars: [{cl, cth}, ...]`` or ``file:`` a train file (maglev_core.model.train.cars_from_file,
+    relative to the scenario or config/); the couplers are the vehicle file's ``train`` section."""
+    if "train" not in data:
+        return None, 1
+    from maglev_core.errors import MaglevError
+    from maglev_core.model.params import default_config_dir
+    from maglev_core.model.train import cars_from_file
+    t = _section(data, "train", src)
+    _check_keys(t, {"cars", "file", "disturbance_car"}, src, "train.")
+    if ("cars" in t) == ("file" in t):
+        raise _err(src, "train", "give either cars: [{cl, cth}, ...] or file: (a train file), not both or neither")
+    if "file" in t:
+        f = t["file"]
+        if not isinstance(f, str):
+            raise _err(src, "train.file", f"expected a file name, got {f!r}")
+        path = Path(f) if Path(f).is_absolute() else Path(src).parent / f
+        if not path.is_file():
+            path = default_config_dir() / f
+        try:
+            cars, k, c = cars_from_file(path)
+        except MaglevError as exc:
+            raise _err(src, "train.file", str(exc)) from None
+        if k is not None or c is not None:
+            raise _err(src, "train.file", f"{path} sets coupler_stiffness/coupler_damping; a run takes the "
+                       "couplers from the vehicle file's train section (scenario key vehicle)")
+    else:
+        raw = t["cars"]
+        if not isinstance(raw, list) or not raw:
+            raise _err(src, "train.cars", f"expected a non-empty list of {{cl, cth}}, got {raw!r}")
+        cars = []
+        for i, c in enumerate(raw):
+            if not isinstance(c, dict):
+                raise _err(src, f"train.cars[{i}]", f"expected a mapping {{cl, cth}}, got {c!r}")
+            _check_keys(c, {"cl", "cth"}, src, f"train.cars[{i}].")
+            cars.append((_coef(c, "cl", src, i), _coef(c, "cth", src, i)))
+    n = len(cars)
+    if not 2 <= n <= PLANT["n_cars"].range[1]:
+        raise _err(src, "train.cars", f"a train has 2..{PLANT['n_cars'].range[1]} cars, got {n} "
+                   "(one car: leave train out and use aero.cl, aero.cth)")
+    dist_car = t.get("disturbance_car", PLANT.default("disturbance_car"))
+    if isinstance(dist_car, bool) or not isinstance(dist_car, int) or not 1 <= dist_car <= n:
+        raise _err(src, "train.disturbance_car", f"expected a car 1..{n}, got {dist_car!r}")
+    conflicts = [k for k in ("cl", "cth") if k in aero]
+    if conflicts:
+        raise _err(src, "aero." + conflicts[0], "a train's coefficients are its cars' (train.cars); "
+                   "leave aero.cl and aero.cth out")
+    for key, value, want in (("plant.model", plant.get("model", "nonlinear"), "nonlinear"),
+                             ("plant.mode", plant.get("mode", "lockstep"), "lockstep")):
+        if value != want:
+            raise _err(src, key, f"a train runs {want} (got {value!r})")
+    if guideway_spec is not None:
+        raise _err(src, "guideway", "a train runs on a flat guideway (no guideway section)")
+    if monitor_enabled:
+        raise _err(src, "monitor.enabled", "the online monitor follows one car only so far: set "
+                   "monitor: {enabled: false} for a train (maglev critical --cars predicts it)")
+    return tuple(cars), dist_car
+
+
+def _coef(c, key, src, i):
+    """Car i's coefficient ``key`` (cl, cth), checked as the aero node's parameter of that name."""
+    if key not in c:
+        raise _err(src, f"train.cars[{i}].{key}", "missing (required)")
+    v, why = AERO[key].problem(c[key])
+    if why:
+        raise _err(src, f"train.cars[{i}].{key}", why)
+    return v
 
 
 def load_scenario(path) -> Scenario:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from maglev_core.model.params import default_config_dir
 from maglev_bringup.scenario import Scenario
+from maglev_controller.controller_params import frame_node_name
 
 #: Where each node lives: (package, executable).
 EXECUTABLES = {
@@ -68,10 +69,16 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     if sc.record:
         rec = {"output": bag or (str(recording_paths(out)[0]) if out is not None else ""),
                "stats_file": files(RECORDER_STATS)}
+        if sc.n_cars > 1:
+            rec["n_cars"] = sc.n_cars
         nodes["recorder"] = ("recorder", "maglev_recorder", {k: v for k, v in rec.items() if v})
     sp = sc.speed
     aero = {"profile": sp.profile, "cl": float(sc.cl), "cth": float(sc.cth),
             "publish_rate_hz": float(sc.aero_rate_hz)}
+    n_cars = sc.n_cars
+    if n_cars > 1:
+        aero["cars_cl"] = [float(a) for a, _ in sc.cars]
+        aero["cars_cth"] = [float(b) for _, b in sc.cars]
     if sp.profile == "constant":
         aero["kmh"] = float(sp.kmh)
     elif sp.profile == "ramp":
@@ -84,12 +91,18 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     delay = int(getattr(sc, "delay_samples", 0) or 0)
     frame_gains = getattr(sc, "frame_gains", None)
     if sc.controller_type != "external":
-        for j in range(1, 5):
-            kp, kd, ki = (sc.kp, sc.kd, sc.ki) if not frame_gains else tuple(frame_gains[j - 1])[:3]
-            p = {"frame": j, "kp": float(kp), "kd": float(kd)}
-            if sc.controller_type == "pid":
-                p["ki"] = float(ki)
-            nodes[f"controller{j}"] = (sc.controller_type, f"maglev_{sc.controller_type}_frame{j}", p)
+        # the lone car: controller1..4 (maglev_{law}_frame{j}); a train: controller{i}_{j}
+        # (maglev_{law}_car{i}_frame{j}), the same gains on every car
+        for i in ([0] if n_cars == 1 else range(1, n_cars + 1)):
+            for j in range(1, 5):
+                kp, kd, ki = (sc.kp, sc.kd, sc.ki) if not frame_gains else tuple(frame_gains[j - 1])[:3]
+                p = {"frame": j, "kp": float(kp), "kd": float(kd)}
+                if i:
+                    p.update(car=i, n_cars=n_cars)
+                if sc.controller_type == "pid":
+                    p["ki"] = float(ki)
+                nodes[f"controller{j}" if not i else f"controller{i}_{j}"] = (
+                    sc.controller_type, frame_node_name(sc.controller_type, j, i), p)
     plant = {"model": sc.plant_model, "mode": sc.plant_mode,
              "control_rate_hz": float(sc.control_rate_hz), "duration_s": float(sc.duration_s),
              "substeps": int(sc.substeps), "disturbance_frame": int(sc.disturbance_frame),
@@ -99,6 +112,8 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
              "startup_timeout_s": float(sc.startup_timeout_s),
              "voltage_timeout_s": float(sc.voltage_timeout_s),
              "real_time_factor": float(sc.real_time_factor), "delay_samples": delay}
+    if n_cars > 1:
+        plant.update(n_cars=n_cars, disturbance_car=int(sc.disturbance_car))
     if getattr(sc, "guideway", None) is not None:
         from maglev_core.ride import guideway
         plant["guideway_json"] = guideway.spec_to_json(sc.guideway)
@@ -134,7 +149,8 @@ def composed_controllers(nodes: dict) -> dict:
     for name, v in nodes.items():
         if name in ctl:
             if "controllers" not in out:
-                sections = {"maglev_controllers": {"law": law}}
+                n_cars = max(p.get("car", 0) for _, _, p in ctl.values()) or 1
+                sections = {"maglev_controllers": {"law": law, **({"n_cars": n_cars} if n_cars > 1 else {})}}
                 sections.update({node_name: params for _, node_name, params in ctl.values()})
                 out["controllers"] = ("controllers", None, sections)
             continue

@@ -55,7 +55,7 @@ from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
-from maglev_controller.controller_params import COMPOSED, CONTROLLER, table_for
+from maglev_controller.controller_params import COMPOSED, CONTROLLER, frame_node_name, table_for
 
 from .laws import ControlLaw, make_law
 
@@ -65,14 +65,21 @@ class ControllerNode(Node):
     data path (gaps in, voltages out) is driven by :class:`ControllerIO`."""
 
     def __init__(self, law_kind: str, node_name: str | None = None,
-                 frame: int = CONTROLLER.default("frame")):
+                 frame: int = CONTROLLER.default("frame"), car: int = CONTROLLER.default("car"),
+                 n_cars: int = CONTROLLER.default("n_cars")):
         super().__init__(node_name or f"maglev_{law_kind}")
         self.table = table_for(law_kind)
-        # a composed process gives each node its frame as the default (a params file may still
-        # set it)
-        P = declare_table(self, self.table if frame == CONTROLLER.default("frame")
-                          else self._with_frame(frame))
-        self.frame = P["frame"]
+        # a composed process gives each node its frame (and car) as the default (a params file
+        # may still set it)
+        defaults = {"frame": frame, "car": car, "n_cars": n_cars}
+        P = declare_table(self, self.table if all(CONTROLLER.default(k) == v for k, v in defaults.items())
+                          else self._with_defaults(defaults))
+        self.frame, self.car = P["frame"], P["car"]
+        self.n_cars = P["n_cars"] if self.car else 1
+        if self.car > self.n_cars:
+            raise MaglevError(f"parameters car and n_cars: car {self.car} of a train of {self.n_cars} cars")
+        #: the answering slot of this frame in the plant's step (maglev_interfaces.lockstep)
+        self.slot = self.frame if not self.car else (self.car, self.frame)
         self.run_id = P["run_id"]
         # the run answered (the declared one when run_id is ""; None until declared)
         self.run = self.run_id or None
@@ -82,7 +89,9 @@ class ControllerNode(Node):
         self.law = None
         self.add_on_set_parameters_callback(self._on_params)
         self.sl = slice(4 * (self.frame - 1), 4 * self.frame)
-        vt, gt = contract.voltage_topic(self.frame), contract.gains_topic(self.frame)
+        vt = contract.car_topic(contract.voltage_topic(self.frame), self.car)
+        gt = contract.car_topic(contract.gains_topic(self.frame), self.car)
+        self.gaps_topic = contract.car_topic(contract.GAPS, self.car)
         self.pub_v = self.create_publisher(JointState, contract.local(vt), qos_for(vt, "publisher"))
         self.pub_gains = self.create_publisher(String, contract.local(gt), qos_for(gt, "publisher"))
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
@@ -99,11 +108,11 @@ class ControllerNode(Node):
         self.create_timer(1.0, self._diagnostics)
         self._publish_gains()
 
-    def _with_frame(self, frame):
-        """The table with ``frame`` as this node's default frame (a composed process)."""
+    def _with_defaults(self, defaults):
+        """The table with ``defaults`` (frame, car) as this node's (a composed process)."""
         from dataclasses import replace
         from maglev_interfaces.parameters import ParameterTable
-        rows = [replace(p, default=frame) if p.name == "frame" else p for p in self.table]
+        rows = [replace(p, default=defaults[p.name]) if p.name in defaults else p for p in self.table]
         return ParameterTable(self.table.node, rows, self.table.summary)
 
     def set_run(self, run: str):
@@ -137,8 +146,8 @@ class ControllerNode(Node):
         for p in params:
             if p.name in ("kp", "kd", "ki"):
                 g[p.name] = float(p.value)
-            elif p.name == "frame":
-                return SetParametersResult(successful=False, reason="frame cannot change at runtime")
+            elif p.name in ("frame", "car", "n_cars"):
+                return SetParametersResult(successful=False, reason=f"{p.name} cannot change at runtime")
         self.gains = Gains(**g)
         if self.law is not None:
             self.law.set_gains(self.gains)
@@ -148,8 +157,11 @@ class ControllerNode(Node):
 
     def declaration(self, g=None) -> dict:
         g = g or {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki}
-        return {"frame": self.frame, "law": self.law_kind, **g, "node": self.get_fully_qualified_name(),
-                "run": self.run or ""}
+        d = {"frame": self.frame, "law": self.law_kind, **g, "node": self.get_fully_qualified_name(),
+             "run": self.run or ""}
+        if self.car:
+            d["car"] = self.car
+        return d
 
     def _publish_gains(self, g=None):
         """Declare the gains (latched), naming the run answered ("" before one is known; declared
@@ -168,11 +180,11 @@ class ControllerNode(Node):
                 self._publish_raw(self._last_v)
             return
         if kind == lockstep.AnswerStamps.STALE:      # the message is old
-            self.rejects.reject(contract.GAPS, "stale stamp",
+            self.rejects.reject(self.gaps_topic, "stale stamp",
                                 f"{ns * 1e-9:.6f} s after {self.stamps.last_ns * 1e-9:.6f} s")
             return
         if kind == lockstep.AnswerStamps.RESTART:    # clock jumped back by > 1 s: a new run
-            self.rejects.reject(contract.GAPS, "stale stamp",
+            self.rejects.reject(self.gaps_topic, "stale stamp",
                                 f"{ns * 1e-9:.6f} s after {self.stamps.last_ns * 1e-9:.6f} s")
             self.law.reset()
             self.stamps.reset()
@@ -191,10 +203,11 @@ class ControllerNode(Node):
 
     def _diagnostics(self):
         level = DiagnosticStatus.WARN if self.rejects.total else DiagnosticStatus.OK
-        msg = f"frame {self.frame} {self.law_kind}: answered {self.n_answered} gap messages"
+        msg = (f"car {self.car} " if self.car else "") + \
+            f"frame {self.frame} {self.law_kind}: answered {self.n_answered} gap messages"
         if self.rejects.total:
             msg += f", rejected {self.rejects.total}"
-        vals = {"frame": self.frame, "law": self.law_kind, "have_aero_load": self.load_stamp is not None,
+        vals = {"frame": self.frame, "car": self.car, "law": self.law_kind, "have_aero_load": self.load_stamp is not None,
                 "gaps_held_waiting_for_load": self.waiting_for_load, "kp": self.gains.kp,
                 "kd": self.gains.kd, "ki": self.gains.ki, "answered": self.n_answered,
                 "have_loop_declaration": self.params is not None, **self.rejects.diagnostic_values()}
@@ -202,15 +215,17 @@ class ControllerNode(Node):
         arr.header.frame_id = self.run or ""
         if self.last_ns is not None:
             set_stamp(arr.header.stamp, self.last_ns)
-        arr.status = [diagnostic_status(f"maglev controller frame {self.frame}",
+        arr.status = [diagnostic_status("maglev controller " + (f"car {self.car} " if self.car else "")
+                                        + f"frame {self.frame}",
                                                self.get_name(), level, msg, vals)]
         if self.context.ok():
             self.pub_diag.publish(arr)
 
 
 class ControllerIO:
-    """The data path of one or more frame controllers in one process: one companion node with
-    one gaps and one aero subscription, one wait loop, every frame answered per wake-up."""
+    """The data path of one or more frame controllers of one car in one process: one companion
+    node with one gaps and one aero subscription (the car's), one wait loop, every frame answered
+    per wake-up."""
 
     #: stamped loads kept (the aero node publishes at 100 Hz, a few periods ahead)
     KEEP_LOADS = 256
@@ -218,11 +233,23 @@ class ControllerIO:
     def __init__(self, controllers, io_suffix="_io"):
         self.controllers = list(controllers)
         first = self.controllers[0]
+        if any(c.car != first.car for c in self.controllers):
+            raise MaglevError("one data path serves the frames of one car: cars "
+                              + ", ".join(str(c.car) for c in self.controllers))
+        self.car, self.n_cars = first.car, first.n_cars
+        self.gaps_topic = contract.car_topic(contract.GAPS, self.car)
+        self.aero_topic = contract.car_topic(contract.AERO, self.car)
         self.io = io_node(first, io_suffix)
-        self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS), lambda m: None,
+        self.sub_gaps = self.io.create_subscription(JointState, contract.local(self.gaps_topic), lambda m: None,
                                                     qos_for(contract.GAPS, "lockstep"), raw=True)
-        self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO),
-                                                    lambda m: None, qos_for(contract.AERO, "lockstep"))
+        # a car of a train holds it at the train's equilibrium: every car's load (own car first)
+        cars = [self.car] + [i for i in range(1, self.n_cars + 1) if i != self.car] if self.car else [0]
+        self.aero_topics = [contract.car_topic(contract.AERO, i) for i in cars]
+        self._car_order = cars
+        self.subs_aero = [self.io.create_subscription(WrenchStamped, contract.local(t), lambda m: None,
+                                                      qos_for(contract.AERO, "lockstep")) for t in self.aero_topics]
+        self.sub_aero = self.subs_aero[0]
+        self.train = None         # a train's couplers (the vehicle file's), once declared
         self.loop_decl = lockstep.LoopListener(self.io, first.rejects, first.run_id)
         self.params = None        # the vehicle of the plant's loop declaration
         self.names = contract.magnet_names()
@@ -232,9 +259,11 @@ class ControllerIO:
         self.rejects = first.rejects
         # the run's stamped loads (another run's ignored; non-finite, out of order, beyond the
         # horizon rejected: all counted)
-        self.inputs = StampedInputs(self.rejects, self._ours, with_speed=False)
+        self.car_inputs = [StampedInputs(self.rejects, self._ours, with_speed=False, aero_topic=t)
+                           for t in self.aero_topics]
+        self.inputs = self.car_inputs[0]
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
-        self._p_aero = self.sub_aero.handle.pointer
+        self._p_aero = {s.handle.pointer for s in self.subs_aero}
 
     def _ours(self, frame_id) -> bool:
         return frame_id == self.loop_decl.run
@@ -248,32 +277,48 @@ class ControllerIO:
         if self.params is None:
             return False            # no loop declaration yet: no feedforward, hold the gaps
         if not self.c_gaps.frame_ok(raw):
-            self.rejects.ignore(contract.GAPS, "another run")
+            self.rejects.ignore(self.gaps_topic, "another run")
             return True
         ns, vals, why = self.c_gaps.decode(raw, index=self.index)
         if why:
-            self.rejects.reject(contract.GAPS, why.split(":")[0], why)
+            self.rejects.reject(self.gaps_topic, why.split(":")[0], why)
             return True
-        inp = self.inputs
-        if not inp.t or inp.t[-1] < ns:
-            return False            # the load for t_k has not arrived: hold the gaps
-        i = inp.at(ns)
-        if i < 0:
-            return False            # only loads stamped after t_k: wait for the run's own
+        idx = []
+        for inp in self.car_inputs:
+            if not inp.t or inp.t[-1] < ns:
+                return False        # the load for t_k has not arrived: hold the gaps
+            i = inp.at(ns)
+            if i < 0:
+                return False        # only loads stamped after t_k: wait for the run's own
+            idx.append(i)
         pos, vel = vals["position"], vals["velocity"]
-        if self._eq_stamp != inp.t[i]:
-            self._eq_stamp = inp.t[i]
-            self._eq = core_model.equilibrium(self.params, inp.loads[i])
+        key = tuple(inp.t[i] for inp, i in zip(self.car_inputs, idx))
+        if self._eq_stamp != key:
+            self._eq_stamp = key
+            self._load = self._feedforward_load([inp.loads[i] for inp, i in zip(self.car_inputs, idx)])
+            self._eq = core_model.equilibrium(self.params, self._load)
         for c in self.controllers:
-            c.answer(ns, pos, vel, inp.t[i], inp.loads[i], self._eq)
-        if len(inp.t) > 2 * self.KEEP_LOADS:
-            inp.forget_before(len(inp.t) - self.KEEP_LOADS)
+            c.answer(ns, pos, vel, key, self._load, self._eq)
+        for inp in self.car_inputs:
+            if len(inp.t) > 2 * self.KEEP_LOADS:
+                inp.forget_before(len(inp.t) - self.KEEP_LOADS)
         return True
+
+    def _feedforward_load(self, loads):
+        """The load the car's magnets carry at equilibrium: its aero load; of a car of a train,
+        plus what the couplers exert at the train's equilibrium (``loads``: own car first)."""
+        if self.train is None:
+            return loads[0]
+        from maglev_core.model.train_plant import static_train
+        by_car = [None] * self.n_cars
+        for i, ld in zip(self._car_order, loads):
+            by_car[i - 1] = ld
+        return static_train(self.params, self.train, by_car)[1][self.car - 1]
 
     @property
     def subscriptions(self) -> list:
         """What :meth:`poll` takes from (for a wait set that serves it: :meth:`spin`, or a host's)."""
-        return [self.sub_gaps, self.sub_aero, self.loop_decl.sub]
+        return [self.sub_gaps, *self.subs_aero, self.loop_decl.sub]
 
     def _on_loop(self):
         """The plant declared its loop: the vehicle of the feedforward and the run answered."""
@@ -281,7 +326,8 @@ class ControllerIO:
         if self.c_gaps.frame_id != decl.run:
             # a new run (only when run_id is "": a fixed run_id ignores other declarations)
             self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=decl.run)
-            self.inputs.reset()
+            for inp in self.car_inputs:
+                inp.reset()
             self.pending = []
             self._eq_stamp = None
         for c in self.controllers:
@@ -293,6 +339,21 @@ class ControllerIO:
             self.controllers[0].get_logger().error(f"the plant's vehicle file cannot be read here: {exc}; "
                                                    "no feedforward, gaps held")
             return
+        if self.car and decl.n_cars != self.n_cars:
+            self.rejects.reject(contract.LOOP, "another number of cars",
+                                f"the plant declares {decl.n_cars} cars, this node has n_cars {self.n_cars}")
+            self.controllers[0].get_logger().error(f"the plant runs {decl.n_cars} cars, this node's n_cars is "
+                                                   f"{self.n_cars}: no feedforward, gaps held")
+            return
+        if not self.car and decl.n_cars != 1:
+            self.rejects.reject(contract.LOOP, "another number of cars",
+                                f"the plant declares a train of {decl.n_cars} cars; this node is the lone car's")
+            self.controllers[0].get_logger().error(f"the plant runs a train of {decl.n_cars} cars: give this "
+                                                   "node its car and n_cars; gaps held")
+            return
+        if self.car:
+            from maglev_core.model.train import train_from
+            self.train = train_from(params, [(0.0, 0.0)] * self.n_cars)
         self.params = params
         self._eq_stamp = None
         for c in self.controllers:
@@ -304,11 +365,12 @@ class ControllerIO:
         look at both subscriptions)."""
         if (ready is None or self.loop_decl.sub.handle.pointer in ready) and self.loop_decl.poll():
             self._on_loop()
-        if (ready is None or self._p_aero in ready) and self.loop_decl.run is not None:
+        if (ready is None or not self._p_aero.isdisjoint(ready)) and self.loop_decl.run is not None:
             # (before the run is known, the loads wait in their queue: they are latched)
             now = self._now_ns()
-            for m in take_all(self.sub_aero, WrenchStamped):
-                self.inputs.add_load(m, now)
+            for inp, sub in zip(self.car_inputs, self.subs_aero):
+                for m in take_all(sub, WrenchStamped):
+                    inp.add_load(m, now)
         new = take_raw(self.sub_gaps, JointState)
         if self.pending:
             new = self.pending + new
@@ -323,8 +385,9 @@ class ControllerIO:
                 break
 
     def voltage_publishers(self) -> dict:
-        """Frame j -> its voltage publisher (readiness of a host: who has matched it)."""
-        return {c.frame: c.pub_v for c in self.controllers}
+        """Slot (frame j, or (car i, frame j)) -> its voltage publisher (readiness of a host: who
+        has matched it)."""
+        return {c.slot: c.pub_v for c in self.controllers}
 
     def spin(self):
         loop = WaitLoop(self.io, self.subscriptions)
@@ -355,21 +418,60 @@ def _single(law_kind):
     return ControllerIO([ctl])
 
 
-def composed() -> ControllerIO:
-    """Four frame nodes maglev_{law}_frame1..4 in this process (``law`` from -p law:=...), and
-    their data path (also what a host process co-hosts: ``maglev_bringup loop``)."""
+class CarGroups:
+    """The data paths of a train's frame controllers in one process: one :class:`ControllerIO`
+    per car, served as one (their subscriptions in one wait set, one poll)."""
+
+    def __init__(self, groups):
+        self.groups = list(groups)
+
+    @property
+    def subscriptions(self) -> list:
+        return [s for g in self.groups for s in g.subscriptions]
+
+    def poll(self, ready=None):
+        for g in self.groups:
+            g.poll(ready)
+
+    def voltage_publishers(self) -> dict:
+        return {k: v for g in self.groups for k, v in g.voltage_publishers().items()}
+
+    @property
+    def io(self):
+        return self.groups[0].io          # (the wait set's context)
+
+    spin = ControllerIO.spin
+
+    @property
+    def service_nodes(self):
+        return [c for g in self.groups for c in g.controllers]
+
+    def destroy_node(self):
+        for g in self.groups:
+            g.destroy_node()
+
+
+def composed():
+    """The frame nodes of this process and their data path (also what a host process co-hosts:
+    ``maglev_bringup loop``): maglev_{law}_frame1..4 (``law`` from -p law:=...), or with
+    ``n_cars`` N > 1 the train's maglev_{law}_car{i}_frame{j}, one data path per car."""
     import rclpy.node
     probe = rclpy.node.Node("maglev_controllers", start_parameter_services=False, enable_rosout=False)
     try:
-        law = declare_table(probe, COMPOSED)["law"]
+        P = declare_table(probe, COMPOSED)
     finally:
         probe.destroy_node()
-    nodes = [ControllerNode(law, f"maglev_{law}_frame{j}", frame=j) for j in range(1, 5)]
-    return ControllerIO(nodes, io_suffix="_group_io")
+    law, n = P["law"], P["n_cars"]
+    if n == 1:
+        nodes = [ControllerNode(law, frame_node_name(law, j), frame=j) for j in range(1, 5)]
+        return ControllerIO(nodes, io_suffix="_group_io")
+    return CarGroups(ControllerIO([ControllerNode(law, frame_node_name(law, j, i), frame=j, car=i, n_cars=n)
+                                   for j in range(1, 5)], io_suffix="_group_io")
+                     for i in range(1, n + 1))
 
 
 def _main(make, args=None, name="controller"):
-    return run_node(name, make, ControllerIO.spin, args)
+    return run_node(name, make, lambda host: host.spin(), args)
 
 
 def main_pd(args=None):

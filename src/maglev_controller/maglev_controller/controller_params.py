@@ -15,6 +15,11 @@ GAIN_RANGE = (0.0, 1.0e7)
 CONTROLLER = ParameterTable("maglev_{law}_frame{j}", [
     Param("frame", "integer", 1, "maglev frame j this node controls (1 = front)",
           range=(1, contract.N_FRAMES)),
+    Param("car", "integer", 0, "car i of a train this node's frame belongs to (its topics under "
+          "/maglev/car{i}/); 0 = the lone car (the one-car topics)", range=(0, contract.MAX_CARS)),
+    Param("n_cars", "integer", 1, "cars of the train (with car > 0): the feedforward holds the car "
+          "at the train's equilibrium, every car's load and the couplers; must be the plant's",
+          range=(1, contract.MAX_CARS)),
     Param("kp", "double", 1800.0, "proportional gain", unit="V/m", range=GAIN_RANGE, read_only=False),
     Param("kd", "double", 200.0, "derivative gain", unit="V s/m", range=GAIN_RANGE, read_only=False),
     Param("ki", "double", 50.0, "integral gain (pid only)", unit="V/(m s)", range=GAIN_RANGE,
@@ -33,4 +38,12 @@ PD = table_for("pd")
 
 COMPOSED = ParameterTable("maglev_controllers", [
     Param("law", "string", "pd", "control law of the four frame nodes", choices=LAWS),
-], summary="hosts the four frame nodes maglev_{law}_frame1..4 in one process")
+    Param("n_cars", "integer", 1, "cars of the train: 1 hosts maglev_{law}_frame1..4 (the lone "
+          "car), N > 1 the 4 N nodes maglev_{law}_car{i}_frame{j}", range=(1, contract.MAX_CARS)),
+], summary="hosts the four frame nodes maglev_{law}_frame1..4 (of a train, every car's) in one process")
+
+
+def frame_node_name(law: str, frame: int, car: int = 0) -> str:
+    """The name of a frame controller node: ``maglev_{law}_frame{j}``, of car i of a train
+    ``maglev_{law}_car{i}_frame{j}``."""
+    return f"maglev_{law}_frame{frame}" if not car else f"maglev_{law}_car{car}_frame{frame}"

@@ -34,6 +34,12 @@ topic                          type                        content
                                                            node name, stamp = last sim time taken
 =============================  ==========================  ===============================
 
+**A train of cars** (``n_cars`` > 1, issue 21): the topics of each car i move under
+``/maglev/car{i}/`` (:func:`car_topic`): ``/maglev/car2/gaps``, ``/maglev/car2/frame3/voltage``,
+``/maglev/car2/aero``; the train's speed, the loop declaration, the acknowledgements, ``/clock``
+and ``/diagnostics`` stay the train's, under their one-car names. A one-car run keeps the names
+above (car 0: "the lone car").
+
 Every stamped message of a run carries the run identity as ``header.frame_id``
 (:mod:`maglev_interfaces.identity`): a message of another run is ignored and counted.
 
@@ -46,6 +52,10 @@ from __future__ import annotations
 
 N_FRAMES = 4
 MAGNETS_PER_FRAME = 4
+#: a run of one car (the lone car, the one-car topic names)
+ONE_CAR = 1
+#: the most cars a train over ROS may have (each adds 4 frame controllers and 16 magnets)
+MAX_CARS = 8
 
 CLOCK = "/clock"
 GAPS = "/maglev/gaps"
@@ -164,8 +174,34 @@ def offered_qos(topic: str) -> tuple:
 def qos_class(topic: str) -> str:
     """QoS class of a contract topic (``/maglev/frame3/voltage`` -> ``sensor``), or None."""
     import re
-    generic = re.sub(r"/frame\d+/", "/frame{j}/", topic)
+    generic = re.sub(r"/frame\d+/", "/frame{j}/", re.sub(r"^/maglev/car\d+/", "/maglev/", topic))
     return QOS_CLASS.get(generic)
+
+
+#: the topics each car of a train has of its own (the rest are the train's)
+PER_CAR = (GAPS, CURRENTS, AERO, GUIDEWAY, CAR_BODY, VOLTAGE_TEMPLATE, GAINS_TEMPLATE)
+
+
+def car_topic(topic: str, car: int = 0) -> str:
+    """The name of a per-car topic for car ``car`` of a train (``/maglev/gaps`` ->
+    ``/maglev/car2/gaps``); car 0 is the lone car and keeps the one-car name. A topic that is the
+    train's (speed, loop, progress, clock, diagnostics) is returned unchanged."""
+    car = int(car)
+    if not 0 <= car <= MAX_CARS:
+        raise ValueError(f"car must be 0 (the lone car) or 1..{MAX_CARS}, got {car!r}")
+    import re
+    generic = re.sub(r"/frame\d+/", "/frame{j}/", topic)
+    if car == 0 or generic not in PER_CAR:
+        return topic
+    return f"/maglev/car{car}/" + topic[len("/maglev/"):]
+
+
+def cars_of(n_cars: int) -> range:
+    """The car indices of a run of ``n_cars`` cars: (0,) for the lone car, 1..N for a train."""
+    n = int(n_cars)
+    if not 1 <= n <= MAX_CARS:
+        raise ValueError(f"n_cars must be 1..{MAX_CARS}, got {n_cars!r}")
+    return range(0, 1) if n == 1 else range(1, n + 1)
 
 
 def local(topic: str) -> str:
@@ -202,10 +238,13 @@ def frame_magnet_names(frame: int) -> list:
     return [magnet_name(frame, k) for k in range(1, MAGNETS_PER_FRAME + 1)]
 
 
-def all_topics() -> dict:
-    """Every topic of the contract with its type name."""
-    t = dict(TYPES)
-    for j in range(1, N_FRAMES + 1):
-        t[voltage_topic(j)] = "sensor_msgs/msg/JointState"
-        t[gains_topic(j)] = "std_msgs/msg/String"
+def all_topics(n_cars: int = ONE_CAR) -> dict:
+    """Every topic of the contract with its type name (of a train of ``n_cars``: every car's)."""
+    t = {}
+    for car in cars_of(n_cars):
+        for topic, type_name in TYPES.items():
+            t[car_topic(topic, car)] = type_name
+        for j in range(1, N_FRAMES + 1):
+            t[car_topic(voltage_topic(j), car)] = "sensor_msgs/msg/JointState"
+            t[car_topic(gains_topic(j), car)] = "std_msgs/msg/String"
     return t

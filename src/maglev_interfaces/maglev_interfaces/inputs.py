@@ -28,10 +28,12 @@ class StampedInputs:
     #: than the aero node's lead, so the plant, waiting for it, is never held up for good)
     UNPAIRED_AFTER = 3
 
-    def __init__(self, rejects, ours, with_speed: bool = True):
+    def __init__(self, rejects, ours, with_speed: bool = True, aero_topic: str = contract.AERO):
         from maglev_core.model import AeroLoad
         self._AeroLoad = AeroLoad
         self.rejects, self.ours, self.with_speed = rejects, ours, with_speed
+        #: the load's topic (a car's of a train: /maglev/car{i}/aero), as counts name it
+        self.aero_topic = aero_topic
         self.t, self.loads, self.speeds = [], [], []
         self._load, self._speed = {}, {}
         self.horizon_ns = int(contract.INPUT_HORIZON_S * 1e9)
@@ -60,14 +62,14 @@ class StampedInputs:
 
     def add_load(self, m, now_ns: int):
         if not self.ours(m.header.frame_id):
-            self.rejects.ignore(contract.AERO, "another run", repr(m.header.frame_id))
+            self.rejects.ignore(self.aero_topic, "another run", repr(m.header.frame_id))
             return
         lift, mom = m.wrench.force.z, m.wrench.torque.y
         t = stamp_to_ns(m.header.stamp)
         if not (math.isfinite(lift) and math.isfinite(mom)):
-            self.rejects.reject(contract.AERO, "non-finite value", f"lift={lift}, moment={mom}")
+            self.rejects.reject(self.aero_topic, "non-finite value", f"lift={lift}, moment={mom}")
             return
-        if not self._stamp_ok(contract.AERO, t, now_ns):
+        if not self._stamp_ok(self.aero_topic, t, now_ns):
             return
         self._load[t] = self._AeroLoad(float(lift), float(mom))
         self._commit()
@@ -105,7 +107,7 @@ class StampedInputs:
             later = sum(1 for u in load if u > t and u in speed)
             if later < self.UNPAIRED_AFTER:
                 break                               # waiting for its other half
-            topic = contract.SPEED if t in load else contract.AERO
+            topic = contract.SPEED if t in load else self.aero_topic
             load.pop(t, None)
             speed.pop(t, None)
             self.rejects.reject(topic, "sample without its pair",

@@ -74,6 +74,8 @@ class LoopDeclaration:
     node: str = ""
     #: the run identity (maglev_interfaces.identity): "" for a log from before identities
     run: str = ""
+    #: cars of the train (1: the lone car and its one-car topics)
+    n_cars: int = contract.ONE_CAR
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -92,8 +94,12 @@ class LoopDeclaration:
             raise ValueError(f"loop declaration: delay_samples must be a whole number >= 0, got {delay!r}")
         run = str(d.get("run", ""))
         identity.check_run_id(run, "loop declaration: run")
+        n_cars = d.get("n_cars", contract.ONE_CAR)
+        if isinstance(n_cars, bool) or not isinstance(n_cars, int) or not 1 <= n_cars <= contract.MAX_CARS:
+            raise ValueError(f"loop declaration: n_cars must be a whole number 1..{contract.MAX_CARS}, "
+                             f"got {n_cars!r}")
         return cls(rate, delay, str(d.get("vehicle_file", "")), str(d.get("model", "")),
-                   str(d.get("node", "")), run)
+                   str(d.get("node", "")), run, n_cars)
 
 
 def loop_publisher(node):
@@ -306,22 +312,33 @@ class StepServer:
     ----------
     node : the plant node (logger, graph of the main node)
     io : its data-path companion node (subscriptions taken by this server's wait loop)
-    pub_gaps : the publisher of the step's call (``/maglev/gaps``)
+    pub_gaps : the publisher of the step's call (``/maglev/gaps``); of a train, one per car
+        (``/maglev/car{i}/gaps``, a list in car order)
     rate_hz : the step rate
     ack_from : names of the acknowledging participants
     ack_window : W, steps
     stall_s, voltage_timeout_s, startup_timeout_s : wall-clock times (s)
     rejects : the node's reject counter
     extra_subscriptions : the plant's own inputs, served by the same wait set
+    n_cars : 1 (the lone car, the one-car topics) or the train's N: every frame of every car
+        answers (``/maglev/car{i}/frame{j}/voltage``)
+
+    A step's answers are keyed by *slot*: frame j for the lone car, (car i, frame j) of a train;
+    slot s holds the 4 voltages at :attr:`offset` [s] of the step's 16 N.
     """
 
     def __init__(self, node, io, pub_gaps, rate_hz: float, ack_from, ack_window: int,
                  stall_s: float, voltage_timeout_s: float, startup_timeout_s: float, rejects,
-                 extra_subscriptions=(), run: str = ""):
+                 extra_subscriptions=(), run: str = "", n_cars: int = contract.ONE_CAR):
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Header
         self._JointState, self._Header = JointState, Header
-        self.node, self.io, self.pub_gaps = node, io, pub_gaps
+        self.node, self.io = node, io
+        self.pub_gaps = list(pub_gaps) if isinstance(pub_gaps, (list, tuple)) else [pub_gaps]
+        self.cars = contract.cars_of(n_cars)
+        self.gaps_topics = [contract.car_topic(contract.GAPS, i) for i in self.cars]
+        if len(self.pub_gaps) != len(self.cars):
+            raise ValueError(f"{len(self.pub_gaps)} gaps publishers for {len(self.cars)} cars")
         self.T_ns = int(round(1e9 / rate_hz))
         self.ack_from = list(ack_from)
         self.ack_window = int(ack_window)
@@ -329,10 +346,18 @@ class StepServer:
         self.voltage_timeout = float(voltage_timeout_s)
         self.startup_timeout = float(startup_timeout_s)
         self.rejects = rejects
-        self.frames = range(1, contract.N_FRAMES + 1)
-        self.frame_names = {j: contract.frame_magnet_names(j) for j in self.frames}
-        self.frame_index = {j: {n: i for i, n in enumerate(v)} for j, v in self.frame_names.items()}
-        self.v_topics = {j: contract.voltage_topic(j) for j in self.frames}
+        nf = contract.N_FRAMES
+        #: the answering slots: frame j (the lone car) or (car i, frame j)
+        self.frames = ([j for j in range(1, nf + 1)] if n_cars == 1
+                       else [(i, j) for i in self.cars for j in range(1, nf + 1)])
+        frame_of = (lambda s: s) if n_cars == 1 else (lambda s: s[1])   # noqa: E731
+        car_of = (lambda s: 0) if n_cars == 1 else (lambda s: s[0])     # noqa: E731
+        self.offset = {s: contract.MAGNETS_PER_FRAME * ((max(car_of(s), 1) - 1) * nf + frame_of(s) - 1)
+                       for s in self.frames}
+        self.frame_names = {s: contract.frame_magnet_names(frame_of(s)) for s in self.frames}
+        self.frame_index = {s: {n: i for i, n in enumerate(v)} for s, v in self.frame_names.items()}
+        self.v_topics = {s: contract.car_topic(contract.voltage_topic(frame_of(s)), car_of(s))
+                         for s in self.frames}
         self.sub_v = {j: io.create_subscription(JointState, contract.local(self.v_topics[j]), lambda m: None,
                                                 qos_for(self.v_topics[j], "lockstep"), raw=True)
                       for j in self.frames}
@@ -347,7 +372,7 @@ class StepServer:
         self._cohost_poll = None
         self._cohost_voltage_pubs = None
         self.loop = WaitLoop(io, self._subscriptions())
-        self.voltages = np.zeros(contract.N_FRAMES * contract.MAGNETS_PER_FRAME)
+        self.voltages = np.zeros(len(self.frames) * contract.MAGNETS_PER_FRAME)
         self.got = {}
         self.acked = {}            # participant -> last acknowledged sim time (ns)
         self.published_ns = -1     # the last step called
@@ -371,7 +396,8 @@ class StepServer:
         called right after each call and after every wake-up of the wait set. DDS hands a message
         to a subscriber of the same process inside ``publish``, so a step's gaps and voltages pass
         without waking another thread. ``voltage_publishers()`` -> {frame j: its publisher}
-        (readiness: a named participant that subscribes to a frame's voltages is matched)."""
+        (readiness: a named participant that subscribes to a frame's voltages is matched; keyed
+        by slot, :attr:`frames`)."""
         self.loop.destroy()
         self.loop = WaitLoop(self.io, self._subscriptions(subscriptions))
         self._cohost_poll = poll
@@ -490,15 +516,20 @@ class StepServer:
             self.on_inputs()
 
     # ---- a step -------------------------------------------------------------
-    def call(self, t_ns: int, gaps_bytes: bytes, new_step: bool = True):
-        """Publish the step's gaps (first: the answering participants start at once). With
-        ``new_step`` the answers of the last step are forgotten first (lock-step; a co-hosted
-        participant answers inside ``publish``); free-run keeps the latest of each frame."""
-        self._gaps_bytes = gaps_bytes
+    def call(self, t_ns: int, gaps_bytes, new_step: bool = True):
+        """Publish the step's gaps (first: the answering participants start at once; of a train,
+        a list of each car's in car order). With ``new_step`` the answers of the last step are
+        forgotten first (lock-step; a co-hosted participant answers inside ``publish``); free-run
+        keeps the latest of each frame."""
+        self._gaps_bytes = [gaps_bytes] if isinstance(gaps_bytes, (bytes, bytearray, memoryview)) else gaps_bytes
         if new_step:
             self.got = {}
-        self.pub_gaps.publish(gaps_bytes)
+        self._say_gaps()
         self.published_ns = max(self.published_ns, t_ns)
+
+    def _say_gaps(self):
+        for pub, raw in zip(self.pub_gaps, self._gaps_bytes):
+            pub.publish(raw)
 
     def serve_cohosted(self, t_ns=None, ready=None):
         """Let co-hosted participants answer what waits for them, and take their answers."""
@@ -523,7 +554,7 @@ class StepServer:
             if now >= stall:
                 # discovery can match before the first sample gets through: say it again (the
                 # stamp makes the participants answer the same step, idempotently)
-                self.pub_gaps.publish(self._gaps_bytes)
+                self._say_gaps()
                 self.republished.add(t_ns)
                 self.republish_count += 1
                 stall = now + self.stall_s
@@ -578,7 +609,8 @@ class StepServer:
                     if last is not None and ns < last:
                         self.rejects.reject(topic, "stale stamp", f"{ns} < {last}")
                         continue
-                self.voltages[4 * (j - 1):4 * j] = vals["effort"]
+                o = self.offset[j]
+                self.voltages[o:o + 4] = vals["effort"]
                 self.got[j] = ns
 
     # ---- readiness ----------------------------------------------------------
@@ -595,8 +627,8 @@ class StepServer:
         if missing:
             out.append("no voltage publisher on " + ", ".join(self.v_topics[j] for j in missing))
         if not self.ack_from:
-            if step_publishers[contract.GAPS].get_subscription_count() < 1:
-                out.append(f"no subscriber of {contract.GAPS}")
+            out += [f"no subscriber of {t}" for t in self.gaps_topics
+                    if step_publishers[t].get_subscription_count() < 1]
             return out
         acking = self._graph_names(self.io.get_publishers_info_by_topic, contract.PROGRESS)
         if acking is None:
@@ -613,16 +645,16 @@ class StepServer:
                 return out + ["the graph could not be read"]
             subs = {n for i in infos for n in (i.node_name, owner_name(i.node_name))}
             named = [a for a in self.ack_from if a in subs]
-            if topic == contract.GAPS:
+            if topic in self.gaps_topics:
                 not_there = [a for a in self.ack_from if a not in subs]
                 if not_there:
-                    out.append(f"{', '.join(not_there)} not subscribed to {contract.GAPS}")
+                    out.append(f"{', '.join(not_there)} not subscribed to {topic}")
             # every subscription the graph lists that can match this publisher (a reader asking
             # for a durability the publisher does not offer never will) must have matched it:
             # then no named participant is still waiting to, whoever else listens
             compatible = [i for i in infos if can_match(pub.qos_profile, i.qos_profile)]
             need = max(len(compatible),
-                       len(named) + (1 if topic == contract.GAPS or topic in self.v_topics.values() else 0))
+                       len(named) + (1 if topic in self.gaps_topics or topic in self.v_topics.values() else 0))
             have = pub.get_subscription_count()
             if have < need:
                 out.append(f"{topic}: {have} matched subscriptions, expected {need} "

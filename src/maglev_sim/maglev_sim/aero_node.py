@@ -8,7 +8,9 @@ latest ``/maglev/gaps`` of this run; t_0 .. t_lead at start-up, before any step)
 ``/maglev/aero`` sample of the same t_m (force.z = lift N, torque.y = pitching moment
 N m), both stamped t_m with the run identity as frame_id (maglev_interfaces.identity). The
 node takes its time from this run's gaps, never from ``/clock``: another clock on the domain
-does not move it. The plant and the controllers apply at step k the latest
+does not move it. A train (``cars_cl``, ``cars_cth``: one pair per car) gets each car's load
+on ``/maglev/car{i}/aero``, all of the stamps of the one ``/maglev/speed``, and the node takes
+its time from car 1's gaps. The plant and the controllers apply at step k the latest
 sample stamped at or before t_k, and the plant does not step before it holds a sample
 stamped at or after t_k: the load takes effect at a stated sim time, not on arrival, and
 two runs of a scenario are identical.
@@ -52,6 +54,19 @@ class AeroNode(Node):
                                      P["start_s"], list(zip(P["table_t_s"], P["table_kmh"])),
                                      where="aero parameters")
         self.cl, self.cth = P["cl"], P["cth"]
+        if len(P["cars_cl"]) != len(P["cars_cth"]):
+            raise MaglevError(f"parameters cars_cl and cars_cth: lengths differ "
+                              f"({len(P['cars_cl'])} vs {len(P['cars_cth'])})")
+        if len(P["cars_cl"]) > contract.MAX_CARS:
+            raise MaglevError(f"parameter cars_cl: {len(P['cars_cl'])} cars, at most {contract.MAX_CARS}")
+        bad = [v for v in list(P["cars_cl"]) + list(P["cars_cth"]) if not -100.0 <= v <= 100.0]
+        if bad:
+            raise MaglevError(f"parameters cars_cl, cars_cth: {bad[0]!r} is not a coefficient in [-100, 100]")
+        #: (C_L, C_theta) of each car: the lone car's (cl, cth; or a one-car cars_cl), or the train's
+        self.coefficients = (list(zip(P["cars_cl"], P["cars_cth"])) if P["cars_cl"]
+                             else [(self.cl, self.cth)])
+        self.n_cars = len(self.coefficients)
+        cars = contract.cars_of(self.n_cars)
         self.period_ns = int(round(1e9 / P["publish_rate_hz"]))
         if P["lead_periods"] * self.period_ns > contract.INPUT_HORIZON_S * 1e9:
             raise MaglevError(f"parameters lead_periods and publish_rate_hz: a lead of {P['lead_periods']} "
@@ -60,12 +75,14 @@ class AeroNode(Node):
         self.lead = lockstep.Lead(self.period_ns, P["lead_periods"])
         self.params = None        # the vehicle of the plant's /maglev/loop declaration
         pub = lambda t, m: self.create_publisher(m, contract.local(t), qos_for(t, "publisher"))  # noqa: E731
-        self.pub_speed, self.pub_aero = pub(contract.SPEED, TwistStamped), pub(contract.AERO, WrenchStamped)
+        self.pub_speed = pub(contract.SPEED, TwistStamped)
+        self.pubs_aero = [pub(contract.car_topic(contract.AERO, i), WrenchStamped) for i in cars]
         self.pub_diag = pub(contract.DIAGNOSTICS, DiagnosticArray)
         self.io = io_node(self)
         self.rejects = Rejects(self.get_logger())
         # the run's time: the stamps of its gaps (sensor-data QoS, taken raw, only the header read)
-        self.sub_gaps = self.io.create_subscription(JointState, contract.local(contract.GAPS), lambda m: None,
+        self.gaps_topic = contract.car_topic(contract.GAPS, cars[0])
+        self.sub_gaps = self.io.create_subscription(JointState, contract.local(self.gaps_topic), lambda m: None,
                                                     qos_for(contract.GAPS, "lockstep"), raw=True)
         self.loop_decl = lockstep.LoopListener(self.io, self.rejects, P["run_id"])
         self.c_gaps = None        # the run's gaps (frame_id = its identity), once declared
@@ -85,14 +102,15 @@ class AeroNode(Node):
     def publish_at(self, t_ns: int):
         t = t_ns * 1e-9
         v = self.profile.speed_mps(t)
-        load = aero_load(self.params, v, self.cl, self.cth)
         self.m_speed.twist.linear.x = v
         set_stamp(self.m_speed.header.stamp, t_ns)
         set_stamp(self.m_aero.header.stamp, t_ns)
-        self.m_aero.wrench.force.z = load.lift
-        self.m_aero.wrench.torque.y = load.moment
         self.pub_speed.publish(self.m_speed)     # first: a consumer pairs them by stamp
-        self.pub_aero.publish(self.m_aero)
+        for pub, (cl, cth) in zip(self.pubs_aero, self.coefficients):
+            load = aero_load(self.params, v, cl, cth)
+            self.m_aero.wrench.force.z = load.lift
+            self.m_aero.wrench.torque.y = load.moment
+            pub.publish(self.m_aero)
 
     def publish_until(self, t_ns: int):
         """Every sample stamped up to ``t_ns`` + the lead not sent yet, in stamp order."""
@@ -102,7 +120,14 @@ class AeroNode(Node):
     def _on_loop(self) -> bool:
         """The plant declared its loop: the vehicle of Eq. 4 and the run identity. True once there
         is one."""
-        run = self.loop_decl.declaration.run
+        decl = self.loop_decl.declaration
+        if decl.n_cars != self.n_cars:
+            self.rejects.reject(contract.LOOP, "another number of cars",
+                                f"the plant declares {decl.n_cars} cars, this node has {self.n_cars}")
+            self.get_logger().error(f"the plant runs {decl.n_cars} cars, this node's cars_cl/cars_cth give "
+                                    f"{self.n_cars}: nothing published")
+            return False
+        run = decl.run
         if self.c_gaps is None or self.c_gaps.frame_id != run:
             if self.c_gaps is not None:
                 self.lead.next_m = 0          # a new run: its samples from t_0 again
@@ -133,12 +158,12 @@ class AeroNode(Node):
                     self._on_loop()
                 for raw in take_raw(self.sub_gaps, JointState):
                     if not self.c_gaps.frame_ok(raw):
-                        self.rejects.ignore(contract.GAPS, "another run")
+                        self.rejects.ignore(self.gaps_topic, "another run")
                         continue
                     try:
                         sec, nsec = struct.unpack_from("<iI", raw, 4)
                     except struct.error as exc:       # a truncated message
-                        self.rejects.reject(contract.GAPS, "malformed message",
+                        self.rejects.reject(self.gaps_topic, "malformed message",
                                             f"{len(raw)} bytes: {type(exc).__name__}")
                         continue
                     ns = sec * 1_000_000_000 + nsec
@@ -154,7 +179,7 @@ class AeroNode(Node):
         msg = f"published {self.next_m} samples (up to t = {max(self.next_m - 1, 0) * self.period_ns * 1e-9:.3f} s)"
         if self.rejects.total:
             msg += f"; rejected {self.rejects.total} messages"
-        vals = {"samples_published": self.next_m, "lead_periods": self.lead.lead,
+        vals = {"samples_published": self.next_m, "lead_periods": self.lead.lead, "n_cars": self.n_cars,
                 "have_loop_declaration": self.params is not None,
                 "last_step_s": None if self.last_clock_ns is None else self.last_clock_ns * 1e-9,
                 "run_id": self.loop_decl.run or "", **self.rejects.diagnostic_values()}

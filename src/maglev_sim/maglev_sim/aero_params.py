@@ -15,6 +15,9 @@ AERO = ParameterTable("maglev_aero", [
     Param("table_kmh", "double_array", [0.0, 0.0], "table: speeds at table_t_s", unit="km/h"),
     Param("cl", "double", 0.0, "lift coefficient C_L (up +)", range=(-100.0, 100.0)),
     Param("cth", "double", 0.0, "pitching-moment coefficient C_theta", range=(-100.0, 100.0)),
+    Param("cars_cl", "double_array", [], "a train: each car's C_L, car 1 first (one load per car on "
+          "/maglev/car{i}/aero); empty = the lone car of cl and cth"),
+    Param("cars_cth", "double_array", [], "a train: each car's C_theta (as many as cars_cl)"),
     Param("publish_rate_hz", "double", 100.0, "samples per second of sim time", unit="Hz",
           range=(0.0, 1e5), exclusive_low=True),
     Param("lead_periods", "integer", contract.AERO_LEAD_PERIODS, "samples published ahead of "

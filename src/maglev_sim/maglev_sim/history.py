@@ -49,6 +49,15 @@ from maglev_core.errors import MaglevError
 #: the arrays of a history, in stream order, with their widths (16: one column per magnet)
 COLUMNS = (("t", 1), ("gaps", 16), ("gap_rates", 16), ("currents", 16), ("speed", 1))
 ROW_DOUBLES = sum(w for _, w in COLUMNS)      # 50
+
+
+def columns(n_magnets: int = 16) -> tuple:
+    """The columns of a history of ``n_magnets`` magnets (16 N for a train of N cars, car by
+    car); 16 gives :data:`COLUMNS`."""
+    n = int(n_magnets)
+    if n < 1 or n % 16:
+        raise HistoryError(f"history: {n_magnets!r} magnets, expected 16 per car")
+    return (("t", 1), ("gaps", n), ("gap_rates", n), ("currents", n), ("speed", 1))
 MAGIC = b"MAGLEVHS"
 VERSION = 1
 PART_SUFFIX = ".part"
@@ -107,7 +116,7 @@ class HistoryWriter:
     """
 
     def __init__(self, path, meta: dict | None = None, block_rows: int = DEFAULT_BLOCK_ROWS,
-                 flush_period_s: float = 1.0, compress: bool = False):
+                 flush_period_s: float = 1.0, compress: bool = False, n_magnets: int = 16):
         if int(block_rows) < 1:
             raise HistoryError(f"history block_rows: expected >= 1, got {block_rows!r}")
         self.path = Path(path)
@@ -120,11 +129,12 @@ class HistoryWriter:
         self.blocks = 0
         self.closed = False
         n = self.block_rows
-        self._cols = [np.empty((n, w)) if w > 1 else np.empty(n) for _, w in COLUMNS]
+        self.columns = columns(n_magnets)
+        self._cols = [np.empty((n, w)) if w > 1 else np.empty(n) for _, w in self.columns]
         self._t, self._g, self._gr, self._c, self._v = self._cols
         self._n = 0
         header = json.dumps({"format": "maglev plant history stream", "version": VERSION,
-                             "columns": [list(c) for c in COLUMNS], "dtype": "<f8",
+                             "columns": [list(c) for c in self.columns], "dtype": "<f8",
                              "meta": meta or {}}).encode()
         header += b"\0" * (-(len(MAGIC) + 8 + len(header)) % 8)
         try:
@@ -226,9 +236,17 @@ class _Stream:
             f.close()
             raise HistoryError(f"history stream {part}: damaged header: {exc}") from exc
         cols = [tuple(c) for c in self.header.get("columns", [])]
-        if cols != [tuple(c) for c in COLUMNS]:
+        n = cols[1][1] if len(cols) == len(COLUMNS) and len(cols[1]) == 2 else None
+        try:
+            expected = columns(n) if isinstance(n, int) else COLUMNS
+        except HistoryError:
+            expected = COLUMNS
+        if cols != [tuple(c) for c in expected]:
             f.close()
-            raise HistoryError(f"history stream {part}: columns {cols}, expected {list(COLUMNS)}")
+            raise HistoryError(f"history stream {part}: columns {cols}, expected {list(expected)} "
+                               "(16 per car)")
+        self.columns = expected
+        self.row_doubles = sum(w for _, w in expected)
         self.offsets = array("q")     # payload offset of each complete block
         self.counts = array("q")
         self.rows = 0
@@ -246,7 +264,7 @@ class _Stream:
                     self.damaged = f"block header cut short at byte {pos}"
                     break
                 _, rows, wall, crc, _ = _BLOCK.unpack(h)
-                nbytes = rows * ROW_DOUBLES * 8
+                nbytes = rows * self.row_doubles * 8
                 payload = pos + _BLOCK.size
                 if rows < 1 or payload + nbytes > size:
                     self.damaged = f"block at byte {pos} cut short ({rows} rows announced)"
@@ -275,8 +293,8 @@ class _Stream:
 
     def column(self, k):
         """Byte segments of column ``k``: (offset, nbytes) per block."""
-        before = sum(w for _, w in COLUMNS[:k])
-        w = COLUMNS[k][1]
+        before = sum(w for _, w in self.columns[:k])
+        w = self.columns[k][1]
         for off, rows in zip(self.offsets, self.counts):
             yield off + before * rows * 8, w * rows * 8
 
@@ -328,7 +346,7 @@ def finalize(part, path=None, meta: dict | None = None, compress: bool = False) 
     try:
         with zipfile.ZipFile(tmp, "w", compression=mode, compresslevel=1 if compress else None,
                              allowZip64=True) as zf:
-            for k, (name, w) in enumerate(COLUMNS):
+            for k, (name, w) in enumerate(s.columns):
                 shape = (s.rows,) if w == 1 else (s.rows, w)
                 with zf.open(name + ".npy", "w", force_zip64=True) as out:
                     np.lib.format.write_array_header_1_0(
@@ -362,6 +380,7 @@ def read_history(path) -> tuple:
     """``(arrays, meta)`` of a history: ``arrays`` maps t (N,), gaps, gap_rates, currents
     (N, 16) and speed (N,) (SI units), ``meta`` is the run's metadata with
     ``history_complete`` (False: the plant was killed; the arrays end at its last flush).
+    A train's history has 16 N magnet columns, car by car (``meta["names"]``).
 
     ``path``: the ``history_file`` (.npz); when it is absent its stream ``path + ".part"``
     is read. A stream may be given directly.
@@ -384,7 +403,7 @@ def read_history(path) -> tuple:
     s = _Stream(part)
     try:
         arrays = {}
-        for k, (name, w) in enumerate(COLUMNS):
+        for k, (name, w) in enumerate(s.columns):
             buf = bytearray()
             for off, n in s.column(k):
                 buf += s.read(off, n)
@@ -408,13 +427,18 @@ def stream_rows(path) -> int:
         head = f.read(len(MAGIC) + 8)
         if len(head) < len(MAGIC) + 8 or head[:len(MAGIC)] != MAGIC:
             return 0
-        pos = len(head) + struct.unpack_from("<I", head, len(MAGIC) + 4)[0]
+        n_head = struct.unpack_from("<I", head, len(MAGIC) + 4)[0]
+        try:
+            row_doubles = sum(w for _, w in json.loads(f.read(n_head).rstrip(b"\0"))["columns"])
+        except (ValueError, KeyError, TypeError):
+            return 0
+        pos = len(head) + n_head
         size = os.fstat(f.fileno()).st_size
         rows = 0
         while pos + _BLOCK.size <= size:
             f.seek(pos)
             tag, n, _, _, _ = _BLOCK.unpack(f.read(_BLOCK.size))
-            end = pos + _BLOCK.size + n * ROW_DOUBLES * 8
+            end = pos + _BLOCK.size + n * row_doubles * 8
             if tag != _BLOCK_TAG or end > size:
                 break
             rows += n

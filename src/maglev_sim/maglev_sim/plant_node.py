@@ -91,6 +91,9 @@ class PlantNode(Node):
         self.rate, self.delay_samples = P["control_rate_hz"], P["delay_samples"]
         self.duration, self.substeps = P["duration_s"], P["substeps"]
         self.dist_frame, self.dist_dz = P["disturbance_frame"], P["disturbance_dz_m"]
+        self.n_cars, self.dist_car = P["n_cars"], P["disturbance_car"]
+        #: the cars' topic indices: (0,) for the lone car (one-car names), 1..N of a train
+        self.cars = contract.cars_of(self.n_cars)
         self.voltage_timeout, self.startup_timeout = P["voltage_timeout_s"], P["startup_timeout_s"]
         self.stop_on_lock, self.history_file = P["stop_on_lock_s"], P["history_file"]
         self.diag_period, self.rtf_target = P["diagnostics_period_s"], P["real_time_factor"]
@@ -104,7 +107,15 @@ class PlantNode(Node):
         self.add_on_set_parameters_callback(self._on_params)
         self.params = load_vehicle_params(self.vehicle_file or None)
         opts = {"substeps": self.substeps} if self.model_kind == "nonlinear" else {}
-        self.plant = make_plant(self.params, self.model_kind, **opts)
+        if self.n_cars > 1:
+            self._check_train(P)
+            from maglev_core.model.train import train_from
+            from maglev_core.model.train_plant import TrainPlant
+            # the cars' coefficients are the aero node's: the loads come from its messages
+            self.plant = TrainPlant(self.params, train_from(self.params, [(0.0, 0.0)] * self.n_cars),
+                                    substeps=self.substeps)
+        else:
+            self.plant = make_plant(self.params, self.model_kind, **opts)
         self.guideway = None
         if guideway_json:
             try:
@@ -120,29 +131,38 @@ class PlantNode(Node):
         self.T_ns = int(round(1e9 / self.rate))
         self.plant_stop_check = STOP_TOLERANCE_M + getattr(self.plant, "stop_gap", 0.0)
         self.names = contract.magnet_names()
+        #: the names of the history's 16 N columns (a train's: car{i}/f{j}m{k})
+        self.all_names = (self.names if self.n_cars == 1 else
+                          [f"car{i}/{n}" for i in self.cars for n in self.names])
         # the loop's run-wide facts, declared (latched) for every other node
         self.pub_loop = lockstep.loop_publisher(self)
         lockstep.publish_loop(self.pub_loop, lockstep.LoopDeclaration(
             self.rate, self.delay_samples, self.vehicle_file, self.model_kind, self.get_fully_qualified_name(),
-            self.run_id))
+            self.run_id, self.n_cars))
         pub = lambda t: self.create_publisher(JointState if t != contract.CLOCK else Clock,  # noqa: E731
                                               contract.local(t), qos_for(t, "publisher"))
-        self.pub_gaps, self.pub_clock, self.pub_cur = pub(contract.GAPS), pub(contract.CLOCK), pub(contract.CURRENTS)
+        # per car (one for the lone car): /maglev/gaps, /maglev/currents or /maglev/car{i}/...
+        self.pubs_gaps = [pub(contract.car_topic(contract.GAPS, i)) for i in self.cars]
+        self.pubs_cur = [pub(contract.car_topic(contract.CURRENTS, i)) for i in self.cars]
+        self.pub_gaps, self.pub_cur = self.pubs_gaps[0], self.pubs_cur[0]
+        self.pub_clock = pub(contract.CLOCK)
         self.pub_gw = pub(contract.GUIDEWAY) if self.guideway is not None else None
         self.pub_body = pub(contract.CAR_BODY) if self.publish_car_body else None
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos_for(contract.DIAGNOSTICS, "publisher"))
         self.io = io_node(self)
         noop = lambda m: None  # noqa: E731 - messages are taken in the loop
-        self.sub_aero = self.io.create_subscription(WrenchStamped, contract.local(contract.AERO), noop,
-                                                    qos_for(contract.AERO, "lockstep"))
+        self.aero_topics = [contract.car_topic(contract.AERO, i) for i in self.cars]
+        self.subs_aero = [self.io.create_subscription(WrenchStamped, contract.local(t), noop,
+                                                      qos_for(t, "lockstep")) for t in self.aero_topics]
+        self.sub_aero = self.subs_aero[0]
         self.sub_speed = self.io.create_subscription(TwistStamped, contract.local(contract.SPEED), noop,
                                                      qos_for(contract.SPEED, "lockstep"))
         self.rejects = Rejects(self.get_logger())
         self.server = lockstep.StepServer(
-            self, self.io, self.pub_gaps, self.rate, self.ack_from, P["ack_window_steps"],
+            self, self.io, self.pubs_gaps, self.rate, self.ack_from, P["ack_window_steps"],
             P["stall_republish_s"], self.voltage_timeout, self.startup_timeout, self.rejects,
-            extra_subscriptions=[self.sub_aero, self.sub_speed], run=self.run_id)
+            extra_subscriptions=[*self.subs_aero, self.sub_speed], run=self.run_id, n_cars=self.n_cars)
         self.server.on_inputs = self._drain_aero
         # SIGINT/SIGTERM only set a flag (run_node(own_signals=True)): the loop ends between
         # two steps, so the history, the counts and what was published agree
@@ -150,7 +170,11 @@ class PlantNode(Node):
         self.speed = 0.0
         self.load = None
         # stamped inputs (this run's, paired by stamp); the index applied now
-        self.inputs = StampedInputs(self.rejects, lambda f: f == self.run_id)
+        # (a train: each car's load paired with the train's speed; the step applies them together)
+        ours = lambda f: f == self.run_id  # noqa: E731
+        self.car_inputs = [StampedInputs(self.rejects, ours, aero_topic=t) for t in self.aero_topics]
+        self.inputs = self.car_inputs[0]
+        self.loads = None          # a train: each car's load applied now
         self._load_i = None
         self._v_queue = collections.deque()   # delay_samples: answers not applied yet
         # hot topics go out as raw CDR patched into templates (same bytes as publish(msg))
@@ -174,7 +198,8 @@ class PlantNode(Node):
         try:
             self._hist = open_history(self.history_file, {
                 "model": self.model_kind, "mode": self.mode, "control_rate_hz": self.rate,
-                "real_time_factor_target": self.rtf_target, "names": self.names})
+                "real_time_factor_target": self.rtf_target, "names": self.all_names,
+                "n_cars": self.n_cars}, n_magnets=len(self.all_names))
         except HistoryError as exc:
             raise PlantError(f"parameter history_file: {exc}") from exc
         self._last_diag = -1e9
@@ -186,6 +211,20 @@ class PlantNode(Node):
         self.pace_lag_max_s = 0.0   # paced: the most a step started behind its due time (wall s)
         self.pace_late_steps = 0    # paced: steps started more than one period behind
         self.wall_loop = 0.0
+
+    def _check_train(self, P):
+        """A train runs the nonlinear plant in lock-step on a flat guideway (what TrainPlant is)."""
+        why = [(name, f"{P[name]!r}", want) for name, want in (
+            ("model", "nonlinear"), ("mode", "lockstep")) if P[name] != want]
+        if P["guideway_json"]:
+            why.append(("guideway_json", "a guideway", "\"\" (a flat guideway)"))
+        if P["publish_car_body"]:
+            why.append(("publish_car_body", "true", "false"))
+        if P["disturbance_car"] > self.n_cars:
+            why.append(("disturbance_car", str(P["disturbance_car"]), f"1..{self.n_cars}"))
+        if why:
+            raise PlantError(f"a train (n_cars = {self.n_cars}) runs the nonlinear model in lock-step on a "
+                             "flat guideway: " + "; ".join(f"parameter {n} is {v}, expected {w}" for n, v, w in why))
 
     # ---- co-hosted nodes (maglev_bringup loop) -----------------------------------
     def cohost(self, host):
@@ -221,21 +260,27 @@ class PlantNode(Node):
         """Take this run's speed and load samples (paired by stamp; another run's ignored, a bad
         one rejected, both counted: maglev_interfaces.inputs)."""
         now = self.step * self.T_ns
-        for m in take_all(self.sub_speed, TwistStamped):
-            self.inputs.add_speed(m, now)
-        for m in take_all(self.sub_aero, WrenchStamped):
-            self.inputs.add_load(m, now)
-        inp = self.inputs
-        if self.load is None and inp.t and inp.t[0] <= 0:
-            self.load = inp.loads[0]
-            self.speed = inp.speeds[0]
+        speeds = take_all(self.sub_speed, TwistStamped)
+        for inp, sub in zip(self.car_inputs, self.subs_aero):
+            for m in speeds:
+                inp.add_speed(m, now)
+            for m in take_all(sub, WrenchStamped):
+                inp.add_load(m, now)
+        if self.load is None and all(inp.t and inp.t[0] <= 0 for inp in self.car_inputs):
+            self.load = self.inputs.loads[0]
+            self.loads = [inp.loads[0] for inp in self.car_inputs]
+            self.speed = self.inputs.speeds[0]
 
     def horizon_ok(self, t_ns) -> bool:
-        """Whether the input for t_ns is known: a sample stamped at or after it has arrived."""
-        return self.inputs.known(t_ns)
+        """Whether the input for t_ns is known: a sample stamped at or after it has arrived (of
+        every car's load)."""
+        return all(inp.known(t_ns) for inp in self.car_inputs)
 
     def apply_inputs(self, t_ns):
-        """The load and speed stamped at or before t_ns take effect (for step k at t_k)."""
+        """The load and speed stamped at or before t_ns take effect (for step k at t_k); a train's
+        loads, each car's latest, together."""
+        if self.n_cars > 1:
+            return self._apply_train_inputs(t_ns)
         inp = self.inputs
         i = inp.at(t_ns)
         if i < 0:
@@ -248,6 +293,20 @@ class PlantNode(Node):
             self.plant.set_speed(self.speed)    # carries the car body along the guideway
         self._load_i = inp.forget_before(i)     # forget what can no longer apply
 
+    def _apply_train_inputs(self, t_ns):
+        idx = [inp.at(t_ns) for inp in self.car_inputs]
+        if min(idx) < 0:
+            return
+        key = tuple(inp.t[i] for inp, i in zip(self.car_inputs, idx))
+        if key != self._load_i:
+            self._load_i = key
+            self.loads = [inp.loads[i] for inp, i in zip(self.car_inputs, idx)]
+            self.load = self.loads[0]
+            self.speed = self.car_inputs[0].speeds[idx[0]]
+            self.plant.set_loads(self.loads)   # (the speed moves nothing else: a flat guideway)
+        for inp, i in zip(self.car_inputs, idx):
+            inp.forget_before(i)
+
     # ---- neighbours ----------------------------------------------------------
     #: the topics only this run's plant publishes
     OWN_TOPICS = (contract.CLOCK, contract.GAPS, contract.CURRENTS, contract.LOOP, contract.GUIDEWAY,
@@ -256,14 +315,17 @@ class PlantNode(Node):
     def foreign_publishers(self) -> dict:
         """Topic -> the nodes other than this plant that publish on a topic only the plant
         publishes (another plant, another clock: a replay, a second run, a tool)."""
-        mine = {contract.CLOCK, contract.GAPS, contract.CURRENTS, contract.LOOP}
+        mine = {contract.CLOCK, contract.LOOP}
+        mine |= {contract.car_topic(t, i) for t in (contract.GAPS, contract.CURRENTS) for i in self.cars}
         if self.pub_gw is not None:
             mine.add(contract.GUIDEWAY)
         if self.pub_body is not None:
             mine.add(contract.CAR_BODY)
         me = (self.get_namespace(), self.get_name())
         out = {}
-        for topic in self.OWN_TOPICS:
+        own = [t for t in self.OWN_TOPICS if t not in (contract.GAPS, contract.CURRENTS)]
+        own[1:1] = [contract.car_topic(t, i) for i in self.cars for t in (contract.GAPS, contract.CURRENTS)]
+        for topic in own:
             try:
                 infos = self.io.get_publishers_info_by_topic(self.io.resolve_topic_name(contract.local(topic)))
             except Exception:  # noqa: BLE001 - counted by the server's queries; never fatal here
@@ -300,9 +362,19 @@ class PlantNode(Node):
         """Step k's gaps (the call: first), /clock, currents, guideway and car body, stamped t_k."""
         p = self.plant
         g, gr, cur = p.gaps(), p.gap_rates(), p.currents()
-        self.server.call(t_ns, self.c_gaps.encode(t_ns, position=g, velocity=gr), new_step)
-        self.pub_clock.publish(self.c_clock.encode(t_ns))
-        self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
+        if self.n_cars == 1:
+            self.server.call(t_ns, self.c_gaps.encode(t_ns, position=g, velocity=gr), new_step)
+            self.pub_clock.publish(self.c_clock.encode(t_ns))
+            self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
+        else:
+            # every car's gaps (the call), then /clock and every car's currents
+            m = contract.N_FRAMES * contract.MAGNETS_PER_FRAME
+            cuts = [slice(m * n, m * (n + 1)) for n in range(self.n_cars)]
+            self.server.call(t_ns, [self.c_gaps.encode(t_ns, position=g[c], velocity=gr[c]) for c in cuts],
+                             new_step)
+            self.pub_clock.publish(self.c_clock.encode(t_ns))
+            for pub, c in zip(self.pubs_cur, cuts):
+                pub.publish(self.c_cur.encode(t_ns, effort=cur[c]))
         if self.pub_gw is not None:
             r, rd = p.guideway_inputs()
             self.pub_gw.publish(self.c_gw.encode(t_ns, position=r, velocity=rd))
@@ -313,7 +385,10 @@ class PlantNode(Node):
         self.n_published += 1
 
     def step_publishers(self) -> dict:
-        out = {contract.GAPS: self.pub_gaps, contract.CLOCK: self.pub_clock, contract.CURRENTS: self.pub_cur}
+        out = {contract.CLOCK: self.pub_clock}
+        for i, pg, pc in zip(self.cars, self.pubs_gaps, self.pubs_cur):
+            out[contract.car_topic(contract.GAPS, i)] = pg
+            out[contract.car_topic(contract.CURRENTS, i)] = pc
         if self.pub_gw is not None:
             out[contract.GUIDEWAY] = self.pub_gw
         if self.pub_body is not None:
@@ -377,15 +452,18 @@ class PlantNode(Node):
                                  + "; stop it or give this run another ROS_DOMAIN_ID")
             what = self.server.unready(self.step_publishers())
             if self.load is None:
-                what.append(f"no message on {contract.AERO} stamped 0" if self.inputs.t
-                            else f"no message on {contract.AERO} of this run ({self.run_id})")
+                for t, inp in zip(self.aero_topics, self.car_inputs):
+                    if not (inp.t and inp.t[0] <= 0):
+                        what.append(f"no message on {t} stamped 0" if inp.t
+                                    else f"no message on {t} of this run ({self.run_id})")
             if not what and not others and time.monotonic() - self._created >= NEIGHBOUR_SETTLE_S:
                 break
             if time.monotonic() - t0 > self.startup_timeout:
                 subs = [(self.server.v_topics[j], self.server.sub_v[j]) for j in self.server.frames
                         if self.server.sub_v[j].get_publisher_count() < 1]
                 if self.load is None:
-                    subs.append((contract.AERO, self.sub_aero))
+                    subs += [(t, sub) for t, sub, inp in zip(self.aero_topics, self.subs_aero, self.car_inputs)
+                             if not inp.t]
                 qos = [u for u in unmatched(self.io, subs) if "incompatible" in u or "failed" in u]
                 if qos:
                     what.append("incompatible QoS: " + "; ".join(qos))
@@ -393,12 +471,18 @@ class PlantNode(Node):
                                  + f" ({ros_domain()}: a node started with another domain or "
                                  "discovery range never meets this one)")
         dz = {f"z_b{self.dist_frame}": self.dist_dz} if self.dist_dz else {}
-        self.plant.reset(self.load, dz)
-        self.plant.set_speed(self.speed)
-        self._load_i = 0
-        eq = core_model.equilibrium(self.params, self.load)
-        # delay_samples: until the first answer applies, the equilibrium voltages R I0
-        self._v_eq = self.params.R * np.nan_to_num(np.asarray(eq.current, dtype=float).reshape(-1), nan=0.0)
+        if self.n_cars > 1:
+            self.plant.reset_loads(self.loads, dz, car=self.dist_car)
+            self._load_i = tuple(inp.t[0] for inp in self.car_inputs)
+            # delay_samples: the equilibrium voltages R I0 of every car's start
+            self._v_eq = self.params.R * self.plant.currents()
+        else:
+            self.plant.reset(self.load, dz)
+            self.plant.set_speed(self.speed)
+            self._load_i = 0
+            eq = core_model.equilibrium(self.params, self.load)
+            # delay_samples: until the first answer applies, the equilibrium voltages R I0
+            self._v_eq = self.params.R * np.nan_to_num(np.asarray(eq.current, dtype=float).reshape(-1), nan=0.0)
         # let the subscribers of gaps finish matching (controllers subscribe before they publish)
         time.sleep(0.2)
 
@@ -474,7 +558,7 @@ class PlantNode(Node):
             return True
         at = self.plant.at_stop()
         if at.any():
-            self.locked_magnets = [n for n, a in zip(self.names, at) if a]
+            self.locked_magnets = [n for n, a in zip(self.all_names, at) if a]
             if self.lock_since is None:
                 self.lock_since = self.plant.time
                 self.get_logger().warning(
@@ -534,7 +618,7 @@ class PlantNode(Node):
             if k == 1:
                 # step 0 doubled as the first contact with every participant (late discovery,
                 # controllers waiting for the aero load): the real-time clock starts now
-                self.get_logger().info(f"loop closed with all 4 frames after "
+                self.get_logger().info(f"loop closed with all {len(server.frames)} frames after "
                                        f"{time.monotonic() - self.wall_start:.2f} s")
                 self.wall_start = self.pace_origin = time.monotonic() - self.T / max(self.rtf_target, 1.0)
             if not self.check_state():
@@ -562,8 +646,10 @@ class PlantNode(Node):
                 "mode": self.mode, "control_rate_hz": self.rate,
                 "rejected": self.rejects.as_dict(), "rejected_total": self.rejects.total,
                 "republished_steps": s.republish_count, "late_duplicates": s.late_duplicates,
-                "published": {contract.CLOCK: self.n_published, contract.CURRENTS: self.n_published,
-                              contract.GAPS: self.n_published + s.republish_count},
+                "published": {contract.CLOCK: self.n_published,
+                              **{contract.car_topic(contract.CURRENTS, i): self.n_published for i in self.cars},
+                              **{contract.car_topic(contract.GAPS, i): self.n_published + s.republish_count
+                                 for i in self.cars}},
                 "republished_at_s": sorted(ns * 1e-9 for ns in s.republished)[:200],
                 "delay_samples": self.delay_samples, "ack_from": self.ack_from,
                 "ack_window_steps": s.ack_window, "ack_wait_s": s.ack_wait_s,
@@ -577,7 +663,7 @@ class PlantNode(Node):
                 "pace_lag_max_s": self.pace_lag_max_s, "pace_late_steps": self.pace_late_steps,
                 "final_ack_wait_s": self.final_ack_wait_s,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
-                "names": self.names}
+                "names": self.all_names, "n_cars": self.n_cars}
         try:
             self._hist.close(meta)
         except HistoryError as exc:

@@ -26,6 +26,12 @@ PLANT = ParameterTable("maglev_plant", [
     Param("duration_s", "double", 0.0, "sim time to run; 0 = until stopped", unit="s",
           range=(0.0, 1e9)),
     Param("substeps", "integer", 1, "integration substeps per control step", range=(1, 1000)),
+    Param("n_cars", "integer", 1, "cars of the train (1: the lone car, the one-car topics; N > 1: "
+          "each car's topics under /maglev/car{i}/, the couplers of the vehicle file's train "
+          "section; nonlinear model, lock-step, flat guideway)", range=(1, contract.MAX_CARS),
+          owner=True),
+    Param("disturbance_car", "integer", 1, "car i of the initial disturbance (a train)",
+          range=(1, contract.MAX_CARS)),
     Param("disturbance_frame", "integer", 1, "frame j of the initial heave disturbance",
           range=(1, contract.N_FRAMES)),
     Param("disturbance_dz_m", "double", 1.0e-4, "initial heave disturbance of that frame (the "

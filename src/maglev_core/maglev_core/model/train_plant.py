@@ -20,6 +20,26 @@ from maglev_core.model.train import Train
 _N = 2 * model.N_DOF + model.N_MAGNETS        # 36 packed states per car: q, q', I
 
 
+def static_train(params: VehicleParams, train: Train, loads) -> tuple:
+    """``(body, effective_loads)`` of a train at rest under each car's real load ``loads``
+    (AeroLoad, car 1 first): the car bodies' static (z_i, theta_i) (2N,; m, rad, down and
+    front-down +) where the secondary springs (frames at the nominal gap) and the couplers balance
+    the loads, and each car's load plus what the couplers exert on its body there: the load its
+    magnets carry at the train's equilibrium (what the loop is linearised about, and what a frame
+    controller's feedforward R I0 must hold)."""
+    loads = list(loads)
+    n = train.n_cars
+    if len(loads) != n:
+        raise ValueError(f"{len(loads)} loads for a train of {n} cars")
+    f = np.empty(2 * n)                # generalised forces on (z_i, theta_i), down and front-down +
+    f[0::2] = [-ld.lift for ld in loads]
+    f[1::2] = [ld.moment for ld in loads]
+    Kc = train.coupler_matrices()[0]
+    body = np.linalg.solve(np.kron(np.eye(n), model.structure(params).Ks[:2, :2]) + Kc, f)
+    fc = -Kc @ body                    # what the couplers exert on each body (down, front-down +)
+    return body, [model.AeroLoad(ld.lift - fc[2 * i], ld.moment + fc[2 * i + 1]) for i, ld in enumerate(loads)]
+
+
 class TrainPlant:
     """Nonlinear train (module docstring). Voltages, gaps, rates and currents are arrays of
     16 N, car by car in the order f1m1..f4m4 of each."""
@@ -43,12 +63,37 @@ class TrainPlant:
         for car, (cl, cth) in zip(self.cars, self.train.cars):
             car.set_load(model.aero_load(self.p, self.speed_mps, cl, cth))
 
+    def set_loads(self, loads):
+        """Each car's real aero load (a list of N :class:`AeroLoad`, car 1 first): what an aero
+        node publishes per car; :meth:`set_speed` sets the loads of the train's coefficients."""
+        loads = list(loads)
+        if len(loads) != self.train.n_cars:
+            raise ValueError(f"{len(loads)} loads for a train of {self.train.n_cars} cars")
+        for car, ld in zip(self.cars, loads):
+            car.set_load(ld)
+
+    @property
+    def loads(self) -> list:
+        return [c.load for c in self.cars]
+
     def reset(self, speed_mps: float, displacements: dict | None = None, car: int = 1):
         """Start at the train's equilibrium at ``speed_mps`` plus displacements of car ``car``."""
         self.set_speed(speed_mps)
         body = self.train.body_positions(self.p, model.dynamic_pressure(self.p, self.speed_mps))
+        self._start(body, self.train.loads(self.p, self.speed_mps), displacements, car)
+
+    def reset_loads(self, loads, displacements: dict | None = None, car: int = 1):
+        """Start at the train's equilibrium under each car's real load ``loads`` (as
+        :meth:`set_loads`) plus displacements of car ``car``: the car bodies where the springs and
+        couplers balance the loads, every coil at the current of its car's effective load
+        (:func:`static_train`)."""
+        self.set_loads(loads)
+        body, eff = static_train(self.p, self.train, self.loads)
+        self._start(body, eff, displacements, car)
+
+    def _start(self, body, effective_loads, displacements, car):
         y = np.zeros_like(self._y)
-        for i, ld in enumerate(self.train.loads(self.p, self.speed_mps)):
+        for i, ld in enumerate(effective_loads):
             eq = model.equilibrium(self.p, ld)
             yi = y[_N * i:_N * (i + 1)]
             yi[0], yi[1] = body[2 * i], body[2 * i + 1]

@@ -5,6 +5,12 @@ the others fixed (fixed gains may be per frame), for one or several load cases
 (C_L, C_theta). Every point is the critical speed ``maglev critical`` gives at the
 same point (to the solver's tolerance); the paper's Figs. 11-15 and 19 are 1-D cuts.
 
+With a train (``MapSpec.train``, a :class:`maglev_core.model.train.Train`) every point is the
+train's critical speed (:func:`maglev_core.analysis.train.train_critical_speed`) at the point's
+gains (the same on every frame of every car), control rate and delay; each car has its own
+(C_L, C_theta), so cl, cth and load cases are not map parameters then. A train of one car is
+the lone car at that car's (C_L, C_theta), on the lone car's path.
+
 Computation is split into chunks of consecutive points (C order, last axis fastest)
 run on an :mod:`maglev_core.study.engine`; within a chunk the points go through the batched
 search of :mod:`maglev_core.analysis.batch` (shared zero-order hold, stacked eigenvalue
@@ -50,6 +56,8 @@ class MapSpec:
     load_cases : None, or several (C_L, C_theta): an extra leading dimension ``load_case``
     operating_speed_kmh : margin_kmh = critical speed - this (None: no margin)
     max_speed_kmh : top of the search when no magnet can lock
+    train : None, or a :class:`maglev_core.model.train.Train`: every point is the train's
+        critical speed (then cl, cth and load_cases are not given: each car has its own)
     """
 
     axes: tuple
@@ -58,6 +66,7 @@ class MapSpec:
     load_cases: tuple | None = None
     operating_speed_kmh: float | None = None
     max_speed_kmh: float = DEFAULT_MAX_SPEED_KMH
+    train: object = None
 
     def __post_init__(self):
         names = [a for a, _ in self.axes]
@@ -76,6 +85,14 @@ class MapSpec:
                              "sweep cl, cth, control_rate or delay_samples")
         if self.load_cases is not None and set(names) & {"cl", "cth"}:
             raise ValueError("load cases fix C_L and C_theta: do not sweep cl or cth as well")
+        if self.train is not None:
+            both = sorted((set(names) | set(dict(self.fixed))) & {"cl", "cth"})
+            if both:
+                raise ValueError(f"a train's cars each have their own C_L and C_theta: "
+                                 f"{' and '.join(both)} cannot be map parameters as well")
+            if self.load_cases is not None:
+                raise ValueError("a train's cars each have their own C_L and C_theta: "
+                                 "no load cases as well")
         fx = self.fixed_dict
         rates = dict(self.axes).get("control_rate", [fx.get("control_rate")])
         delays = dict(self.axes).get("delay_samples", [fx.get("delay_samples", 0)])
@@ -131,9 +148,21 @@ class MapSpec:
 
 
 def _jsonable(spec):
-    return {"axes": [[a, list(map(float, v))] for a, v in spec.axes], "fixed": spec.fixed_dict,
-            "frame_gains": spec.frame_gains, "load_cases": spec.load_cases,
-            "operating_speed_kmh": spec.operating_speed_kmh, "max_speed_kmh": spec.max_speed_kmh}
+    out = {"axes": [[a, list(map(float, v))] for a, v in spec.axes], "fixed": spec.fixed_dict,
+           "frame_gains": spec.frame_gains, "load_cases": spec.load_cases,
+           "operating_speed_kmh": spec.operating_speed_kmh, "max_speed_kmh": spec.max_speed_kmh}
+    if spec.train is not None:          # (only then: the key of a lone-car map is unchanged)
+        t = spec.train
+        out["train"] = {"cars": [list(map(float, c)) for c in t.cars],
+                        "coupler_stiffness": t.coupler_stiffness, "coupler_damping": t.coupler_damping,
+                        "coupler_offset": t.coupler_offset}
+    return out
+
+
+def train_summary(train) -> dict:
+    """The train of a map as JSON: n_cars, cars [{cl, cth}], coupler_stiffness/damping."""
+    return {"n_cars": train.n_cars, "cars": [{"cl": a, "cth": b} for a, b in train.cars],
+            "coupler_stiffness": train.coupler_stiffness, "coupler_damping": train.coupler_damping}
 
 
 
@@ -141,11 +170,41 @@ def _jsonable(spec):
 # one chunk (runs on a worker)
 # --------------------------------------------------------------------------
 
-def _map_chunk(params, points, frame_gains, max_speed_kmh, fast):
+def _map_chunk(params, points, frame_gains, max_speed_kmh, fast, train=None):
     import time
     c0 = time.process_time()
-    out = _pack(critical_speeds(params, points, frame_gains, max_speed_kmh, fast))
+    if train is not None and train.n_cars > 1:
+        out = _train_chunk(params, points, frame_gains, max_speed_kmh, train)
+    else:
+        if train is not None:               # one car: the lone car at its (C_L, C_theta)
+            (cl, cth), = train.cars
+            points = [dict(p, cl=cl, cth=cth) for p in points]
+        out = _pack(critical_speeds(params, points, frame_gains, max_speed_kmh, fast))
     out["cpu_s"] = np.float64(time.process_time() - c0)   # the worker's compute time
+    return out
+
+
+def _train_chunk(params, points, frame_gains, max_speed_kmh, train) -> dict:
+    """The train's critical speed at every point (per point: the train search is not batched);
+    ``car``/``frame`` (1-based, 0: none) of the failure as well."""
+    from maglev_core.analysis.search import point_gains
+    from maglev_core.analysis.train import train_critical_speed
+    n = len(points)
+    r = BatchResult.empty(n)
+    car = np.zeros(n, dtype=np.int8)
+    frame = np.zeros(n, dtype=np.int8)
+    for i, p in enumerate(points):
+        t = train_critical_speed(params, train, point_gains(p, frame_gains), p["control_rate"],
+                                 p["delay_samples"], max_speed_kmh)
+        r.critical_speed_kmh[i] = np.nan if t.critical_speed_kmh is None else t.critical_speed_kmh
+        r.mode[i] = MODE_CODE[t.mode]
+        if t.eigenvalue is not None:
+            r.eig_real[i], r.eig_imag[i] = t.eigenvalue.real, t.eigenvalue.imag
+        locks = [v for v in t.magnet_lock_speeds_kmh if v is not None]
+        r.magnet_lock_speed_kmh[i] = min(locks) if locks else np.nan
+        car[i], frame[i] = t.car or 0, t.frame or 0
+    out = _pack(r)
+    out["car"], out["frame"] = car, frame
     return out
 
 
@@ -170,8 +229,10 @@ class StabilityMap:
     mode : failure-mode names (``stable``, ``dynamic_instability``, ...)
     frequency_hz : of the crossing eigenvalue (NaN for magnet lock, stable)
     growth_rate : real part of that eigenvalue at the root (~0), 1/s
-    magnet_lock_speed_kmh : where Eq. (14) would fail
+    magnet_lock_speed_kmh : where Eq. (14) would fail (a train: its first car to lock)
     margin_kmh : critical speed minus the operating speed (+inf where stable)
+    car, frame : a train of several cars: the car and frame of the failure (1-based, 0: none);
+        None otherwise
     """
 
     spec: MapSpec
@@ -181,6 +242,8 @@ class StabilityMap:
     magnet_lock_speed_kmh: np.ndarray
     params_source: str = ""
     info: dict = field(default_factory=dict)
+    car: np.ndarray | None = None
+    frame: np.ndarray | None = None
 
     @property
     def mode(self) -> np.ndarray:
@@ -220,6 +283,10 @@ class StabilityMap:
             "magnet_lock_speed_kmh": (dims, self.magnet_lock_speed_kmh,
                                       {"units": "km/h", "long_name": "speed of magnet lock (Eq. 14)"}),
         }
+        if self.car is not None:
+            for k, what in (("car", "car"), ("frame", "frame of that car")):
+                dv[k] = (dims, getattr(self, k).astype(np.int8),
+                         {"long_name": f"{what} of the failure (1-based)", "comment": "0: none (stable)"})
         m = self.margin_kmh
         if m is not None:
             dv["margin_kmh"] = (dims, np.where(np.isinf(m), np.nan, m),
@@ -239,8 +306,12 @@ class StabilityMap:
         fx = {k: v for k, v in self.spec.fixed_dict.items() if k not in dict(self.spec.axes)}
         attrs = {"title": "maglev stability map", "vehicle": self.params_source,
                  "max_speed_kmh": self.spec.max_speed_kmh}
+        if self.spec.train is not None:
+            t = self.spec.train
+            attrs.update(n_cars=t.n_cars, cars=",".join(f"{a:g}/{b:g}" for a, b in t.cars),
+                         coupler_stiffness=t.coupler_stiffness, coupler_damping=t.coupler_damping)
         for k, v in fx.items():
-            if self.spec.load_cases and k in ("cl", "cth"):
+            if (self.spec.load_cases or self.spec.train is not None) and k in ("cl", "cth"):
                 continue
             if self.spec.frame_gains is not None and k in ("kp", "kd", "ki"):
                 continue                    # the gains are the frame_gains attribute
@@ -281,6 +352,9 @@ class StabilityMap:
             row.update({"critical_speed_kmh": None if np.isnan(v) else float(v),
                         "mode": MODES[int(self.mode_code[ix])],
                         "frequency_hz": None if np.isnan(self.frequency_hz[ix]) else float(self.frequency_hz[ix])})
+            if self.car is not None:
+                row["car"] = int(self.car[ix]) or None
+                row["frame"] = int(self.frame[ix]) or None
             if m is not None:
                 row["margin_kmh"] = None if np.isinf(m[ix]) or np.isnan(m[ix]) else float(m[ix])
             rows.append(row)
@@ -319,10 +393,12 @@ class StabilityMap:
         if "load_case" in sel:
             fixed["cl"], fixed["cth"] = self.spec.load_cases[int(sel["load_case"])]
         spec = MapSpec(tuple(keep), tuple(fixed.items()), self.spec.frame_gains, cases,
-                       self.spec.operating_speed_kmh, self.spec.max_speed_kmh)
+                       self.spec.operating_speed_kmh, self.spec.max_speed_kmh, self.spec.train)
         return StabilityMap(spec, self.critical_speed_kmh[ix], self.mode_code[ix],
                             self.frequency_hz[ix], self.magnet_lock_speed_kmh[ix],
-                            self.params_source, dict(self.info))
+                            self.params_source, dict(self.info),
+                            None if self.car is None else self.car[ix],
+                            None if self.frame is None else self.frame[ix])
 
     def worst_case(self) -> "StabilityMap":
         """Over the load cases: the lowest critical speed and its mode at every point."""
@@ -332,7 +408,7 @@ class StabilityMap:
         k = np.argmin(v, axis=0)
         take = lambda a: np.take_along_axis(a, k[None], axis=0)[0]  # noqa: E731
         spec = MapSpec(self.spec.axes, self.spec.fixed, self.spec.frame_gains, None,
-                       self.spec.operating_speed_kmh, self.spec.max_speed_kmh)
+                       self.spec.operating_speed_kmh, self.spec.max_speed_kmh, self.spec.train)
         return StabilityMap(spec, take(self.critical_speed_kmh), take(self.mode_code),
                             take(self.frequency_hz), take(self.magnet_lock_speed_kmh),
                             self.params_source, {**self.info, "worst_case_of": self.spec.load_cases})
@@ -340,7 +416,25 @@ class StabilityMap:
     def plot(self, ax=None, title=None):
         """2-D: mode regions and critical-speed contours; 1-D: the paper's curve by mode."""
         from maglev_core.plot.study import plot_map
+        if title is None and self.spec.train is not None:
+            title = self._train_title()
         return plot_map(self, ax=ax, title=title)
+
+    def _train_title(self) -> str:
+        t = self.spec.train
+        fx = {k: v for k, v in self.spec.fixed_dict.items() if k not in dict(self.spec.axes)}
+        parts = [f"{t.n_cars} car{'s' if t.n_cars > 1 else ''} ({', '.join(f'{a:g}/{b:g}' for a, b in t.cars)})"]
+        if self.spec.frame_gains is not None:
+            parts.append("frames " + ", ".join("/".join(f"{x:g}" for x in g[:2]) for g in self.spec.frame_gains))
+        else:
+            parts += [f"{k} = {fx[k]:g}" for k in ("kp", "kd", "ki") if k in fx and not (k == "ki" and fx[k] == 0)]
+        if "control_rate" in fx:
+            parts.append("continuous control" if fx["control_rate"] is None else f"{fx['control_rate']:g} Hz")
+        if fx.get("delay_samples"):
+            parts.append(f"delay {fx['delay_samples']} T")
+        names = [a for a, _ in self.spec.axes]
+        head = "Stability map" if len(names) == 2 else f"Critical speed vs {names[0]}"
+        return f"{head}: {', '.join(parts)}"
 
 
 def default_chunk_size(n_points: int, workers: int) -> int:
@@ -360,7 +454,8 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
     partial_dir : folder for finished chunks; chunks already there (same study) are
         not recomputed, so an interrupted map resumes
     progress : None (a bar when stderr is a terminal), True or False
-    fast : False sends every point through the per-point solver (the reference)
+    fast : False sends every point through the per-point solver (the reference); a train of
+        several cars is always solved point by point (``train_critical_speed``)
     """
     from maglev_core.study.engine import LocalEngine, progress_bar
     own = engine is None
@@ -374,7 +469,7 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
         store = _PartialStore(partial_dir, spec.key(params), len(starts)) if partial_dir else None
         if store:
             done.update(store.load())
-        todo = [(k, (params, pts[s:s + cs], spec.frame_gains, spec.max_speed_kmh, fast))
+        todo = [(k, (params, pts[s:s + cs], spec.frame_gains, spec.max_speed_kmh, fast, spec.train))
                 for k, s in enumerate(starts) if k not in done]
         bar = progress_bar(n, "map", progress)
         bar.update(sum(len(pts[starts[k]:starts[k] + cs]) for k in done))
@@ -389,11 +484,17 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
         for k, s in enumerate(starts):
             flat.put(np.arange(s, min(s + cs, n)), _unpack(done[k]))
         shape = spec.shape
+        car = frame = None
+        if spec.train is not None and spec.train.n_cars > 1:
+            car, frame = np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.int8)
+            for k, s in enumerate(starts):
+                car[s:s + cs], frame[s:s + cs] = done[k]["car"], done[k]["frame"]
+            car, frame = car.reshape(shape), frame.reshape(shape)
         out = StabilityMap(spec, flat.critical_speed_kmh.reshape(shape), flat.mode.reshape(shape),
                            flat.frequency_hz.reshape(shape), flat.magnet_lock_speed_kmh.reshape(shape),
                            params.source, {"engine": engine.describe(), "chunks": len(starts),
                                            "chunk_size": cs, "resumed_chunks": len(starts) - len(todo),
-                                           "worker_cpu_s": cpu})
+                                           "worker_cpu_s": cpu}, car, frame)
         if store:
             store.finish()
         return out

@@ -163,9 +163,12 @@ class RecorderNode(Node):
         self.write_error = None   # why the log could not be written on (a full disk), if so
         self.not_written = 0      # messages taken after that (counted, acknowledged, not written)
         self.clock = None         # the run's /clock, written from the gaps recorded
-        self._gaps_name = self.resolve_topic_name(contract.local(contract.GAPS))
+        n_cars = P["n_cars"]
+        # the run's /clock comes from the gaps of its (first) car
+        first_car = contract.cars_of(n_cars)[0]
+        self._gaps_name = self.resolve_topic_name(contract.local(contract.car_topic(contract.GAPS, first_car)))
         self._loop_name = self.resolve_topic_name(contract.local(contract.LOOP))
-        for topic, type_name in contract.all_topics().items():
+        for topic, type_name in contract.all_topics(n_cars).items():
             name = self.resolve_topic_name(contract.local(topic))
             if not self._wanted(name):
                 continue

@@ -1,4 +1,5 @@
 """The recorder's parameter table (``maglev_recorder``)."""
+from maglev_interfaces import contract
 from maglev_interfaces.parameters import Param, ParameterTable, run_id_param
 
 #: the topics recorded by default (regexes of fully qualified names)
@@ -26,5 +27,8 @@ RECORDER = ParameterTable("maglev_recorder", [
           "every batch); the last batch is always acknowledged", unit="s (wall)", range=(0.0, 1e6)),
     Param("diagnostics_period_s", "double", 1.0, "period of /diagnostics", unit="s (wall)",
           range=(0.0, 1e6), exclusive_low=True),
+    Param("n_cars", "integer", 1, "cars of the train recorded: every car's contract topics are "
+          "subscribed from the start (/maglev/car{i}/...), /clock is written from car 1's gaps",
+          range=(1, contract.MAX_CARS)),
     run_id_param(),
 ], summary="records every contract topic to a rosbag2-style MCAP bag, losslessly")
