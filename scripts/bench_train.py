@@ -4,8 +4,10 @@
 Prints the median wall time of a full search (no cache carried between repeats) for the lone
 front car and for the paper's three-car train (config/train_tr08_3car.yaml), continuous and
 sampled at 1 kHz, PD 1800/200. Target (issue 21): the train's continuous search <= 50 ms.
+``--one-blas-thread``: BLAS limited as in the study workers and the nodes (maglev_core.blas);
+the sampled search's expm then takes one thread instead of spinning two (its last digits change).
 
-    python scripts/bench_train.py [--repeats 5] [--json]
+    python scripts/bench_train.py [--repeats 5] [--json] [--one-blas-thread]
 """
 import argparse
 import json
@@ -17,7 +19,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--one-blas-thread", action="store_true")
     a = ap.parse_args()
+    if a.one_blas_thread:
+        from maglev_core.blas import one_blas_thread
+        one_blas_thread(environ=True)        # environ: also scipy's BLAS, loaded later
     from maglev_core.analysis.search import CriticalSpeedSolver
     from maglev_core.analysis.train import train_critical_speed
     from maglev_core.model import Gains

@@ -85,3 +85,22 @@ def test_three_car_train_over_ros_is_the_core_closed_loop(install_dir, tmp_path)
     assert rec.get("/clock", 0) >= 601 and rec.get("/maglev/speed", 0) > 0
     # no one-car topic in a train's run
     assert not any(rec.get(t) for t in ("/maglev/gaps", "/maglev/aero", "/maglev/frame1/voltage")), rec
+
+
+def test_the_shipped_train_ramp_is_flagged_with_its_car_at_the_predicted_speed(install_dir, tmp_path):
+    """config/scenarios/train3_ramp.yaml (issue 21): the monitor flags the predicted mode and car
+    within 1 % of the predicted 1 kHz critical speed, and the recording is complete."""
+    from maglev_core.model.params import default_config_dir
+    maglev = str(install_dir / "maglev_bringup" / "lib" / "maglev_bringup" / "maglev")
+    p = subprocess.run([maglev, "run", str(default_config_dir() / "scenarios" / "train3_ramp.yaml"),
+                        "--out", str(tmp_path / "out"), "--json"], capture_output=True, text=True, timeout=1200)
+    assert p.returncode == 0, p.stderr + p.stdout
+    s = json.loads(p.stdout)
+    assert s["n_cars"] == 3 and s["plant_status"] == "finished"
+    assert s["predicted_mode"] == "dynamic_instability" and s["predicted_car"] == 3
+    assert s["failure_mode"] == s["predicted_mode"] and s["failure_car"] == s["predicted_car"]
+    assert s["failure_speed_kmh"] == pytest.approx(s["predicted_critical_speed_kmh"], rel=0.01)
+    mon = s["monitor"]
+    assert mon["prediction_errors"] == 0 and not mon["rejected"] and mon["gaps_received"] == s["steps"] + 1
+    assert mon["predicted_critical_speed_kmh"] == pytest.approx(s["predicted_critical_speed_kmh"], abs=0.01)
+    assert s["recording_complete"] and s["observed"]["verdict"] == "dynamic_instability"

@@ -61,7 +61,6 @@ def test_a_train_scenario_brings_up_one_plant_twelve_controllers_and_aero_per_ca
     ({"aero": {"cl": 0.6}}, "aero.cl"),
     ({"plant": {"model": "linear"}}, "plant.model"),
     ({"plant": {"mode": "freerun"}}, "plant.mode"),
-    ({"monitor": {"enabled": True}}, "monitor.enabled"),
     ({"train": {"cars": [{"cl": 0.6, "cth": 1.0}]}}, "train.cars"),
     ({"train": {"cars": [{"cl": 0.6}, {"cl": 0.1, "cth": 0.0}]}}, "train.cars[0].cth"),
     ({"train": {"cars": [{"cl": 0.6, "cth": 1.0}, {"cl": "x", "cth": 0.0}]}}, "train.cars[1].cl"),

@@ -2,7 +2,8 @@
 # middle and rear car) ramped through the critical speed of its 1 kHz sampled loop (maglev
 # critical --cars config/train_tr08_3car.yaml --control-rate 1000: 565.4 km/h, dynamic, the rear
 # car's frame 4; the continuous loop: 617.2 km/h). kp 1800, kd 200 on all 12 frames; couplers of
-# the vehicle file's train section. Nonlinear plant, lock-step over ROS 2 (docs/train.md).
+# the vehicle file's train section. Nonlinear plant, lock-step over ROS 2, the online monitor of
+# the train (it flags the failure with its car), recorded (docs/train.md).
 name: train3_ramp
 duration_s: 14.0
 control_rate_hz: 1000
@@ -11,5 +12,4 @@ speed: {profile: ramp, from_kmh: 530.0, to_kmh: 600.0, rate_kmh_per_s: 5.0}
 train: {file: train_tr08_3car.yaml, disturbance_car: 1}
 controller: {type: pd, kp: 1800.0, kd: 200.0}
 disturbance: {frame: 1, dz_m: 1.0e-4}
-monitor: {enabled: false}
 record: true

@@ -428,6 +428,8 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
             summary["failure_speed_kmh"] = m.get("first_failure_speed_kmh")
             summary["failure_time_s"] = m.get("first_failure_time_s")
             summary["failure_source"] = m.get("first_failure_source")
+            if sc.n_cars > 1:
+                summary["failure_car"] = m.get("first_failure_car")
     arrays, meta = read_history(hist)
     t, gaps, speed = arrays["t"], arrays["gaps"], arrays["speed"]
     summary["history_complete"] = meta.get("history_complete", True)

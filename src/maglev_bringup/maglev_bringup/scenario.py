@@ -288,7 +288,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
         raise _err(src, "monitor.enabled", f"expected true or false, got {mon_enabled!r}")
     mon_params = {k: _param(monitor, k, src, "monitor.")
                   for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
-    cars, dist_car = _train(data, src, aero, plant, guideway_spec, mon_enabled)
+    cars, dist_car = _train(data, src, aero, plant, guideway_spec)
     return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
@@ -302,7 +302,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     guideway=guideway_spec, cars=cars, disturbance_car=dist_car)
 
 
-def _train(data, src, aero, plant, guideway_spec, monitor_enabled):
+def _train(data, src, aero, plant, guideway_spec):
     """The ``train`` section: ``(cars, disturbance_car)``, or ``(None, 1)`` for the lone car.
     ``cars: [{cl, cth}, ...]`` or ``file:`` a train file (maglev_core.model.train.cars_from_file,
     relative to the scenario or config/); the couplers are the vehicle file's ``train`` section."""
@@ -356,9 +356,6 @@ def _train(data, src, aero, plant, guideway_spec, monitor_enabled):
             raise _err(src, key, f"a train runs {want} (got {value!r})")
     if guideway_spec is not None:
         raise _err(src, "guideway", "a train runs on a flat guideway (no guideway section)")
-    if monitor_enabled:
-        raise _err(src, "monitor.enabled", "the online monitor follows one car only so far: set "
-                   "monitor: {enabled: false} for a train (maglev critical --cars predicts it)")
     return tuple(cars), dist_car
 
 

@@ -128,6 +128,8 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
         plant["ack_from"] = ack_from
     if sc.monitor_enabled:
         mon = {"result_file": files("monitor_result.json"), **sc.monitor_params}
+        if sc.n_cars > 1:
+            mon["n_cars"] = sc.n_cars
         nodes["monitor"] = ("monitor", "maglev_monitor", mon)
     nodes["plant"] = ("plant", "maglev_plant", plant)
     if run_id:

@@ -36,6 +36,7 @@ class FirstFailure:
     sim_time_s: float
     speed_kmh: float
     source: str          # "model" or "measurement"
+    car: int | None = None   # a train's: the car of the failure (None: the lone car)
 
 
 @dataclass
@@ -57,7 +58,19 @@ class MonitorState:
     measured_frequency_hz: float | None = None
     disagreement: str | None = None
     first_failure: FirstFailure | None = None
+    #: a train's: the car and frame of the failure now, of the predicted one (None: the lone car)
+    failure_car: int | None = None
+    failure_frame: int | None = None
+    predicted_car: int | None = None
+    predicted_frame: int | None = None
     eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+
+
+def _where(car, frame, sep=", ") -> str:
+    """``", car 3 frame 4"`` of a train's failure ("" for the lone car)."""
+    if car is None:
+        return ""
+    return f"{sep}car {car}" + (f" frame {frame}" if frame is not None else "")
 
 
 class StabilityMonitor:
@@ -220,9 +233,18 @@ class StabilityMonitor:
         self._summarize()
         return True
 
-    def _first(self, mode, t, v_kmh, source):
+    def _first(self, mode, t, v_kmh, source, car=None):
         if self.state.first_failure is None:
-            self.state.first_failure = FirstFailure(mode, float(t), float(v_kmh), source)
+            self.state.first_failure = FirstFailure(mode, float(t), float(v_kmh), source, car)
+
+    @property
+    def magnet_names(self) -> list:
+        """The names of the gaps judged (``f{j}m{k}``; a train's ``car{i}/f{j}m{k}``)."""
+        return self.params.magnet_names()
+
+    def measured_car(self) -> int | None:
+        """The car of a measured failure (None: the lone car)."""
+        return None
 
     # ---- the measurement ----------------------------------------------------
     def judge_measurement(self, t: float, stop_gap: float = 0.0) -> bool:
@@ -235,7 +257,7 @@ class StabilityMonitor:
         gg = np.array(self._buf_g)
         # on a speed profile the gaps follow the changing load: that drift is no failure
         speed_varies = self._buf_v and (max(self._buf_v) - min(self._buf_v)) > SPEED_STEADY_MPS
-        v = judge(tt, gg, self.params.delta0, names=self.params.magnet_names(),
+        v = judge(tt, gg, self.params.delta0, names=self.magnet_names,
                   stop_gap=stop_gap, skip_s=0.0, min_amplitude_m=self.min_amplitude,
                   trend=trend_order(bool(speed_varies)))
         s = self.state
@@ -243,7 +265,7 @@ class StabilityMonitor:
         s.measured_growth_rate_per_s = v.growth_rate_per_s
         s.measured_frequency_hz = v.frequency_hz
         if v.verdict not in (STABLE, None):
-            self._first(v.verdict, t, self.speed_mps * 3.6, "measurement")
+            self._first(v.verdict, t, self.speed_mps * 3.6, "measurement", car=self.measured_car())
         self._summarize()
         return True
 
@@ -259,19 +281,21 @@ class StabilityMonitor:
         parts = []
         if model_bad:
             s.level = ERROR
-            parts.append(f"{s.failure_mode.replace('_', ' ')} (model)")
+            parts.append(f"{s.failure_mode.replace('_', ' ')} (model{_where(s.failure_car, s.failure_frame)})")
         elif meas_bad:
             s.level = ERROR
             parts.append(f"{s.measured_verdict.replace('_', ' ')} (measured)")
         elif s.margin_kmh is not None and s.margin_kmh < self.warn_margin:
             s.level = WARN
             parts.append(f"{s.margin_kmh:.1f} km/h below the predicted "
-                         f"{s.predicted_mode.replace('_', ' ')} at {s.predicted_critical_speed_kmh:.1f} km/h")
+                         f"{s.predicted_mode.replace('_', ' ')} at {s.predicted_critical_speed_kmh:.1f} km/h"
+                         + _where(s.predicted_car, s.predicted_frame, "; "))
         else:
             s.level = OK
             if s.predicted_critical_speed_kmh is not None:
                 parts.append(f"stable; {s.predicted_mode.replace('_', ' ')} predicted at "
-                             f"{s.predicted_critical_speed_kmh:.1f} km/h "
+                             f"{s.predicted_critical_speed_kmh:.1f} km/h"
+                             f"{_where(s.predicted_car, s.predicted_frame, ', ')} "
                              f"(margin {s.margin_kmh:.1f} km/h)")
             else:
                 parts.append("stable")
@@ -305,7 +329,12 @@ class StabilityMonitor:
             "first_failure_speed_kmh": None if f is None else f.speed_kmh,
             "first_failure_time_s": None if f is None else f.sim_time_s,
             "first_failure_source": None if f is None else f.source,
+            "first_failure_car": None if f is None else f.car,
+            "failure_car": s.failure_car, "failure_frame": s.failure_frame,
+            "predicted_car": s.predicted_car, "predicted_frame": s.predicted_frame,
             "control_rate_hz": self.control_rate_hz,
             "delay_samples": self.delay_samples,
-            "gains": None if self.gains is None else gains_to_dict(self.gains),
+            "gains": None if self.gains is None else (
+                gains_to_dict(self.gains) if not isinstance(self.gains, tuple)
+                else [gains_to_dict(g) for g in self.gains]),
         }

@@ -16,6 +16,10 @@ controllers declared with their gains); until one arrives the monitor predicts t
 loop of the installed vehicle. With no gain declaration it judges from the measurements only
 and says so (WARN). Parameters: :data:`maglev_monitor.monitor_params.MONITOR`.
 
+A train (``n_cars`` N > 1, docs/train.md): every car's gaps, load and gains are read under
+``/maglev/car{i}/``; a step counts once the gaps of all N cars of its stamp are in, and the failure
+names its car (:class:`maglev_monitor.train_monitor.TrainStabilityMonitor`).
+
 Sim time comes only from the gaps stamps: the aero load and speed samples (stamped with
 the sim time they apply from, published ahead by the aero node) take effect when the
 gaps reach their stamp. The monitor reads the gaps RELIABLE and acknowledges on
@@ -30,6 +34,8 @@ import json
 import math
 import os
 import time
+
+import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
@@ -69,7 +75,9 @@ class MonitorNode(Node):
                                   window_s=P["window_s"])
         self.vehicle_file = None        # the loop's, once declared ("" = the installed TR08)
         self.params = load_vehicle_params(None)
-        self.core = StabilityMonitor(self.params, None, **self._core_options)
+        self.n_cars = P["n_cars"]
+        self.cars = contract.cars_of(self.n_cars)
+        self.core = self._make_core(self.params, None)
         self.stale_after, self.diag_period = P["stale_after_s"], P["diagnostics_period_s"]
         self.result_file = P["result_file"]
         # the plant never runs more than its window ahead: at most a quarter of it per nap
@@ -81,10 +89,16 @@ class MonitorNode(Node):
                 {"raw": True} if msg_type is JointState else {}))
         # the gaps RELIABLE with a deep queue: the plant waits for our acknowledgements, so
         # nothing is overwritten; the queue covers the acknowledgement window many times
-        self.sub_gaps = reader(contract.GAPS, JointState, depth=1000)
-        self.sub_aero = reader(contract.AERO, WrenchStamped)
+        ct = contract.car_topic
+        self.gaps_topics = [ct(contract.GAPS, i) for i in self.cars]
+        self.subs_gaps = [reader(t, JointState, depth=1000) for t in self.gaps_topics]
+        self.sub_gaps = self.subs_gaps[0]
+        self.aero_topics = [ct(contract.AERO, i) for i in self.cars]
+        self.subs_aero = [reader(t, WrenchStamped) for t in self.aero_topics]
         self.sub_speed = reader(contract.SPEED, TwistStamped)
-        self.sub_gains = {j: reader(contract.gains_topic(j), String) for j in range(1, 5)}
+        # gains by (car, frame) (car 0: the lone car)
+        self.sub_gains = {(i, j): reader(ct(contract.gains_topic(j), i), String) for i in self.cars
+                          for j in range(1, 5)}
         self.sub_diag = reader(contract.DIAGNOSTICS, DiagnosticArray)
         self.rejects = Rejects(self.get_logger())
         self.loop_decl = lockstep.LoopListener(self.io, self.rejects, P["run_id"])
@@ -94,8 +108,10 @@ class MonitorNode(Node):
         # latched history: a recorder or plot tool joining late still gets the track
         self.pub_eig = self.create_publisher(Float64MultiArray, contract.local(EIGENVALUES_TOPIC),
                                              qos_for(EIGENVALUES_TOPIC, "publisher"))
-        self.loop = WaitLoop(self.io, [self.sub_gaps, self.sub_aero, self.sub_speed, self.sub_diag,
+        self.loop = WaitLoop(self.io, [*self.subs_gaps, *self.subs_aero, self.sub_speed, self.sub_diag,
                                        self.loop_decl.sub, *self.sub_gains.values()])
+        self._gaps_ptrs = {s.handle.pointer for s in self.subs_gaps}
+        self._partial = {}         # a train: stamp -> each car's gaps, until all are in
         self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=P["run_id"])
         self.prediction_errors = 0
         self.index = {n: i for i, n in enumerate(contract.magnet_names())}
@@ -105,12 +121,20 @@ class MonitorNode(Node):
         self.sim_ns = 0
         self.last_gaps_wall = None
         self.n_gaps = 0
-        # stamped inputs (the load and speed of a stamp, this run's), applied at their stamp
-        self.inputs = StampedInputs(self.rejects, self.loop_decl.ours)
+        # stamped inputs (the load and speed of a stamp, this run's; a train's: each car's load
+        # with the train's speed), applied at their stamp
+        self.car_inputs = [StampedInputs(self.rejects, self.loop_decl.ours, aero_topic=t) for t in self.aero_topics]
+        self.inputs = self.car_inputs[0]
         self._in_i = -1
         self._last_diag = -math.inf
         self._reported_first = False
         self._t_start = time.monotonic()
+
+    def _make_core(self, params, rate):
+        if self.n_cars == 1:
+            return StabilityMonitor(params, rate, **self._core_options)
+        from .train_monitor import TrainStabilityMonitor
+        return TrainStabilityMonitor(params, rate, self.n_cars, **self._core_options)
 
     def _on_params(self, params):
         result = check_parameter_changes(MONITOR, params)
@@ -123,8 +147,9 @@ class MonitorNode(Node):
         return result
 
     # ---- inputs -------------------------------------------------------------
-    def _on_gains(self, j, m):
-        topic = contract.gains_topic(j)
+    def _on_gains(self, key, m):
+        car, j = key
+        topic = contract.car_topic(contract.gains_topic(j), car)
         try:
             d = json.loads(m.data)
             if not isinstance(d, dict):
@@ -146,18 +171,25 @@ class MonitorNode(Node):
             return
         g = Gains(*vals)
         # a log recorded before /maglev/loop: the controllers declared the rate and delay
-        self.declared[j] = (g, d.get("control_rate_hz"), delay)
+        self.declared[key] = (g, d.get("control_rate_hz"), delay)
         self._apply_loop()
 
     def _on_loop(self):
         """The plant declared its loop: its vehicle, rate, delay and run."""
         decl = self.loop_decl.declaration
+        if decl.n_cars != self.n_cars:
+            self.rejects.reject(contract.LOOP, "another number of cars",
+                                f"the plant declares {decl.n_cars} cars, this monitor has n_cars {self.n_cars}")
+            self.get_logger().error(f"the plant runs {decl.n_cars} cars, this monitor's n_cars is {self.n_cars}: "
+                                    "its predictions are not of that loop", throttle_duration_sec=5.0)
         if self.c_gaps.frame_id != decl.run:
             self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=decl.run)
             self.ack.set_run(decl.run)
             if not self.loop_decl.fixed_run:
-                self.inputs.reset()        # a new run: its own inputs from its start
+                for inp in self.car_inputs:
+                    inp.reset()            # a new run: its own inputs from its start
                 self._in_i = -1
+                self._partial = {}
         if decl.vehicle_file != self.vehicle_file:
             try:
                 params = load_vehicle_params(decl.vehicle_file or None)
@@ -168,10 +200,13 @@ class MonitorNode(Node):
                 params = None
             if params is not None:
                 self.vehicle_file, self.params = decl.vehicle_file, params
-                load, speed = self.core.load, self.core.speed_mps
-                self.core = StabilityMonitor(params, decl.control_rate_hz, **self._core_options)
-                self.core.set_load(load)
-                self.core.set_speed(speed)
+                old = self.core
+                self.core = self._make_core(params, decl.control_rate_hz)
+                if self.n_cars == 1:
+                    self.core.set_load(old.load)
+                else:
+                    self.core.set_loads(old.loads)
+                self.core.set_speed(old.speed_mps)
         self._apply_loop()         # the declared rate and delay, whatever the vehicle
 
     def _apply_loop(self):
@@ -181,12 +216,19 @@ class MonitorNode(Node):
         if not self.declared:
             gains = None
         else:
-            first = self.declared.get(1) or next(iter(self.declared.values()))
-            gains = core_model.LoopGains.per_frame([self.declared.get(i, first)[0] for i in range(1, 5)])
+            # a frame not declared yet takes its car's frame 1, or the first declared one
+            first = next(iter(self.declared.values()))
+            per_car = []
+            for i in self.cars:
+                own = self.declared.get((i, 1)) or next(
+                    (v for (c, _), v in self.declared.items() if c == i), first)
+                per_car.append(core_model.LoopGains.per_frame(
+                    [self.declared.get((i, j), own)[0] for j in range(1, 5)]))
+            gains = per_car[0] if self.n_cars == 1 else per_car
         if decl is not None:
             rate, delay = decl.control_rate_hz, decl.delay_samples
         elif self.declared:
-            first = self.declared.get(1) or next(iter(self.declared.values()))
+            first = self.declared.get((self.cars[0], 1)) or next(iter(self.declared.values()))
             rate, delay = first[1], first[2]
         else:
             rate, delay = self.core.control_rate_hz, self.core.delay_samples
@@ -208,7 +250,20 @@ class MonitorNode(Node):
                                             f"{s.name}: {kv.value!r}")
 
     def _apply_inputs(self, t_ns):
-        """The aero load and speed stamped at or before t_ns (the gaps' sim time)."""
+        """The aero load and speed stamped at or before t_ns (the gaps' sim time; a train's: every
+        car's latest load)."""
+        if self.n_cars > 1:
+            idx = [inp.at(t_ns) for inp in self.car_inputs]
+            if min(idx) < 0:
+                return
+            key = tuple(inp.t[i] for inp, i in zip(self.car_inputs, idx))
+            if key != self._in_i:
+                self._in_i = key
+                self.core.set_loads([inp.loads[i] for inp, i in zip(self.car_inputs, idx)])
+                self.core.set_speed(self.car_inputs[0].speeds[idx[0]])
+            for inp, i in zip(self.car_inputs, idx):
+                inp.forget_before(i)
+            return
         inp = self.inputs
         i = inp.at(t_ns)
         if i >= 0 and i != self._in_i:
@@ -224,35 +279,72 @@ class MonitorNode(Node):
             self._on_loop()
         if ptr(self.sub_speed) in ready:
             for m in take_all(self.sub_speed, TwistStamped):
-                self.inputs.add_speed(m, self.sim_ns)
-        if ptr(self.sub_aero) in ready:
-            for m in take_all(self.sub_aero, WrenchStamped):
-                self.inputs.add_load(m, self.sim_ns)
+                for inp in self.car_inputs:
+                    inp.add_speed(m, self.sim_ns)
+        for inp, sub in zip(self.car_inputs, self.subs_aero):
+            if ptr(sub) in ready:
+                for m in take_all(sub, WrenchStamped):
+                    inp.add_load(m, self.sim_ns)
         self._apply_inputs(self.sim_ns)
-        for j, sub in self.sub_gains.items():
+        for key, sub in self.sub_gains.items():
             if ptr(sub) in ready:
                 for m in take_all(sub, String):
-                    self._on_gains(j, m)
+                    self._on_gains(key, m)
         if ptr(self.sub_diag) in ready:
             for m in take_all(self.sub_diag, DiagnosticArray):
                 self._on_diag(m)
-        if ptr(self.sub_gaps) in ready:
-            for raw in take_raw(self.sub_gaps, JointState):
-                if self.loop_decl.run is not None and not self.c_gaps.frame_ok(raw):
-                    self.rejects.ignore(contract.GAPS, "another run")
+        if not self._gaps_ptrs.isdisjoint(ready):
+            for n, (topic, sub) in enumerate(zip(self.gaps_topics, self.subs_gaps)):
+                if ptr(sub) not in ready:
                     continue
-                ns, vals, why = self.c_gaps.decode(raw, fields=("position",), index=self.index)
-                if why:
-                    self.rejects.reject(contract.GAPS, why.split(":")[0], why)
+                for raw in take_raw(sub, JointState):
+                    if self.loop_decl.run is not None and not self.c_gaps.frame_ok(raw):
+                        self.rejects.ignore(topic, "another run")
+                        continue
+                    ns, vals, why = self.c_gaps.decode(raw, fields=("position",), index=self.index)
+                    if why:
+                        self.rejects.reject(topic, why.split(":")[0], why)
+                        continue
+                    if self.n_cars == 1:
+                        self._take_gaps(ns, vals["position"])
+                    else:
+                        self._take_car_gaps(n, ns, vals["position"])
+
+    def _take_car_gaps(self, n, ns, gaps):
+        """Car n's gaps of stamp ns (0-based): the step is taken once every car's are in (in
+        stamp order; a stamp left incomplete behind a complete later one will not complete: the
+        plant publishes every car's gaps of a step together)."""
+        if self.n_gaps and self.sim_ns - 1_000_000_000 <= ns <= self.sim_ns and ns not in self._partial:
+            return                               # a step the plant said again, taken already
+        part = self._partial.setdefault(ns, [None] * self.n_cars)
+        part[n] = gaps
+        stamps = sorted(self._partial)
+        for k, t in enumerate(stamps):
+            cars = self._partial[t]
+            if any(g is None for g in cars):
+                if any(all(g is not None for g in self._partial[u]) for u in stamps[k + 1:]):
+                    # a later step is complete: this one will not be (the topics arrive
+                    # independently, but each in order)
+                    self.rejects.reject(self.gaps_topics[cars.index(None)], "incomplete step",
+                                        f"stamp {t * 1e-9:.6f} s: not every car's gaps")
+                    del self._partial[t]
                     continue
-                if ns != self.sim_ns or not self.n_gaps:
-                    self._apply_inputs(ns)
-                self.sim_ns = ns
-                self.sim_t = ns * 1e-9
-                self.core.add_gaps(self.sim_t, vals["position"])
-                self.last_gaps_wall = time.monotonic()
-                self.n_gaps += 1
-                self.ack.took(ns)
+                break
+            del self._partial[t]
+            self._take_gaps(t, np.concatenate(cars))
+        if len(self._partial) > 1000:            # a broken publisher: never grow without bound
+            for t in sorted(self._partial)[:-1000]:
+                del self._partial[t]
+
+    def _take_gaps(self, ns, gaps):
+        if ns != self.sim_ns or not self.n_gaps:
+            self._apply_inputs(ns)
+        self.sim_ns = ns
+        self.sim_t = ns * 1e-9
+        self.core.add_gaps(self.sim_t, gaps)
+        self.last_gaps_wall = time.monotonic()
+        self.n_gaps += 1
+        self.ack.took(ns)
 
     # ---- outputs ------------------------------------------------------------
     def _publish_eigenvalues(self):
@@ -314,7 +406,7 @@ class MonitorNode(Node):
                 self._diagnostics(force=True)
             self._diagnostics()
             self.ack.flush()                # all that was taken, before a nap or when caught up
-            if ready and self.sub_gaps.handle.pointer in ready:
+            if ready and not self._gaps_ptrs.isdisjoint(ready):
                 self.batch.nap(self.n_gaps)
 
     def write_result(self):

@@ -20,5 +20,7 @@ MONITOR = ParameterTable("maglev_monitor", [
     Param("batch_period_s", "double", 0.005, "nap after taking gaps, to take them in batches "
           "(never more than a quarter of the acknowledgement window at the measured rate)",
           unit="s (wall)", range=(0.0, 1.0)),
+    Param("n_cars", "integer", 1, "cars of the train watched (every car's gaps, load and gains under "
+          "/maglev/car{i}/); must be the plant's", range=(1, contract.MAX_CARS)),
     run_id_param(),
 ], summary="computes the closed-loop eigenvalues online and flags the failure modes")

@@ -23,7 +23,7 @@ import numpy as np
 from maglev_core import model
 from maglev_core.model import KMH
 from maglev_core.model.params import VehicleParams
-from maglev_core.model.train import REDUCED_CAR_STATES, Train, car_gains, dominant_car_frame, reduced_train
+from maglev_core.model.train import REDUCED_CAR_STATES, ReducedTrainBuilder, Train, car_gains, dominant_car_frame
 from maglev_core.modes import MAGNET_LOCK, STABLE
 
 from maglev_core.analysis.bracket import brent, refine_bumps
@@ -81,11 +81,11 @@ class _TrainLoop:
 
     def __init__(self, params, train, gains, rate, delay):
         self.params, self.train, self.rate, self.delay = params, train, rate, delay
-        self.gains = car_gains(gains, train.n_cars)
+        self.build = ReducedTrainBuilder(params, train, gains)          # what no speed changes, once
         self.offsets = REDUCED_CAR_STATES * np.arange(train.n_cars)   # each car's q in the state
 
     def matrix(self, speed_kmh):
-        red = reduced_train(self.params, self.train, speed_kmh * KMH, self.gains)
+        red = self.build(speed_kmh * KMH)
         return red.sampled(1.0 / self.rate, self.delay) if self.rate else red.continuous()
 
     def margin(self, speed_kmh) -> float:
@@ -244,3 +244,41 @@ def train_response(params: VehicleParams, train: Train, speed_kmh: float, gains,
     return TimeResponse(t=np.arange(steps + 1) * step, gap=gap, current=cur, names=magnet_names(params, n),
                         speed_kmh=float(speed_kmh), cl=cl, cth=cth, gains=gains, control_rate_hz=rate,
                         delay_samples=int(delay_samples))
+
+
+@dataclass(frozen=True)
+class TrainOperatingPoint:
+    """The train's loop at one speed (the online monitor's view of the loop that runs).
+
+    eigenvalues : s-plane (continuous equivalents log(z)/T of a sampled loop), of the reduced
+        loop (no structural modes)
+    critical : the least stable one (imaginary part >= 0)
+    failure_mode : dynamic_instability | static_instability | stable (the search's test: the
+        largest real part, or max |z| - 1, above 0)
+    car, frame : 1-based, whose gaps move most in the least stable mode
+    """
+
+    speed_kmh: float
+    eigenvalues: np.ndarray
+    critical: complex
+    failure_mode: str
+    car: int
+    frame: int
+
+
+def train_operating_point(params: VehicleParams, train: Train, gains, speed_kmh: float,
+                          control_rate_hz=None, delay_samples: int = 0) -> TrainOperatingPoint:
+    """The eigenvalues of the train's loop at ``speed_kmh`` and its least stable mode, with the
+    search's own loop and test (:func:`train_critical_speed` crosses where this turns unstable)."""
+    rate = float(control_rate_hz) if control_rate_hz else None
+    dly = check_delay(delay_samples, None if rate is None else 1.0 / rate)
+    loop = _TrainLoop(params, train, car_gains(gains, train.n_cars), rate, dly)
+    A = loop.matrix(float(speed_kmh))
+    ev = np.linalg.eigvals(A)
+    margin = float(np.max(np.abs(ev)) - 1.0) if rate else float(np.max(ev.real))
+    if rate:
+        with np.errstate(divide="ignore"):
+            ev = np.log(ev.astype(complex)) * rate
+    lam, car, frame = loop.crossing(float(speed_kmh))
+    mode = classify_eigenvalue(lam) if margin > 0 else STABLE
+    return TrainOperatingPoint(float(speed_kmh), ev, lam, mode, car, frame)

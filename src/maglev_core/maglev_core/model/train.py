@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from maglev_core.errors import ParameterError
-from maglev_core.model.equilibrium import aero_load, equilibrium
+from maglev_core.model.equilibrium import aero_load, equilibrium, equilibrium_forces, linearisation_constants
 from maglev_core.model.gains import simplify_gains
 from maglev_core.model.params import N_DOF, N_MAGNETS, N_STATES, VehicleParams
-from maglev_core.model.statespace import state_space, structure
+from maglev_core.model.statespace import reduced_feedback, reduced_open_loop, state_space, structure
 
 #: the state-space index of the car body's heave and pitch positions (Eq. 16: q_d at 2 d)
 _BODY_POS = (0, 2)
@@ -103,15 +103,21 @@ class Train:
         K = np.kron(np.eye(n), structure(params).Ks[:2, :2]) + self.coupler_matrices()[0]
         return np.linalg.solve(K, f)
 
-    def add_couplers(self, A: np.ndarray, params: VehicleParams, offsets, pos, vel):
-        """Add the couplers' forces to a loop matrix ``A`` in place: car i's state starts at
-        ``offsets[i]``, its body's (z, theta) at ``pos`` and their rates at ``vel`` from there."""
+    def coupler_terms(self, params: VehicleParams, offsets, pos, vel) -> tuple:
+        """The couplers' forces in a loop matrix: ``((index, value), (index, value))``, the
+        stiffness and the damping terms, each ``value`` to subtract from ``A[index]``. Car i's
+        state starts at ``offsets[i]``, its body's (z, theta) at ``pos`` and their rates at
+        ``vel`` from there. Independent of the speed: a search computes them once."""
         Kc, Cc = self.coupler_matrices()
         p = np.array([o + k for o in offsets for k in pos])
         v = np.array([o + k for o in offsets for k in vel])
         minv = np.tile(structure(params).M_inv[:2], self.n_cars)[:, None]
-        A[np.ix_(v, p)] -= minv * Kc
-        A[np.ix_(v, v)] -= minv * Cc
+        return (np.ix_(v, p), minv * Kc), (np.ix_(v, v), minv * Cc)
+
+    def add_couplers(self, A: np.ndarray, params: VehicleParams, offsets, pos, vel):
+        """Add the couplers' forces (:meth:`coupler_terms`) to a loop matrix ``A`` in place."""
+        for index, value in self.coupler_terms(params, offsets, pos, vel):
+            A[index] -= value
 
     def loads(self, params: VehicleParams, speed_mps: float) -> list:
         """Each car's effective load (AeroLoad) at a speed."""
@@ -300,33 +306,62 @@ class ReducedTrain:
         return sampled_loop(Phi, Gam, self.Kx, self.Kz, self.Zx, T, delay_samples)
 
 
+class ReducedTrainBuilder:
+    """:func:`reduced_train` at any speed of one train and gains, for a search.
+
+    What does not depend on the speed is computed once: each car's effective load direction
+    (:meth:`Train.effective_coefficients`, a linear solve), its gains and the couplers' terms
+    (:meth:`Train.coupler_terms`). A speed then costs only what changes with it: each car's
+    linearisation (Eqs. 6, 13) and the block assembly.
+
+    Parameters
+    ----------
+    params : VehicleParams
+    train : Train
+    gains : one gains object (every car's) or a list of N (:func:`car_gains`)
+    """
+
+    def __init__(self, params: VehicleParams, train: Train, gains):
+        self.params = params
+        self.gains = car_gains(gains, train.n_cars)
+        self.coefficients = [(float(a), float(b)) for a, b in train.effective_coefficients(params)]
+        self.couplers = train.coupler_terms(params, REDUCED_CAR_STATES * np.arange(train.n_cars),
+                                            REDUCED_BODY_POS, REDUCED_BODY_VEL)
+
+    def __call__(self, speed_mps: float) -> ReducedTrain:
+        """The :class:`ReducedTrain` at ``speed_mps``."""
+        p = self.params
+        parts = []
+        for (cl, cth), g in zip(self.coefficients, self.gains):
+            # the equilibrium's k_i, k_c (:func:`equilibrium` less the currents the loop never uses)
+            k_i, k_c = linearisation_constants(p, equilibrium_forces(p, aero_load(p, speed_mps, cl, cth)))
+            A, B, _ = reduced_open_loop(p, k_i, k_c)
+            parts.append((A, B) + reduced_feedback(p, k_i, g))
+        n = len(parts)
+        rs = [kz.shape[1] for _, _, _, kz, _ in parts]
+        N, M, R = REDUCED_CAR_STATES * n, 8 * n, sum(rs)
+        A = np.zeros((N, N))
+        B = np.zeros((N, M))
+        Kx = np.zeros((M, N))
+        Kz = np.zeros((M, R))
+        Zx = np.zeros((R, N))
+        o = 0
+        for i, (a, b, kx, kz, zx) in enumerate(parts):
+            s, u = slice(REDUCED_CAR_STATES * i, REDUCED_CAR_STATES * (i + 1)), slice(8 * i, 8 * (i + 1))
+            A[s, s], B[s, u], Kx[u, s] = a, b, kx
+            if rs[i]:
+                Kz[u, o:o + rs[i]] = kz
+                Zx[o:o + rs[i], s] = zx
+                o += rs[i]
+        for index, value in self.couplers:
+            A[index] -= value
+        return ReducedTrain(A, B, Kx, Kz, Zx)
+
+
 def reduced_train(params: VehicleParams, train: Train, speed_mps: float, gains) -> ReducedTrain:
-    from maglev_core.model.statespace import reduced_feedback, reduced_open_loop
-    n = train.n_cars
-    gl = car_gains(gains, n)
-    eqs = [equilibrium(params, ld) for ld in train.loads(params, speed_mps)]
-    parts = []
-    for eq, g in zip(eqs, gl):
-        A, B, _ = reduced_open_loop(params, eq.k_i, eq.k_c)
-        Kx, Kz, Zx = reduced_feedback(params, eq.k_i, g)
-        parts.append((A, B, Kx, Kz, Zx))
-    rs = [p[3].shape[1] for p in parts]
-    N, M, R = REDUCED_CAR_STATES * n, 8 * n, sum(rs)
-    A = np.zeros((N, N))
-    B = np.zeros((N, M))
-    Kx = np.zeros((M, N))
-    Kz = np.zeros((M, R))
-    Zx = np.zeros((R, N))
-    o = 0
-    for i, (a, b, kx, kz, zx) in enumerate(parts):
-        s, u = slice(REDUCED_CAR_STATES * i, REDUCED_CAR_STATES * (i + 1)), slice(8 * i, 8 * (i + 1))
-        A[s, s], B[s, u], Kx[u, s] = a, b, kx
-        if rs[i]:
-            Kz[u, o:o + rs[i]] = kz
-            Zx[o:o + rs[i], s] = zx
-            o += rs[i]
-    train.add_couplers(A, params, REDUCED_CAR_STATES * np.arange(n), REDUCED_BODY_POS, REDUCED_BODY_VEL)
-    return ReducedTrain(A, B, Kx, Kz, Zx)
+    """The train's :class:`ReducedTrain` at ``speed_mps`` (one speed; a search builds a
+    :class:`ReducedTrainBuilder` once)."""
+    return ReducedTrainBuilder(params, train, gains)(speed_mps)
 
 
 def dominant_car_frame(vector: np.ndarray, params: VehicleParams, offsets) -> tuple:
