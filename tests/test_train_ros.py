@@ -104,3 +104,19 @@ def test_the_shipped_train_ramp_is_flagged_with_its_car_at_the_predicted_speed(i
     assert mon["prediction_errors"] == 0 and not mon["rejected"] and mon["gaps_received"] == s["steps"] + 1
     assert mon["predicted_critical_speed_kmh"] == pytest.approx(s["predicted_critical_speed_kmh"], abs=0.01)
     assert s["recording_complete"] and s["observed"]["verdict"] == "dynamic_instability"
+
+    # maglev analyze reads the train's log: every car, the train's outcome and its car
+    out = tmp_path / "report"
+    a = subprocess.run([maglev, "analyze", s["mcap"], "--out", str(out), "--json", "--quiet", "--no-plots"],
+                       capture_output=True, text=True, timeout=600)
+    assert a.returncode == 0, a.stderr
+    rep = json.loads(a.stdout)
+    assert rep["n_cars"] == 3 and [c["car"] for c in rep["cars"]] == [1, 2, 3]
+    assert rep["failure_mode"] == "dynamic_instability" and rep["failure_car"] == 3
+    assert rep["frequency_hz"] == pytest.approx(s["predicted_frequency_hz"], rel=0.05)
+    one = subprocess.run([maglev, "analyze", s["mcap"], "--out", str(tmp_path / "car2"), "--car", "2", "--json",
+                          "--quiet", "--no-plots"], capture_output=True, text=True, timeout=600)
+    assert one.returncode == 0 and json.loads(one.stdout)["failure_mode"] == "dynamic_instability"
+    bad = subprocess.run([maglev, "analyze", s["mcap"], "--out", str(tmp_path / "car5"), "--car", "5", "--quiet"],
+                         capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2 and "no car 5" in bad.stderr

@@ -106,6 +106,8 @@ def _build_parser():
     p.add_argument("--window", type=positive("--window"), metavar="S",
                    help="judge the last S seconds (default: 30 %% of a speed ramp, at most 6 s)")
     p.add_argument("--namespace", metavar="NS", help="which vehicle, when the log holds several")
+    p.add_argument("--car", type=int, metavar="I", help="a train's log: car I only (default: every car, "
+                   "and the train's outcome)")
     p.add_argument("--no-plots", action="store_true", help="write the report only")
     p.add_argument("--quiet", action="store_true", help="no progress and no digest")
     p.add_argument("--json", action="store_true", help="print report.json")
@@ -344,7 +346,7 @@ def cmd_analyze(args):
     try:
         rep, files = analyze_log_file(args.log, args.out, vehicle_file=args.params,
                                       plots=not args.no_plots, window_s=args.window,
-                                      namespace=args.namespace,
+                                      namespace=args.namespace, car=args.car,
                                       progress=None if args.quiet else progress_printer())
     except LogError as exc:
         raise CliError(f"maglev analyze: {exc}") from None
@@ -353,7 +355,8 @@ def cmd_analyze(args):
     elif not args.quiet:
         def f(v, fmt="{:.1f}"):
             return "-" if v is None else fmt.format(v)
-        print(f"{rep.log}: {rep.failure_mode.replace('_', ' ')}"
+        car = getattr(rep, "failure_car", None)
+        print(f"{rep.log}: {rep.failure_mode.replace('_', ' ')}" + (f" (car {car})" if car else "")
               + ("" if rep.failure_mode == STABLE else
                  f" from t = {f(rep.onset_time_s, '{:.2f}')} s at {f(rep.onset_speed_kmh)} km/h")
               + f"; growth {f(rep.growth_rate_per_s, '{:+.4f}')} 1/s, {f(rep.frequency_hz, '{:.2f}')} Hz")

@@ -11,6 +11,7 @@ their receive time, interpolated against the gaps' receive times.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,6 +72,8 @@ class LogData:
     duplicates_dropped: int = 0
     bad_messages: int = 0          # messages that did not parse as their type (left out)
     namespace: str = ""            # the vehicle's namespace ("" = /maglev/...)
+    car: int = 0                   # car i of a train (its /maglev/car{i}/... topics); 0: the lone car
+    n_cars: int = 1                # cars of the train the log holds
     damaged: str | None = None     # why the reader stopped early, if it did
     t_guideway: np.ndarray = field(default_factory=lambda: np.zeros(0))
     guideway_r: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))
@@ -147,26 +150,55 @@ def _bulk_joint_state(datas, field_name, names):
     return stamps, vals, bad
 
 
+#: a vehicle's gaps topic: its namespace, and the car of a train (``/maglev/car{i}/gaps``)
+_GAPS_TOPIC = re.compile(r"^(.*)/maglev/(?:car(\d+)/)?gaps$")
+
+
+def _vehicles(topics) -> dict:
+    """namespace ('' for none) -> the cars of the train there ([] for the lone car's
+    ``/maglev/gaps``), of every vehicle that has a gaps topic."""
+    out = {}
+    for t in topics:
+        m = _GAPS_TOPIC.match(t)
+        if m:
+            cars = out.setdefault(m.group(1), [])
+            if m.group(2):
+                cars.append(int(m.group(2)))
+    return {ns: sorted(c) for ns, c in out.items()}
+
+
 def _namespaces(topics) -> list:
-    """The namespaces ('' for none) that hold a ``/maglev/gaps`` topic."""
-    return sorted(t[:-len(contract.GAPS)] for t in topics if t.endswith(contract.GAPS))
+    """The namespaces ('' for none) that hold a vehicle's gaps topic."""
+    return sorted(_vehicles(topics))
 
 
-def load_log(path, progress=None, namespace=None) -> LogData:
+def load_log(path, progress=None, namespace=None, car=None) -> LogData:
     """Read a log (``.mcap`` file or bag directory) into :class:`LogData`.
 
     ``namespace``: which vehicle, when the log holds several (``/veh1/maglev/...``);
-    by default the only one there is. ``progress(done_bytes, total_bytes)`` is called
-    while reading.
+    by default the only one there is. ``car``: which car of a train's log (its
+    ``/maglev/car{i}/...`` topics; the train's speed, loop and diagnostics with them); a train's
+    log needs one (:func:`load_logs` reads every car). ``progress(done_bytes, total_bytes)`` is
+    called while reading.
     """
+    data = load_logs(path, progress, namespace, cars=None if car is None else [car])
+    if car is None and data[0].car:
+        raise mcap_log.LogError(f"{data[0].path}: the log holds a train of {data[0].n_cars} cars "
+                                f"({data[0].namespace}/maglev/car1/... to car{data[0].n_cars}); choose one with --car")
+    return data[0]
+
+
+def load_logs(path, progress=None, namespace=None, cars=None) -> list:
+    """Every car of the log's vehicle (``cars``: those; a lone car's log: [its data]), read once:
+    a list of :class:`LogData`, car 1 first. See :func:`load_log`."""
     reader = mcap_log.LogReader(path)
-    names = contract.magnet_names()
     ns = None if namespace is None else ("/" + namespace.strip("/") if namespace.strip("/") else "")
     want = [contract.GAPS, contract.CURRENTS, contract.SPEED, contract.AERO, contract.MONITOR_EIGENVALUES,
             contract.DIAGNOSTICS, contract.GUIDEWAY, contract.CAR_BODY, contract.LOOP] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)]
 
     def needed(ch):   # the voltages and /clock are counted, not decoded
-        return any(ch.topic == w or ch.topic.endswith(w) for w in want)
+        generic = re.sub(r"/maglev/car\d+/", "/maglev/", ch.topic)
+        return any(generic == w or generic.endswith(w) for w in want)
 
     raw = {}                  # topic -> (log times, payloads, type)
     for ch, log_t, _, data in reader.messages(needed, progress=progress):
@@ -176,7 +208,8 @@ def load_log(path, progress=None, namespace=None) -> LogData:
         lst[0].append(log_t)
         lst[1].append(bytes(data))     # a copy: the decompressed chunk can go
     counts = dict(reader.counts)
-    found = _namespaces(raw)
+    vehicles = _vehicles(raw)
+    found = sorted(vehicles)
     if ns is None:
         if len(found) > 1:
             raise mcap_log.LogError(
@@ -186,10 +219,28 @@ def load_log(path, progress=None, namespace=None) -> LogData:
     elif ns not in found:
         raise mcap_log.LogError(f"{reader.path}: no {ns}{contract.GAPS} in the log "
                                 f"(vehicles: {', '.join(repr(x or '/') for x in found) or 'none'})")
+    train = vehicles.get(ns, [])
+    if train:
+        if cars is None:
+            cars = train
+        missing = [c for c in cars if c not in train]
+        if missing:
+            raise mcap_log.LogError(f"{reader.path}: the log holds a train of cars {', '.join(map(str, train))}; "
+                                    f"no car {missing[0]} (its {ns}/maglev/car{missing[0]}/gaps)")
+    elif cars not in (None, [0]):
+        raise mcap_log.LogError(f"{reader.path}: the log holds one car ({ns}{contract.GAPS}), not a train: "
+                                f"no car {cars[0]}")
+    return [_vehicle_data(reader, raw, counts, ns, c, len(train) or 1) for c in (cars if train else [0])]
+
+
+def _vehicle_data(reader, raw, counts, ns, car, n_cars) -> LogData:
+    """One vehicle (car ``car`` of a train, 0: the lone car) of the messages read."""
+    names = contract.magnet_names()
 
     def topic(name, type_name):
-        """The vehicle's topic (``/diagnostics`` and ``/clock`` stay global)."""
-        full = name if name == contract.DIAGNOSTICS else ns + name
+        """The vehicle's topic (``/diagnostics`` and ``/clock`` stay global; a train's speed and
+        loop are the train's, the rest the car's)."""
+        full = name if name == contract.DIAGNOSTICS else ns + contract.car_topic(name, car)
         v = raw.get(full)
         if v is not None and v[2] == type_name:
             return v
@@ -328,6 +379,6 @@ def load_log(path, progress=None, namespace=None) -> LogData:
                    moment_nm=np.array([w["torque"][1] for w in wr]), t_eig=sim_time(el),
                    eigenvalues=eig, gains=gains, loop=loop, monitor=monitor, plant=plant, counts=counts,
                    truncated=reader.truncated, duplicates_dropped=int(dup), bad_messages=bad_count[0],
-                   namespace=ns, damaged=reader.damaged, t_guideway=t_gw, guideway_r=gw_r,
+                   namespace=ns, car=car, n_cars=n_cars, damaged=reader.damaged, t_guideway=t_gw, guideway_r=gw_r,
                    guideway_rate=gw_rate, t_body=t_body, body_position=b_pos, body_rate=b_rate,
                    body_accel=b_acc)

@@ -13,9 +13,9 @@ from pathlib import Path
 
 from maglev_core.files import output_folder
 from maglev_core.plot import figures as plotting
-from maglev_core.analysis.records import analyze
+from maglev_core.analysis.records import TrainLogReport, analyze
 from maglev_core.model.params import load_vehicle_params
-from maglev_log.log_data import load_log
+from maglev_log.log_data import load_logs
 from maglev_log.mcap_log import LogError
 
 
@@ -36,16 +36,21 @@ def progress_printer(stream=sys.stderr, min_interval_s=0.5):
 
 
 def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None, window_s=None,
-                     namespace=None):
-    """Analyse one log; returns ``(report, {name: path of each file written})``."""
+                     namespace=None, car=None):
+    """Analyse one log; returns ``(report, {name: path of each file written})``. A train's log:
+    car ``car`` (a :class:`LogReport`), or every car (a :class:`TrainLogReport`; plots
+    ``car{i}_gaps.png``...)."""
     out = output_folder(out_dir, LogError)     # first: a long analysis does not end on a bad folder
     params = load_vehicle_params(vehicle_file)
-    data = load_log(path, progress=progress, namespace=namespace)
+    datas = load_logs(path, progress=progress, namespace=namespace, cars=None if car is None else [car])
     from maglev_core.ride.quality import point_positions
-    rep = analyze(data, params.delta0, window_s=window_s, ride_points=point_positions(params))
+    reps = [analyze(d, params.delta0, window_s=window_s, ride_points=point_positions(params)) for d in datas]
     files = {}
+    train = car is None and datas[0].car
     if plots:
-        files.update(write_plots(data, rep, out, params.delta0))
+        for d, r in zip(datas, reps):
+            files.update(write_plots(d, r, out, params.delta0, prefix=f"car{d.car}_" if train else ""))
+    rep = TrainLogReport(reps[0].log, [(d.car, r) for d, r in zip(datas, reps)]) if train else reps[0]
     (out / "report.json").write_text(rep.to_json())
     (out / "report.md").write_text(rep.to_markdown([Path(p).name for p in files.values()]))
     files["json"] = str(out / "report.json")
@@ -53,29 +58,30 @@ def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None
     return rep, files
 
 
-def write_plots(data, rep, out: Path, nominal_gap_m: float) -> dict:
-    """The PNG plots of a log; returns {name: path}."""
+def write_plots(data, rep, out: Path, nominal_gap_m: float, prefix: str = "") -> dict:
+    """The PNG plots of a log (file names after ``prefix``: a car's ``car2_``); returns
+    {name: path}."""
     files = {}
     mode = rep.failure_mode.replace("_", " ")
-    head = f"{Path(data.path).name}: {mode}"
+    head = f"{Path(data.path).name}" + (f" car {data.car}" if data.car else "") + f": {mode}"
     fig = plotting.plot_log_magnets(data.t, data.gaps, data.names, "gap δ − δ₀ (mm)",
                                     f"{head} — gap fluctuation per magnet", scale=1e3,
                                     offset=nominal_gap_m, onset_s=rep.onset_time_s)
-    plotting.save_figure(fig, out / "gaps.png")
-    files["gaps"] = str(out / "gaps.png")
+    plotting.save_figure(fig, out / f"{prefix}gaps.png")
+    files[prefix + "gaps"] = str(out / f"{prefix}gaps.png")
     if len(data.t_currents):
         fig = plotting.plot_log_magnets(data.t_currents, data.currents, data.names, "coil current (A)",
                                         f"{head} — coil current per magnet", onset_s=rep.onset_time_s)
-        plotting.save_figure(fig, out / "currents.png")
-        files["currents"] = str(out / "currents.png")
+        plotting.save_figure(fig, out / f"{prefix}currents.png")
+        files[prefix + "currents"] = str(out / f"{prefix}currents.png")
     fig = plotting.plot_log_speed_aero(data.t_speed, data.speed_mps, data.t_aero, data.lift_n,
                                        data.moment_nm, f"{head} — speed and aerodynamic load")
-    plotting.save_figure(fig, out / "speed_aero.png")
-    files["speed_aero"] = str(out / "speed_aero.png")
+    plotting.save_figure(fig, out / f"{prefix}speed_aero.png")
+    files[prefix + "speed_aero"] = str(out / f"{prefix}speed_aero.png")
     if data.eigenvalues:
         fig = plotting.plot_log_eigenvalues(data.t_eig, data.eigenvalues,
                                             title=f"{head} — eigenvalues reported by the monitor")
-        plotting.save_figure(fig, out / "eigenvalues.png")
-        files["eigenvalues"] = str(out / "eigenvalues.png")
+        plotting.save_figure(fig, out / f"{prefix}eigenvalues.png")
+        files[prefix + "eigenvalues"] = str(out / f"{prefix}eigenvalues.png")
     return files
 

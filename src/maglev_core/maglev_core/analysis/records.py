@@ -75,6 +75,9 @@ class LogReport:
     #: the plant's loop declaration (control rate, delay, vehicle file, model); {} in a log
     #: recorded before it existed
     loop: dict = field(default_factory=dict)
+    #: the largest gap deviation within the judged window (m; None without one): the size of
+    #: the mode judged, not of a start-up transient
+    window_gap_deviation_m: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -135,6 +138,67 @@ class LogReport:
             lines += ["", "## Notes", ""] + [f"- {n}" for n in self.notes]
         if plots:
             lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]
+        return "\n".join(lines) + "\n"
+
+
+@dataclass
+class TrainLogReport:
+    """The findings of a train's log: one :class:`LogReport` per car, and the train's outcome:
+    the failure of the car whose gaps moved most in its judged window among the cars that fail
+    (in a coupled train every car shows the mode; the car it is of moves most), else stable."""
+
+    log: str
+    cars: list                  # [(car i, LogReport)], car 1 first
+
+    @property
+    def n_cars(self) -> int:
+        return len(self.cars)
+
+    @property
+    def failure_car(self) -> int | None:
+        bad = [(r.window_gap_deviation_m if r.window_gap_deviation_m is not None else r.max_gap_deviation_m, i)
+               for i, r in self.cars if r.failure_mode != STABLE]
+        return max(bad)[1] if bad else None
+
+    @property
+    def main(self) -> LogReport:
+        """The report of the failing car (car 1 when the train is stable)."""
+        car = self.failure_car or self.cars[0][0]
+        return next(r for i, r in self.cars if i == car)
+
+    def __getattr__(self, name):
+        # the digest's quantities (failure_mode, onset, growth, frequency, ride) are the failing car's
+        if name.startswith("_") or name in ("log", "cars"):
+            raise AttributeError(name)
+        return getattr(self.main, name)
+
+    def to_dict(self) -> dict:
+        m = self.main
+        return {"log": self.log, "n_cars": self.n_cars, "failure_mode": m.failure_mode,
+                "failure_car": self.failure_car, "onset_time_s": m.onset_time_s,
+                "onset_speed_kmh": m.onset_speed_kmh, "growth_rate_per_s": m.growth_rate_per_s,
+                "frequency_hz": m.frequency_hz,
+                "cars": [{"car": i, **r.to_dict()} for i, r in self.cars]}
+
+    def to_json(self) -> str:
+        return jsonio.dumps(self.to_dict(), indent=1, default=_json_default)
+
+    def to_markdown(self, plots=()) -> str:
+        m, fc = self.main, self.failure_car
+        mode = m.failure_mode.replace("_", " ")
+        lines = [f"# Run report: {self.log} (a train of {self.n_cars} cars)", "",
+                 f"**Outcome: {mode}**" + (f", car {fc} moving most" if fc else ""), "",
+                 "| car | measured failure mode | onset speed (km/h) | growth (1/s) | frequency (Hz) | "
+                 "largest gap deviation in the judged window (mm) |", "| ---: | --- | ---: | ---: | ---: | ---: |"]
+        for i, r in self.cars:
+            f = lambda v, fmt: "–" if v is None else fmt.format(v)  # noqa: E731
+            lines.append(f"| {i} | {r.failure_mode.replace('_', ' ')} | {f(r.onset_speed_kmh, '{:.1f}')} | "
+                         f"{f(r.growth_rate_per_s, '{:+.4f}')} | {f(r.frequency_hz, '{:.2f}')} | "
+                         f"{f(r.window_gap_deviation_m and r.window_gap_deviation_m * 1e3, '{:.3f}')} |")
+        for i, r in self.cars:
+            own = [p for p in plots if p.startswith(f"car{i}_")]
+            body = r.to_markdown(own).split("\n", 1)[1]       # without its title
+            lines += ["", f"## Car {i}", body.replace("\n## ", "\n### ")]
         return "\n".join(lines) + "\n"
 
 
@@ -298,6 +362,8 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
         final_speed_kmh=None if not len(sp) else float(sp[-1] * 3.6),
         max_speed_kmh=None if not len(sp) else float(np.max(sp) * 3.6),
         max_gap_deviation_m=float(np.max(np.abs(dev))), min_gap_m=float(np.min(g)),
+        window_gap_deviation_m=(None if not v.window_s else float(np.max(np.abs(
+            dev[(t >= v.window_s[0]) & (t <= v.window_s[1])]), initial=0.0))),
         locked_magnets=list(v.locked_magnets), contact_time_s=v.contact_time_s,
         judged_window_s=None if v.window_s is None else list(v.window_s),
         monitor_first_failure=first, monitor_prediction=pred, gains=dict(data.gains), loop=dict(getattr(data, "loop", {}) or {}),
