@@ -11,6 +11,11 @@ Prints, for the default demo (config/scenarios/demo_ramp_dynamic.yaml: nonlinear
   (scripts/bench_pingpong.py: the shipped wait-set path), the ceiling of any lock-step loop
   on this host right now.
 
+With ``--train``: the same, paced and unpaced, for the paper's three-car train
+(config/scenarios/train3_ramp.yaml: one plant for the train, 12 controllers in its process,
+aero per car, recorder and monitor of every car; issue 21 target: paced >= 1.0), beside the
+one-car figures of the same run.
+
 Every process runs without real-time privileges: the runs are started through
 ``setpriv --bounding-set -sys_nice --inh-caps -sys_nice`` (what a non-root user gets; even a
 root shell then cannot use SCHED_FIFO), and the scenario's ``plant.realtime_priority`` is 0.
@@ -22,6 +27,7 @@ Run after ``source ros2_ws/activate.sh`` (or via ``make bench``):
     python scripts/bench_closed_loop.py               # the 24 s demo, paced and unpaced
     python scripts/bench_closed_loop.py --duration 8  # shorter
     python scripts/bench_closed_loop.py --runs 3      # figures over three runs each
+    python scripts/bench_closed_loop.py --duration 8 --train --no-own   # one car and the train
 
 Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless set and uses ROS_DOMAIN_ID as set (0 when
 unset). Figures depend on what else runs on the host: say so when you quote them.
@@ -74,7 +80,7 @@ def _line(name, s):
     if s.get("real_time_factor_target"):
         pace = (f"; paced: at most {1e3 * (s.get('pace_lag_max_s') or 0):.1f} ms behind schedule, "
                 f"{s.get('pace_late_steps') or 0} steps more than a period late")
-    return (f"  {name:8s} RTF {s['real_time_factor']:.4f}  ({s['steps']} steps, wall {s['wall_time_s']:.2f} s; "
+    return (f"  {name:13s} RTF {s['real_time_factor']:.4f}  ({s['steps']} steps, wall {s['wall_time_s']:.2f} s; "
             f"controllers {'in the plant process' if s.get('controller_process') == 'with_plant' else 'own process'}"
             f"{pace}; recording {rec}; waited {s.get('ack_wait_s') or 0:.2f} s for acknowledgements; "
             f"stall re-publishes {s.get('republished_steps')}; SCHED_FIFO "
@@ -88,6 +94,8 @@ def main(argv=None):
     ap.add_argument("--pingpong-s", type=float, default=3.0, help="seconds of ping-pong")
     ap.add_argument("--no-own", action="store_true",
                     help="skip the comparison run with the controllers in a process of their own")
+    ap.add_argument("--train", action="store_true",
+                    help="also the three-car train (config/scenarios/train3_ramp.yaml), paced and unpaced")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     base = yaml.safe_load((ROOT / "config" / "scenarios" / "demo_ramp_dynamic.yaml").read_text())
@@ -99,23 +107,35 @@ def main(argv=None):
     print(f"closed loop at normal priority (no CAP_SYS_NICE: {'yes' if _no_rt_prefix() else 'setpriv missing'}), "
           f"{os.cpu_count()} CPUs, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0 (unset)')}; default demo "
           f"{base['duration_s']:g} s sim, recorder and monitor on", flush=True)
-    figures = {"paced": [], "unpaced": [], "own": []}
+    figures = {"paced": [], "unpaced": [], "own": [], "train paced": [], "train unpaced": []}
+    train = yaml.safe_load((ROOT / "config" / "scenarios" / "train3_ramp.yaml").read_text())
+    train["plant"] = {**train.get("plant", {}), "realtime_priority": 0}
+    if args.duration:
+        train["duration_s"] = args.duration
     with tempfile.TemporaryDirectory(prefix="maglev_bench_") as tmp:
         tmp = Path(tmp)
         for i in range(args.runs):
             runs = [("paced", 1.0, "with_plant"), ("unpaced", 0.0, "with_plant")]
             if not args.no_own:
                 runs.append(("own", 0.0, "own"))
+            if args.train:
+                runs += [("train paced", 1.0, "with_plant"), ("train unpaced", 0.0, "with_plant")]
             for name, rtf, where in runs:
-                sc = dict(base, plant={**base["plant"], "real_time_factor": rtf},
-                          controller={**base.get("controller", {}), "process": where})
+                sc0 = train if name.startswith("train") else base
+                sc = dict(sc0, plant={**sc0["plant"], "real_time_factor": rtf},
+                          controller={**sc0.get("controller", {}), "process": where})
                 s = _run(sc, tmp / f"{name}{i}")
                 figures[name].append(s["real_time_factor"])
                 print(_line(name, s), flush=True)
     print("raw rclpy ping-pong between two processes (same run, normal priority):", flush=True)
     print(_pingpong(args.pingpong_s))
-    for name, target in (("paced", 1.0), ("unpaced", 1.5)):
+    for name, target in (("paced", 1.0), ("unpaced", 1.5), ("train paced", 1.0), ("train unpaced", None)):
         v = figures[name]
+        if not v:
+            continue
+        if target is None:
+            print(f"{name}: real-time factor {min(v):.4f}..{max(v):.4f} over {len(v)} run(s)  [reported]")
+            continue
         print(f"{name}: real-time factor {min(v):.4f}..{max(v):.4f} over {len(v)} run(s)  [target >= {target}]")
     if figures["own"]:
         a, b = sorted(figures["unpaced"]), sorted(figures["own"])

@@ -50,7 +50,7 @@ from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
 from maglev_interfaces import contract, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
-from maglev_interfaces.inputs import StampedInputs
+from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
@@ -259,9 +259,8 @@ class ControllerIO:
         self.rejects = first.rejects
         # the run's stamped loads (another run's ignored; non-finite, out of order, beyond the
         # horizon rejected: all counted)
-        self.car_inputs = [StampedInputs(self.rejects, self._ours, with_speed=False, aero_topic=t)
-                           for t in self.aero_topics]
-        self.inputs = self.car_inputs[0]
+        self.car_inputs = CarInputs(self.rejects, self._ours, self.aero_topics, with_speed=False)
+        self.inputs = self.car_inputs.cars[0]
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
         self._p_aero = {s.handle.pointer for s in self.subs_aero}
 
@@ -283,23 +282,21 @@ class ControllerIO:
         if why:
             self.rejects.reject(self.gaps_topic, why.split(":")[0], why)
             return True
-        idx = []
-        for inp in self.car_inputs:
-            if not inp.t or inp.t[-1] < ns:
-                return False        # the load for t_k has not arrived: hold the gaps
-            i = inp.at(ns)
-            if i < 0:
-                return False        # only loads stamped after t_k: wait for the run's own
-            idx.append(i)
+        inputs = self.car_inputs
+        if not inputs.known(ns):
+            # the load for t_k has not arrived (or only loads stamped after t_k: wait for the
+            # run's own): hold the gaps
+            return False
+        idx = inputs.at(ns)
         pos, vel = vals["position"], vals["velocity"]
-        key = tuple(inp.t[i] for inp, i in zip(self.car_inputs, idx))
+        key = inputs.stamps(idx)
         if self._eq_stamp != key:
             self._eq_stamp = key
-            self._load = self._feedforward_load([inp.loads[i] for inp, i in zip(self.car_inputs, idx)])
+            self._load = self._feedforward_load(inputs.loads(idx))
             self._eq = core_model.equilibrium(self.params, self._load)
         for c in self.controllers:
             c.answer(ns, pos, vel, key, self._load, self._eq)
-        for inp in self.car_inputs:
+        for inp in inputs.cars:
             if len(inp.t) > 2 * self.KEEP_LOADS:
                 inp.forget_before(len(inp.t) - self.KEEP_LOADS)
         return True
@@ -326,8 +323,7 @@ class ControllerIO:
         if self.c_gaps.frame_id != decl.run:
             # a new run (only when run_id is "": a fixed run_id ignores other declarations)
             self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=decl.run)
-            for inp in self.car_inputs:
-                inp.reset()
+            self.car_inputs.reset()
             self.pending = []
             self._eq_stamp = None
         for c in self.controllers:
@@ -368,9 +364,9 @@ class ControllerIO:
         if (ready is None or not self._p_aero.isdisjoint(ready)) and self.loop_decl.run is not None:
             # (before the run is known, the loads wait in their queue: they are latched)
             now = self._now_ns()
-            for inp, sub in zip(self.car_inputs, self.subs_aero):
+            for n, sub in enumerate(self.subs_aero):
                 for m in take_all(sub, WrenchStamped):
-                    inp.add_load(m, now)
+                    self.car_inputs.add_load(n, m, now)
         new = take_raw(self.sub_gaps, JointState)
         if self.pending:
             new = self.pending + new

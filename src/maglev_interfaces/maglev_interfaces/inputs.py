@@ -133,3 +133,50 @@ class StampedInputs:
             del self.t[:i], self.loads[:i], self.speeds[:i]
             return 0
         return i
+
+
+class CarInputs:
+    """The stamped inputs of every car of a run as a consumer holds them: each car's load
+    (``/maglev/car{i}/aero``; the lone car's ``/maglev/aero``) paired, with ``with_speed``, with the
+    run's one speed, a :class:`StampedInputs` per car (``cars``). A sim time's inputs are known
+    once every car's are; :meth:`at` gives the sample of each car applying then."""
+
+    def __init__(self, rejects, ours, aero_topics, with_speed: bool = True):
+        self.cars = [StampedInputs(rejects, ours, with_speed, t) for t in aero_topics]
+
+    def reset(self):
+        for c in self.cars:
+            c.reset()
+
+    def add_speed(self, m, now_ns: int):
+        """The run's speed sample, for every car's pairing."""
+        for c in self.cars:
+            c.add_speed(m, now_ns)
+
+    def add_load(self, n: int, m, now_ns: int):
+        """A load of car ``n`` (0-based: the order of ``aero_topics``)."""
+        self.cars[n].add_load(m, now_ns)
+
+    def known(self, t_ns: int) -> bool:
+        return all(c.known(t_ns) for c in self.cars)
+
+    def at(self, t_ns: int):
+        """The index of each car's sample applying at ``t_ns`` (a tuple), or None while a car has
+        none stamped at or before it."""
+        idx = tuple(c.at(t_ns) for c in self.cars)
+        return None if min(idx) < 0 else idx
+
+    def stamps(self, idx) -> tuple:
+        """The stamps of the samples ``idx`` (what identifies the inputs applying)."""
+        return tuple(c.t[i] for c, i in zip(self.cars, idx))
+
+    def loads(self, idx) -> list:
+        return [c.loads[i] for c, i in zip(self.cars, idx)]
+
+    def speed(self, idx) -> float:
+        return self.cars[0].speeds[idx[0]]
+
+    def forget_before(self, idx):
+        """Drop every car's samples before ``idx`` (they can no longer apply)."""
+        for c, i in zip(self.cars, idx):
+            c.forget_before(i)

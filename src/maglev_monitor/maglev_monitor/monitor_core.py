@@ -183,8 +183,9 @@ class StabilityMonitor:
             self._last_update_t = -math.inf
         return self.update_model(t)
 
-    def update_model(self, t: float) -> bool:
-        """Recompute if the operating point changed and the rate limit allows; True if done."""
+    def _update_due(self, t: float) -> bool:
+        """Whether to recompute at sim time t (an input changed and the rate limit allows); when
+        so, the update is counted and the inputs marked as taken."""
         if t < self._last_update_t:
             self._last_update_t = -math.inf      # the time base changed (new run, or sim time started)
         if not self._dirty or t - self._last_update_t < self.min_interval:
@@ -192,6 +193,12 @@ class StabilityMonitor:
         self._last_update_t = t
         self._dirty = False
         self.n_updates += 1
+        return True
+
+    def update_model(self, t: float) -> bool:
+        """Recompute if the operating point changed and the rate limit allows; True if done."""
+        if not self._update_due(t):
+            return False
         s = self.state
         eq = model.equilibrium(self.params, self.load)
         v_kmh = self.speed_mps * 3.6

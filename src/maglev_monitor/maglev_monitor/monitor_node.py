@@ -50,7 +50,7 @@ from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
 from maglev_interfaces import contract, identity, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
-from maglev_interfaces.inputs import StampedInputs
+from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
@@ -123,8 +123,8 @@ class MonitorNode(Node):
         self.n_gaps = 0
         # stamped inputs (the load and speed of a stamp, this run's; a train's: each car's load
         # with the train's speed), applied at their stamp
-        self.car_inputs = [StampedInputs(self.rejects, self.loop_decl.ours, aero_topic=t) for t in self.aero_topics]
-        self.inputs = self.car_inputs[0]
+        self.car_inputs = CarInputs(self.rejects, self.loop_decl.ours, self.aero_topics)
+        self.inputs = self.car_inputs.cars[0]
         self._in_i = -1
         self._last_diag = -math.inf
         self._reported_first = False
@@ -186,8 +186,7 @@ class MonitorNode(Node):
             self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=decl.run)
             self.ack.set_run(decl.run)
             if not self.loop_decl.fixed_run:
-                for inp in self.car_inputs:
-                    inp.reset()            # a new run: its own inputs from its start
+                self.car_inputs.reset()    # a new run: its own inputs from its start
                 self._in_i = -1
                 self._partial = {}
         if decl.vehicle_file != self.vehicle_file:
@@ -253,16 +252,15 @@ class MonitorNode(Node):
         """The aero load and speed stamped at or before t_ns (the gaps' sim time; a train's: every
         car's latest load)."""
         if self.n_cars > 1:
-            idx = [inp.at(t_ns) for inp in self.car_inputs]
-            if min(idx) < 0:
+            inp = self.car_inputs
+            idx = inp.at(t_ns)
+            if idx is None:
                 return
-            key = tuple(inp.t[i] for inp, i in zip(self.car_inputs, idx))
-            if key != self._in_i:
-                self._in_i = key
-                self.core.set_loads([inp.loads[i] for inp, i in zip(self.car_inputs, idx)])
-                self.core.set_speed(self.car_inputs[0].speeds[idx[0]])
-            for inp, i in zip(self.car_inputs, idx):
-                inp.forget_before(i)
+            if inp.stamps(idx) != self._in_i:
+                self._in_i = inp.stamps(idx)
+                self.core.set_loads(inp.loads(idx))
+                self.core.set_speed(inp.speed(idx))
+            inp.forget_before(idx)
             return
         inp = self.inputs
         i = inp.at(t_ns)
@@ -279,12 +277,11 @@ class MonitorNode(Node):
             self._on_loop()
         if ptr(self.sub_speed) in ready:
             for m in take_all(self.sub_speed, TwistStamped):
-                for inp in self.car_inputs:
-                    inp.add_speed(m, self.sim_ns)
-        for inp, sub in zip(self.car_inputs, self.subs_aero):
+                self.car_inputs.add_speed(m, self.sim_ns)
+        for n, sub in enumerate(self.subs_aero):
             if ptr(sub) in ready:
                 for m in take_all(sub, WrenchStamped):
-                    inp.add_load(m, self.sim_ns)
+                    self.car_inputs.add_load(n, m, self.sim_ns)
         self._apply_inputs(self.sim_ns)
         for key, sub in self.sub_gains.items():
             if ptr(sub) in ready:

@@ -81,13 +81,8 @@ class TrainStabilityMonitor(StabilityMonitor):
         return [(ld.lift / (q * p.A_v), ld.moment / (q * p.A_v * p.L_ref)) for ld in self.loads]
 
     def update_model(self, t: float) -> bool:
-        if t < self._last_update_t:
-            self._last_update_t = -math.inf
-        if not self._dirty or t - self._last_update_t < self.min_interval:
+        if not self._update_due(t):
             return False
-        self._last_update_t = t
-        self._dirty = False
-        self.n_updates += 1
         s = self.state
         v_kmh = self.speed_mps * 3.6
         cars = self.coefficients()

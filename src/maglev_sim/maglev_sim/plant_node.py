@@ -44,7 +44,7 @@ from maglev_core.model.plant import STOP_TOLERANCE_M, make_plant
 from maglev_core.ride import guideway
 from maglev_interfaces import contract, identity, lockstep
 from maglev_interfaces.codecs import ClockCodec, JointStateCodec, set_stamp
-from maglev_interfaces.inputs import StampedInputs
+from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, ros_domain, run_node, stop_requested,
@@ -171,9 +171,8 @@ class PlantNode(Node):
         self.load = None
         # stamped inputs (this run's, paired by stamp); the index applied now
         # (a train: each car's load paired with the train's speed; the step applies them together)
-        ours = lambda f: f == self.run_id  # noqa: E731
-        self.car_inputs = [StampedInputs(self.rejects, ours, aero_topic=t) for t in self.aero_topics]
-        self.inputs = self.car_inputs[0]
+        self.car_inputs = CarInputs(self.rejects, lambda f: f == self.run_id, self.aero_topics)
+        self.inputs = self.car_inputs.cars[0]
         self.loads = None          # a train: each car's load applied now
         self._load_i = None
         self._v_queue = collections.deque()   # delay_samples: answers not applied yet
@@ -260,21 +259,20 @@ class PlantNode(Node):
         """Take this run's speed and load samples (paired by stamp; another run's ignored, a bad
         one rejected, both counted: maglev_interfaces.inputs)."""
         now = self.step * self.T_ns
-        speeds = take_all(self.sub_speed, TwistStamped)
-        for inp, sub in zip(self.car_inputs, self.subs_aero):
-            for m in speeds:
-                inp.add_speed(m, now)
+        inp = self.car_inputs
+        for m in take_all(self.sub_speed, TwistStamped):
+            inp.add_speed(m, now)
+        for n, sub in enumerate(self.subs_aero):
             for m in take_all(sub, WrenchStamped):
-                inp.add_load(m, now)
-        if self.load is None and all(inp.t and inp.t[0] <= 0 for inp in self.car_inputs):
-            self.load = self.inputs.loads[0]
-            self.loads = [inp.loads[0] for inp in self.car_inputs]
-            self.speed = self.inputs.speeds[0]
+                inp.add_load(n, m, now)
+        if self.load is None and inp.at(0) is not None:
+            self.loads = inp.loads(inp.at(0))
+            self.load, self.speed = self.loads[0], inp.speed(inp.at(0))
 
     def horizon_ok(self, t_ns) -> bool:
         """Whether the input for t_ns is known: a sample stamped at or after it has arrived (of
         every car's load)."""
-        return all(inp.known(t_ns) for inp in self.car_inputs)
+        return self.car_inputs.known(t_ns)
 
     def apply_inputs(self, t_ns):
         """The load and speed stamped at or before t_ns take effect (for step k at t_k); a train's
@@ -294,18 +292,17 @@ class PlantNode(Node):
         self._load_i = inp.forget_before(i)     # forget what can no longer apply
 
     def _apply_train_inputs(self, t_ns):
-        idx = [inp.at(t_ns) for inp in self.car_inputs]
-        if min(idx) < 0:
+        inp = self.car_inputs
+        idx = inp.at(t_ns)
+        if idx is None:
             return
-        key = tuple(inp.t[i] for inp, i in zip(self.car_inputs, idx))
+        key = inp.stamps(idx)
         if key != self._load_i:
             self._load_i = key
-            self.loads = [inp.loads[i] for inp, i in zip(self.car_inputs, idx)]
-            self.load = self.loads[0]
-            self.speed = self.car_inputs[0].speeds[idx[0]]
+            self.loads = inp.loads(idx)
+            self.load, self.speed = self.loads[0], inp.speed(idx)
             self.plant.set_loads(self.loads)   # (the speed moves nothing else: a flat guideway)
-        for inp, i in zip(self.car_inputs, idx):
-            inp.forget_before(i)
+        inp.forget_before(idx)
 
     # ---- neighbours ----------------------------------------------------------
     #: the topics only this run's plant publishes
@@ -452,7 +449,7 @@ class PlantNode(Node):
                                  + "; stop it or give this run another ROS_DOMAIN_ID")
             what = self.server.unready(self.step_publishers())
             if self.load is None:
-                for t, inp in zip(self.aero_topics, self.car_inputs):
+                for t, inp in zip(self.aero_topics, self.car_inputs.cars):
                     if not (inp.t and inp.t[0] <= 0):
                         what.append(f"no message on {t} stamped 0" if inp.t
                                     else f"no message on {t} of this run ({self.run_id})")
@@ -462,8 +459,8 @@ class PlantNode(Node):
                 subs = [(self.server.v_topics[j], self.server.sub_v[j]) for j in self.server.frames
                         if self.server.sub_v[j].get_publisher_count() < 1]
                 if self.load is None:
-                    subs += [(t, sub) for t, sub, inp in zip(self.aero_topics, self.subs_aero, self.car_inputs)
-                             if not inp.t]
+                    subs += [(t, sub) for t, sub, inp in zip(self.aero_topics, self.subs_aero,
+                                                             self.car_inputs.cars) if not inp.t]
                 qos = [u for u in unmatched(self.io, subs) if "incompatible" in u or "failed" in u]
                 if qos:
                     what.append("incompatible QoS: " + "; ".join(qos))
@@ -473,7 +470,7 @@ class PlantNode(Node):
         dz = {f"z_b{self.dist_frame}": self.dist_dz} if self.dist_dz else {}
         if self.n_cars > 1:
             self.plant.reset_loads(self.loads, dz, car=self.dist_car)
-            self._load_i = tuple(inp.t[0] for inp in self.car_inputs)
+            self._load_i = self.car_inputs.stamps(self.car_inputs.at(0))
             # delay_samples: the equilibrium voltages R I0 of every car's start
             self._v_eq = self.params.R * self.plant.currents()
         else:
