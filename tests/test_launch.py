@@ -105,6 +105,24 @@ def test_scenario_with_record_and_namespace(launch_module, repo_root, tmp_path):
     assert plant["ack_from"] == ["maglev_recorder", "maglev_monitor"]
 
 
+def test_the_train_scenario_launches_every_cars_nodes(launch_module, repo_root):
+    """ros2 launch of config/scenarios/train3_ramp.yaml: one plant of 3 cars, 12 frame controllers
+    maglev_pd_car{i}_frame{j} (each its own process, with car, frame and n_cars), aero with every
+    car's coefficients, the monitor and the recorder of 3 cars."""
+    sc = repo_root / "config" / "scenarios" / "train3_ramp.yaml"
+    by_name = {n["name"]: n for n in _nodes(launch_module, scenario=str(sc))}
+    ctl = {k: v for k, v in by_name.items() if k.startswith("maglev_pd_")}
+    assert set(ctl) == {f"maglev_pd_car{i}_frame{j}" for i in (1, 2, 3) for j in (1, 2, 3, 4)}
+    p = ctl["maglev_pd_car2_frame3"]["parameters"][0]
+    assert (p["car"], p["frame"], p["n_cars"]) == (2, 3, 3) and p["kp"] == 1800.0
+    assert by_name["maglev_plant"]["parameters"][0]["n_cars"] == 3
+    assert by_name["maglev_aero"]["parameters"][0]["cars_cl"] == [0.6, 0.1, 0.35]
+    assert by_name["maglev_monitor"]["parameters"][0]["n_cars"] == 3
+    assert by_name["maglev_recorder"]["parameters"][0]["n_cars"] == 3
+    eps = _entry_points(repo_root)
+    assert all(n["executable"] in eps[n["package"]] for n in by_name.values())
+
+
 def test_controller_override_and_record_off(launch_module, repo_root):
     sc = repo_root / "config" / "scenarios" / "demo_ramp_dynamic.yaml"
     nodes = _nodes(launch_module, scenario=str(sc), controller="pid", record="false")

@@ -224,13 +224,14 @@ class ControllerNode(Node):
 
 class ControllerIO:
     """The data path of one or more frame controllers of one car in one process: one companion
-    node with one gaps and one aero subscription (the car's), one wait loop, every frame answered
-    per wake-up."""
+    node with the car's gaps subscription and the loads (:class:`LoadReader`: its own, or with
+    ``shared_loads`` one a :class:`CarGroups` gives it), one wait loop, every frame answered per
+    wake-up."""
 
     #: stamped loads kept (the aero node publishes at 100 Hz, a few periods ahead)
     KEEP_LOADS = 256
 
-    def __init__(self, controllers, io_suffix="_io"):
+    def __init__(self, controllers, io_suffix="_io", shared_loads: bool = False):
         self.controllers = list(controllers)
         first = self.controllers[0]
         if any(c.car != first.car for c in self.controllers):
@@ -238,17 +239,9 @@ class ControllerIO:
                               + ", ".join(str(c.car) for c in self.controllers))
         self.car, self.n_cars = first.car, first.n_cars
         self.gaps_topic = contract.car_topic(contract.GAPS, self.car)
-        self.aero_topic = contract.car_topic(contract.AERO, self.car)
         self.io = io_node(first, io_suffix)
         self.sub_gaps = self.io.create_subscription(JointState, contract.local(self.gaps_topic), lambda m: None,
                                                     qos_for(contract.GAPS, "lockstep"), raw=True)
-        # a car of a train holds it at the train's equilibrium: every car's load (own car first)
-        cars = [self.car] + [i for i in range(1, self.n_cars + 1) if i != self.car] if self.car else [0]
-        self.aero_topics = [contract.car_topic(contract.AERO, i) for i in cars]
-        self._car_order = cars
-        self.subs_aero = [self.io.create_subscription(WrenchStamped, contract.local(t), lambda m: None,
-                                                      qos_for(contract.AERO, "lockstep")) for t in self.aero_topics]
-        self.sub_aero = self.subs_aero[0]
         self.train = None         # a train's couplers (the vehicle file's), once declared
         self.loop_decl = lockstep.LoopListener(self.io, first.rejects, first.run_id)
         self.params = None        # the vehicle of the plant's loop declaration
@@ -258,11 +251,14 @@ class ControllerIO:
         self.pending = []         # raw gaps waiting for their load
         self.rejects = first.rejects
         # the run's stamped loads (another run's ignored; non-finite, out of order, beyond the
-        # horizon rejected: all counted)
-        self.car_inputs = CarInputs(self.rejects, self._ours, self.aero_topics, with_speed=False)
-        self.inputs = self.car_inputs.cars[0]
+        # horizon rejected: all counted); a car of a train holds it at the train's equilibrium:
+        # every car's load
+        self.loads = None if shared_loads else LoadReader(self.io, self.rejects, self._ours, self.n_cars if self.car else 1)
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
-        self._p_aero = {s.handle.pointer for s in self.subs_aero}
+
+    @property
+    def car_inputs(self) -> CarInputs:
+        return self.loads.inputs
 
     def _ours(self, frame_id) -> bool:
         return frame_id == self.loop_decl.run
@@ -282,7 +278,7 @@ class ControllerIO:
         if why:
             self.rejects.reject(self.gaps_topic, why.split(":")[0], why)
             return True
-        inputs = self.car_inputs
+        inputs = self.loads.inputs
         if not inputs.known(ns):
             # the load for t_k has not arrived (or only loads stamped after t_k: wait for the
             # run's own): hold the gaps
@@ -303,19 +299,17 @@ class ControllerIO:
 
     def _feedforward_load(self, loads):
         """The load the car's magnets carry at equilibrium: its aero load; of a car of a train,
-        plus what the couplers exert at the train's equilibrium (``loads``: own car first)."""
+        plus what the couplers exert at the train's equilibrium (``loads``: every car's, car 1
+        first)."""
         if self.train is None:
             return loads[0]
         from maglev_core.model.train_plant import static_train
-        by_car = [None] * self.n_cars
-        for i, ld in zip(self._car_order, loads):
-            by_car[i - 1] = ld
-        return static_train(self.params, self.train, by_car)[1][self.car - 1]
+        return static_train(self.params, self.train, loads)[1][self.car - 1]
 
     @property
     def subscriptions(self) -> list:
         """What :meth:`poll` takes from (for a wait set that serves it: :meth:`spin`, or a host's)."""
-        return [self.sub_gaps, *self.subs_aero, self.loop_decl.sub]
+        return [self.sub_gaps, *(self.loads.subs if self.loads is not None else []), self.loop_decl.sub]
 
     def _on_loop(self):
         """The plant declared its loop: the vehicle of the feedforward and the run answered."""
@@ -359,14 +353,16 @@ class ControllerIO:
         """One pass without waiting: take the stamped loads and the gaps waiting now and answer
         every gaps message whose load is there (``ready``: the wait set's ready pointers; None:
         look at both subscriptions)."""
+        self.poll_declaration(ready)
+        self.loads.take(ready, self.loop_decl.run is not None, self._now_ns())
+        self.poll_gaps()
+
+    def poll_declaration(self, ready=None):
         if (ready is None or self.loop_decl.sub.handle.pointer in ready) and self.loop_decl.poll():
             self._on_loop()
-        if (ready is None or not self._p_aero.isdisjoint(ready)) and self.loop_decl.run is not None:
-            # (before the run is known, the loads wait in their queue: they are latched)
-            now = self._now_ns()
-            for n, sub in enumerate(self.subs_aero):
-                for m in take_all(sub, WrenchStamped):
-                    self.car_inputs.add_load(n, m, now)
+
+    def poll_gaps(self):
+        """Answer the gaps waiting whose load is there (and hold the others)."""
         new = take_raw(self.sub_gaps, JointState)
         if self.pending:
             new = self.pending + new
@@ -414,20 +410,49 @@ def _single(law_kind):
     return ControllerIO([ctl])
 
 
+class LoadReader:
+    """The run's stamped aero loads of every car (``n_cars`` 1: the lone car's ``/maglev/aero``),
+    on a data path's node: one subscription per car's topic, held as :class:`CarInputs`."""
+
+    def __init__(self, io, rejects, ours, n_cars: int):
+        topics = [contract.car_topic(contract.AERO, i) for i in contract.cars_of(n_cars)]
+        self.subs = [io.create_subscription(WrenchStamped, contract.local(t), lambda m: None,
+                                            qos_for(contract.AERO, "lockstep")) for t in topics]
+        self.inputs = CarInputs(rejects, ours, topics, with_speed=False)
+        self._ptrs = {s.handle.pointer for s in self.subs}
+
+    def take(self, ready, run_known: bool, now_ns: int):
+        """Take the loads waiting (``ready``: the wait set's ready pointers; None: look at every
+        subscription). Before the run is known they wait in their queue: they are latched."""
+        if run_known and (ready is None or not self._ptrs.isdisjoint(ready)):
+            for n, sub in enumerate(self.subs):
+                for m in take_all(sub, WrenchStamped):
+                    self.inputs.add_load(n, m, now_ns)
+
+
 class CarGroups:
     """The data paths of a train's frame controllers in one process: one :class:`ControllerIO`
-    per car, served as one (their subscriptions in one wait set, one poll)."""
+    per car, served as one (their subscriptions in one wait set, one poll) and sharing one
+    :class:`LoadReader` of every car's load."""
 
     def __init__(self, groups):
         self.groups = list(groups)
+        first = self.groups[0]
+        self.loads = LoadReader(first.io, first.rejects, first._ours, first.n_cars)
+        for g in self.groups:
+            g.loads = self.loads
 
     @property
     def subscriptions(self) -> list:
-        return [s for g in self.groups for s in g.subscriptions]
+        return [s for g in self.groups for s in g.subscriptions] + self.loads.subs
 
     def poll(self, ready=None):
         for g in self.groups:
-            g.poll(ready)
+            g.poll_declaration(ready)
+        first = self.groups[0]
+        self.loads.take(ready, first.loop_decl.run is not None, first._now_ns())
+        for g in self.groups:
+            g.poll_gaps()
 
     def voltage_publishers(self) -> dict:
         return {k: v for g in self.groups for k, v in g.voltage_publishers().items()}
@@ -462,7 +487,7 @@ def composed():
         nodes = [ControllerNode(law, frame_node_name(law, j), frame=j) for j in range(1, 5)]
         return ControllerIO(nodes, io_suffix="_group_io")
     return CarGroups(ControllerIO([ControllerNode(law, frame_node_name(law, j, i), frame=j, car=i, n_cars=n)
-                                   for j in range(1, 5)], io_suffix="_group_io")
+                                   for j in range(1, 5)], io_suffix="_group_io", shared_loads=True)
                      for i in range(1, n + 1))
 
 
