@@ -40,7 +40,8 @@ def main(argv=None):
     from maglev_core import Gains, load_vehicle_params
     from maglev_core.study.engine import LocalEngine
     from maglev_core.study.maps import MapSpec, compute_map
-    from maglev_core.study.robust import load_uncertainty, robust_study
+    from maglev_core.study.robust import robust_study
+    from maglev_core.study.uncertainty import load_uncertainty
     from maglev_core.analysis.search import CriticalSpeedSolver
 
     params = load_vehicle_params()

@@ -20,7 +20,8 @@ distributed = pytest.importorskip("distributed")
 from maglev_core import load_vehicle_params  # noqa: E402
 from maglev_core.study.engine import DaskEngine, SerialEngine, make_engine  # noqa: E402
 from maglev_core.study.maps import MapSpec, compute_map  # noqa: E402
-from maglev_core.study.robust import robust_study, uncertainty_from_dict  # noqa: E402
+from maglev_core.study.robust import robust_study  # noqa: E402
+from maglev_core.study.uncertainty import uncertainty_from_dict  # noqa: E402
 
 
 def _dask_cli():

@@ -7,8 +7,8 @@ import pytest
 
 from maglev_core import load_vehicle_params
 from maglev_core.study.engine import LocalEngine, SerialEngine
-from maglev_core.study.robust import (UncertaintyError, clopper_pearson, load_uncertainty,
-                                local_elasticities, robust_study, uncertainty_from_dict)
+from maglev_core.study.robust import UncertaintyError, clopper_pearson, local_elasticities, robust_study
+from maglev_core.study.uncertainty import load_uncertainty, uncertainty_from_dict
 
 EXAMPLE = "config/uncertainty_tr08.yaml"
 

@@ -324,7 +324,8 @@ def cmd_robust(args):
     from dataclasses import replace
 
     from maglev_core.study.engine import MissingExtra
-    from maglev_core.study.robust import UncertaintyError, load_uncertainty, robust_study
+    from maglev_core.study.robust import UncertaintyError, robust_study
+    from maglev_core.study.uncertainty import load_uncertainty
     params = vehicle_params(args)
     for flag in ("plot", "sobol_plot", "tornado_plot"):
         path = getattr(args, flag)

@@ -11,7 +11,8 @@ from maglev_core.study.engine import SerialEngine
 from maglev_core.analysis.batch import solve_batch
 from maglev_core.modes import MODE_CODE
 from maglev_core.study.maps import MapSpec, compute_map
-from maglev_core.study.robust import robust_study, uncertainty_from_dict
+from maglev_core.study.robust import robust_study
+from maglev_core.study.uncertainty import uncertainty_from_dict
 
 
 @pytest.fixture(scope="module")
