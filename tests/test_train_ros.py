@@ -26,7 +26,8 @@ def _core_loop(steps, kmh, dz, gains=(1800.0, 200.0)):
     from maglev_core.model import Gains
     from maglev_core.model.params import load_vehicle_params
     from maglev_core.model.train import train_from
-    from maglev_core.model.train_plant import TrainPlant, static_train
+    from maglev_core.model.train import static_train
+    from maglev_core.model.train_plant import TrainPlant
     p = load_vehicle_params()
     tr = train_from(p, CARS)
     loads = [model.aero_load(p, kmh / 3.6, a, b) for a, b in CARS]

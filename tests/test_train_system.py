@@ -105,7 +105,7 @@ def test_the_static_train_is_the_one_the_analysis_linearises_about():
     from maglev_core import model
     from maglev_core.model.params import load_vehicle_params
     from maglev_core.model.train import train_from
-    from maglev_core.model.train_plant import static_train
+    from maglev_core.model.train import static_train
     p = load_vehicle_params()
     tr = train_from(p, [(0.6, 1.0), (0.1, 0.035), (0.35, 0.78)])
     v = 150.0

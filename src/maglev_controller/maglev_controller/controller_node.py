@@ -303,7 +303,7 @@ class ControllerIO:
         first)."""
         if self.train is None:
             return loads[0]
-        from maglev_core.model.train_plant import static_train
+        from maglev_core.model.train import static_train
         return static_train(self.params, self.train, loads)[1][self.car - 1]
 
     @property

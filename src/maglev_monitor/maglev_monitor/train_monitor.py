@@ -22,7 +22,7 @@ from maglev_core.analysis.train import magnet_names, train_critical_speed, train
 from maglev_core.model import AeroLoad, simplify_gains
 from maglev_core.model.params import VehicleParams
 from maglev_core.model.train import train_from
-from maglev_core.model.train_plant import static_train
+from maglev_core.model.train import static_train
 from maglev_core.modes import MAGNET_LOCK, STABLE
 from maglev_monitor.monitor_core import StabilityMonitor
 

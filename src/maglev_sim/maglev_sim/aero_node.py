@@ -59,9 +59,11 @@ class AeroNode(Node):
                               f"({len(P['cars_cl'])} vs {len(P['cars_cth'])})")
         if len(P["cars_cl"]) > contract.MAX_CARS:
             raise MaglevError(f"parameter cars_cl: {len(P['cars_cl'])} cars, at most {contract.MAX_CARS}")
-        bad = [v for v in list(P["cars_cl"]) + list(P["cars_cth"]) if not -100.0 <= v <= 100.0]
-        if bad:
-            raise MaglevError(f"parameters cars_cl, cars_cth: {bad[0]!r} is not a coefficient in [-100, 100]")
+        for name, single in (("cars_cl", "cl"), ("cars_cth", "cth")):
+            for i, v in enumerate(P[name]):
+                _, why = AERO[single].problem(v)      # each car's coefficient as the lone car's
+                if why:
+                    raise MaglevError(f"parameter {name}[{i}] (car {i + 1}): {why}")
         #: (C_L, C_theta) of each car: the lone car's (cl, cth; or a one-car cars_cl), or the train's
         self.coefficients = (list(zip(P["cars_cl"], P["cars_cth"])) if P["cars_cl"]
                              else [(self.cl, self.cth)])

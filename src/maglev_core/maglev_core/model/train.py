@@ -30,7 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from maglev_core.errors import ParameterError
-from maglev_core.model.equilibrium import aero_load, equilibrium, equilibrium_forces, linearisation_constants
+from maglev_core.model.equilibrium import (AeroLoad, aero_load, equilibrium, equilibrium_forces,
+                                          linearisation_constants)
 from maglev_core.model.gains import simplify_gains
 from maglev_core.model.params import N_DOF, N_MAGNETS, N_STATES, VehicleParams
 from maglev_core.model.statespace import reduced_feedback, reduced_open_loop, state_space, structure
@@ -100,8 +101,14 @@ class Train:
         f = np.empty(2 * n)            # generalised forces on (z_i, theta_i), down and front-down +
         f[0::2] = [-c[0] * params.A_v * dynamic_pressure for c in self.cars]
         f[1::2] = [c[1] * params.A_v * params.L_ref * dynamic_pressure for c in self.cars]
-        K = np.kron(np.eye(n), structure(params).Ks[:2, :2]) + self.coupler_matrices()[0]
-        return np.linalg.solve(K, f)
+        return self.static_bodies(params, f)
+
+    def static_bodies(self, params: VehicleParams, forces) -> np.ndarray:
+        """(2N,): the car bodies' static (z_i, theta_i) under generalised forces ``forces`` (2N,;
+        down and front-down +) on them, their secondary springs (frames at the nominal gap) and
+        the couplers: the one static solve of the train."""
+        K = np.kron(np.eye(self.n_cars), structure(params).Ks[:2, :2]) + self.coupler_matrices()[0]
+        return np.linalg.solve(K, forces)
 
     def coupler_terms(self, params: VehicleParams, offsets, pos, vel) -> tuple:
         """The couplers' forces in a loop matrix: ``((index, value), (index, value))``, the
@@ -122,6 +129,25 @@ class Train:
     def loads(self, params: VehicleParams, speed_mps: float) -> list:
         """Each car's effective load (AeroLoad) at a speed."""
         return [aero_load(params, speed_mps, float(a), float(b)) for a, b in self.effective_coefficients(params)]
+
+
+def static_train(params: VehicleParams, train: Train, loads) -> tuple:
+    """``(body, effective_loads)`` of a train at rest under each car's real load ``loads``
+    (AeroLoad, car 1 first): the car bodies' static (z_i, theta_i) (2N,; m, rad, down and
+    front-down +) where the secondary springs and the couplers balance the loads
+    (:meth:`Train.static_bodies`), and each car's load plus what the couplers exert on its body
+    there: the load its magnets carry at the train's equilibrium (what the loop is linearised
+    about, and what a frame controller's feedforward R I0 must hold)."""
+    loads = list(loads)
+    n = train.n_cars
+    if len(loads) != n:
+        raise ValueError(f"{len(loads)} loads for a train of {n} cars")
+    f = np.empty(2 * n)                # generalised forces on (z_i, theta_i), down and front-down +
+    f[0::2] = [-ld.lift for ld in loads]
+    f[1::2] = [ld.moment for ld in loads]
+    body = train.static_bodies(params, f)
+    fc = -train.coupler_matrices()[0] @ body   # what the couplers exert on each body
+    return body, [AeroLoad(ld.lift - fc[2 * i], ld.moment + fc[2 * i + 1]) for i, ld in enumerate(loads)]
 
 
 def train_from(params: VehicleParams, cars, coupler_stiffness=None, coupler_damping=None) -> Train:

@@ -23,29 +23,9 @@ from maglev_core import model
 from maglev_core.model.params import VehicleParams
 from maglev_core.model.plant import (CONTACT_SUBSTEPS, CONTACT_ZONE, FORCE_GAP_FLOOR, STOP_DAMPING,
                                      STOP_STIFFNESS, STOP_TOLERANCE_M, NonlinearPlant)
-from maglev_core.model.train import Train
+from maglev_core.model.train import Train, static_train
 
 _N = 2 * model.N_DOF + model.N_MAGNETS        # 36 packed states per car: q, q', I
-
-
-def static_train(params: VehicleParams, train: Train, loads) -> tuple:
-    """``(body, effective_loads)`` of a train at rest under each car's real load ``loads``
-    (AeroLoad, car 1 first): the car bodies' static (z_i, theta_i) (2N,; m, rad, down and
-    front-down +) where the secondary springs (frames at the nominal gap) and the couplers balance
-    the loads, and each car's load plus what the couplers exert on its body there: the load its
-    magnets carry at the train's equilibrium (what the loop is linearised about, and what a frame
-    controller's feedforward R I0 must hold)."""
-    loads = list(loads)
-    n = train.n_cars
-    if len(loads) != n:
-        raise ValueError(f"{len(loads)} loads for a train of {n} cars")
-    f = np.empty(2 * n)                # generalised forces on (z_i, theta_i), down and front-down +
-    f[0::2] = [-ld.lift for ld in loads]
-    f[1::2] = [ld.moment for ld in loads]
-    Kc = train.coupler_matrices()[0]
-    body = np.linalg.solve(np.kron(np.eye(n), model.structure(params).Ks[:2, :2]) + Kc, f)
-    fc = -Kc @ body                    # what the couplers exert on each body (down, front-down +)
-    return body, [model.AeroLoad(ld.lift - fc[2 * i], ld.moment + fc[2 * i + 1]) for i, ld in enumerate(loads)]
 
 
 class TrainPlant:
