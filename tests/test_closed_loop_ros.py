@@ -107,7 +107,7 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
     latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pubs = {j: node.create_publisher(JointState, f"/maglev/frame{j}/voltage", qos) for j in range(1, 5)}
-    state = {"lift": 0.0, "n": 0}
+    state = {"lift": 0.0, "n": 0, "last": None}
 
     def on_aero(m):
         state["lift"] = m.wrench.force.z
@@ -116,11 +116,15 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
         force = WEIGHT - state["lift"] / 16                  # Eq. 13 with lift only
         i0 = 2 * DELTA0 / TURNS * math.sqrt(force / (MU0 * AREA))
         idx = {n: i for i, n in enumerate(m.name)}
-        state["n"] += 1
+        stamp = (m.header.stamp.sec, m.header.stamp.nanosec)
+        first = stamp != state["last"]      # a step said again (a stall) is answered, not spoilt
+        if first:
+            state["n"] += 1                  # steps, not messages: n = k + 1
+            state["last"] = stamp
         for j in range(1, 5):
             names = [f"f{j}m{k}" for k in range(1, 5)]
             v = [R * i0 + KP * (m.position[idx[n]] - DELTA0) + KD * m.velocity[idx[n]] for n in names]
-            if BAD and state["n"] in (5, 6, 7, 8) and j == 2:
+            if BAD and first and state["n"] in (5, 6, 7, 8) and j == 2:
                 junk = JointState(name=names, effort=v)
                 junk.header.stamp.sec = m.header.stamp.sec       # a copy: m's stamp stays intact
                 junk.header.stamp.nanosec = m.header.stamp.nanosec
@@ -133,8 +137,10 @@ EXTERNAL_CONTROLLER = textwrap.dedent('''
                 elif state["n"] == 7:
                     junk.name = ["f2m1", "f2m2", "f2m3", "bogus"]
                 else:
-                    junk.header.stamp.sec = 0
-                    junk.header.stamp.nanosec = 0   # a stale stamp
+                    # a stale stamp: 1 ns before this step's, so never the stamp of a step the
+                    # plant said twice (a late second answer to one is not an error)
+                    ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec - 1
+                    junk.header.stamp.sec, junk.header.stamp.nanosec = divmod(ns, 10**9)
                 pubs[j].publish(junk)
             out = JointState(name=names, effort=v)
             out.header = m.header          # the gaps' header: its stamp and the run identity

@@ -49,6 +49,10 @@ ACK_WINDOW_STEPS = contract.ACK_WINDOW_STEPS
 AERO_LEAD_PERIODS = contract.AERO_LEAD_PERIODS
 #: the plant may run this far ahead of the wall clock before it sleeps (s)
 PACE_SLACK_S = 0.005
+#: step 0 waits until what the graph shows of the step's streams has not changed for this long
+#: (wall s): one participant's endpoints are discovered one by one, and a subscription not yet
+#: listed is one nobody waits for (a recorder missing a train's first steps of some frames)
+GRAPH_SETTLE_S = 0.3
 
 
 class StepTimeout(MaglevError, RuntimeError):
@@ -383,6 +387,7 @@ class StepServer:
         self.ack_wait_s = 0.0
         self.ack_waits = []        # the first waits longer than PACE_SLACK_S: (sim t, wall s)
         self.graph_errors = 0
+        self._graph_seen = None    # (what the graph showed of the step's streams, since when)
         self._gaps_bytes = None
         self.on_inputs = None      # the plant's drain of its own inputs (called with progress)
         self.stop = lambda: False  # whether the run is to end (ros_node.stop_requested)
@@ -639,10 +644,12 @@ class StepServer:
         pubs = dict(step_publishers)
         if self._cohost_voltage_pubs is not None:
             pubs.update({self.v_topics[j]: p for j, p in self._cohost_voltage_pubs().items()})
+        seen = [tuple(sorted(acking))]
         for topic, pub in pubs.items():
             infos = self._graph(self.io.get_subscriptions_info_by_topic, topic)
             if infos is None:
                 return out + ["the graph could not be read"]
+            seen.append((topic, pub.get_subscription_count(), tuple(sorted(i.node_name for i in infos))))
             subs = {n for i in infos for n in (i.node_name, owner_name(i.node_name))}
             named = [a for a in self.ack_from if a in subs]
             if topic in self.gaps_topics:
@@ -659,6 +666,12 @@ class StepServer:
             if have < need:
                 out.append(f"{topic}: {have} matched subscriptions, expected {need} "
                            f"({', '.join(named) or 'an answering participant'})")
+        now = time.monotonic()
+        if self._graph_seen is None or self._graph_seen[0] != seen:
+            self._graph_seen = (seen, now)
+        if not out and now - self._graph_seen[1] < GRAPH_SETTLE_S:
+            out.append(f"the graph of the step's streams changed {now - self._graph_seen[1]:.2f} s ago "
+                       f"(waiting {GRAPH_SETTLE_S:g} s for it to settle)")
         return out
 
     def destroy(self):

@@ -151,8 +151,7 @@ class RecorderNode(Node):
             raise RecorderError(str(exc)) from None
         self.run = self.fixed_run or None   # the run recorded (None: everything, until declared)
         self._frame_block = None
-        self.ack = lockstep.Acknowledger(self, period_s=P["ack_period_s"], run=self.fixed_run)
-        self._set_run(self.run)
+        self.ack = None           # created after the contract's subscriptions (below)
         self.io = io_node(self)
         self.rejects = Rejects(self.get_logger())
         self.topics = {}          # fully qualified name -> _Topic
@@ -183,6 +182,10 @@ class RecorderNode(Node):
             self._subscribe(name, type_name, self._contract_request(cls, name), cls)
             if name in self.topics:
                 self.topics[name].contract = True
+        # the acknowledgement publisher last: a plant that sees it on the graph has been told of
+        # every subscription made before it (one participant's entities come in one message)
+        self.ack = lockstep.Acknowledger(self, period_s=P["ack_period_s"], run=self.fixed_run)
+        self._set_run(self.run)
         self._rebuild_loop()
         self._lower_main_thread()
         self.get_logger().info(f"recording to {self.writer.path} ({len(self.topics)} topics so far)")
@@ -255,7 +258,7 @@ class RecorderNode(Node):
         self.run = run
         self._frame_block = None if run is None else (
             _struct.pack("<I", len(run.encode()) + 1) + run.encode() + b"\0")
-        if run is not None:
+        if run is not None and self.ack is not None:
             self.ack.set_run(run)
 
     def _ours(self, t: _Topic, data) -> bool:
