@@ -30,6 +30,7 @@
     guideway_max_speed_mps: 200.0  # fastest speed of the run: how much guideway to tabulate (m/s); [0.0, 10000]
     guideway_duration_s: 60.0  # length of the run: how much guideway to tabulate (s); [0.0, 1000000000]
     publish_car_body: false  # publish /maglev/car_body every step (always with a guideway); true | false
+    aero_events: false  # add the aero node's event increments (/maglev/aero_event, each car's) to the load: every step also waits for them (a scenario with aero.events); true | false
     run_id: ""  # this run's identity, carried by every message of the run (letters, digits, _ and -; "" = a fresh random one); text
 /**/maglev_aero:
   ros__parameters:
@@ -43,6 +44,7 @@
     table_kmh: [0.0, 0.0]  # table: speeds at table_t_s (km/h); list of numbers
     cl: 0.6  # launch demo (default 0.0); lift coefficient C_L (up +); [-100.0, 100.0]
     cth: 0.0  # pitching-moment coefficient C_theta; [-100.0, 100.0]
+    events_json: ""  # unsteady aerodynamic events (a JSON list of {preset, t0, car} or {shape, dcl, dcth, tau, t0, car}, docs/events.md): their load increments go out on /maglev/aero_event with each sample; "" = none; text
     publish_rate_hz: 100.0  # samples per second of sim time (Hz); (0.0, 100000]
     lead_periods: 5  # samples published ahead of the latest /clock; [1, 100000]
     batch_period_s: 0.005  # nap after reading /clock (at most a quarter of the lead at the measured rate) (s (wall)); [0.0, 1.0]

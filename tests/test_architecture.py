@@ -135,7 +135,10 @@ CORE_ROOMS = {
     "errors": set(), "modes": set(), "blas": set(), "files": set(), "jsonio": set(),
     "speed": {"errors"},
     "model": {"errors", "files", "ride"},   # model.plant: the guideway signal under each magnet
-    "analysis": {"model", "modes", "errors", "jsonio", "plot", "ride"},  # analysis.records: ride indices of a log
+    "laws": {"model"},                      # the frame laws the controller nodes run
+    # analysis.records: ride indices of a log; analysis.event: the frame laws close the
+    # nonlinear plant as the controller nodes do
+    "analysis": {"model", "modes", "errors", "jsonio", "plot", "ride", "laws"},
     "ride": {"model", "analysis", "plot", "blas", "errors", "files"},
     "study": {"analysis", "model", "modes", "blas", "errors", "files", "plot"},
     "plot": {"modes", "model"},

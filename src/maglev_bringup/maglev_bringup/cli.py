@@ -7,6 +7,7 @@ tables     the paper's Tables 1 and 2
 sweep      critical speed versus one gain or the control rate
 locus      closed-loop eigenvalues versus speed (root locus, Fig. 2)
 response   linear time history of the gaps after the paper's disturbance
+event      response to an unsteady aerodynamic event (smallest gap, verdict, --survive)
 run        run a scenario: plant, aero and controller nodes over ROS 2
 """
 from __future__ import annotations
@@ -25,7 +26,8 @@ from maglev_bringup.cli_common import (EXIT_ERROR, EXIT_USAGE, CliError, Parser,
 
 #: modules adding subcommands (``register(sub)``); they take the shared helpers from
 #: :mod:`maglev_bringup.cli_common`
-EXTENSIONS = ("maglev_bringup.cli_ride", "maglev_bringup.cli_history", "maglev_bringup.cli_study")
+EXTENSIONS = ("maglev_bringup.cli_ride", "maglev_bringup.cli_history", "maglev_bringup.cli_study",
+              "maglev_bringup.cli_event")
 
 
 def add_train(p):

@@ -201,12 +201,38 @@ def predict(sc: Scenario, params) -> dict:
     s = CriticalSpeedSolver(params)
     sampled = s.critical_speed(sc.cl, sc.cth, g, sc.control_rate_hz, sc.delay_samples)
     cont = s.critical_speed(sc.cl, sc.cth, g, None)
-    return {"predicted_critical_speed_kmh": sampled.critical_speed_kmh,
+    out = {}
+    if sc.events:
+        out["predicted_transient"] = predict_transient(sc, params)
+    return {**out, "predicted_critical_speed_kmh": sampled.critical_speed_kmh,
             "predicted_mode": sampled.mode,
             "predicted_criterion": sampled.criterion,
             "predicted_eigenvalue": None if sampled.eigenvalue is None else sampled.eigenvalue.to_dict(),
             "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
             "predicted_continuous_mode": cont.mode}
+
+
+def predict_transient(sc: Scenario, params) -> dict:
+    """The core's response to the scenario's events (maglev_core.analysis.event): the loop that
+    runs (its plant model, control rate, delay, substeps, the initial disturbance) at the
+    scenario's constant speed; for another speed profile, why there is none."""
+    from maglev_core.analysis.event import event_response
+    from maglev_core.model import Gains
+    if sc.speed.profile != "constant":
+        return {"note": "the core predicts an event at one speed: a constant speed profile only"}
+    if not isinstance(sc.gains, Gains):
+        return {"note": "the core's nonlinear event response takes uniform gains"}
+    try:
+        r = event_response(params, sc.speed.kmh, sc.cl, sc.cth, sc.gains, sc.events,
+                           control_rate_hz=sc.control_rate_hz, delay_samples=sc.delay_samples,
+                           plant=sc.plant_model, duration_s=sc.duration_s, substeps=sc.substeps,
+                           initial={f"z_b{sc.disturbance_frame}": sc.disturbance_dz_m}
+                           if sc.disturbance_dz_m else None, load_rate_hz=sc.aero_rate_hz)
+    except (ValueError, MaglevError) as exc:
+        return {"note": f"no prediction: {exc}"}
+    keep = ("min_gap_mm", "max_gap_mm", "worst_magnet", "worst_magnet_name", "t_min_gap_s",
+            "max_abs_current_change_a", "max_abs_voltage_change_v", "verdict", "limits_reached")
+    return {k: v for k, v in r.summary().items() if k in keep}
 
 
 def _predict_train(sc: Scenario, params, gains) -> dict:
@@ -474,6 +500,9 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
         obs["final_speed_kmh"] = float(speed[-1] * 3.6)
         obs["max_gap_deviation_m"] = float(np.max(np.abs(gaps - params.delta0)))
         summary["observed"] = obs
+        from maglev_core.analysis.event import gap_transient
+        summary["transient"] = gap_transient(t, gaps, meta["names"], params.min_allowed_gap,
+                                             meta.get("limits_reached", []))
     return summary
 
 
@@ -568,6 +597,13 @@ def format_summary(s: dict) -> str:
              f"  observed: {o.get('verdict')} (growth {f(o.get('growth_rate_per_s'), '{:+.4f}')} 1/s, "
              f"{f(o.get('frequency_hz'), '{:.2f}')} Hz)"
              + (f", final speed {o['final_speed_kmh']:.1f} km/h" if o.get("final_speed_kmh") is not None else "")]
+    tr = s.get("transient")
+    if tr:
+        pt = s.get("predicted_transient") or {}
+        lines.append(f"  smallest gap: {tr['min_gap_mm']:.3f} mm at {tr['worst_magnet_name']}, "
+                     f"t = {tr['t_min_gap_s']:.3f} s: {tr['verdict'].replace('_', ' ')} (allowed "
+                     f"{tr['min_allowed_gap_mm']:g} mm)"
+                     + (f"; predicted {pt['min_gap_mm']:.3f} mm" if "min_gap_mm" in pt else ""))
     if s.get("failure_mode"):
         lines.append(f"  monitor: {s['failure_mode']} at {f(s['failure_speed_kmh'])} km/h")
     rej = s.get("rejected_messages") or {}

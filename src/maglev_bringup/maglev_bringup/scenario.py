@@ -7,7 +7,8 @@ Example (all keys; see config/scenarios/ and the README)::
     vehicle: vehicle_tr08.yaml        # optional: parameter file (relative to config/)
     plant: {model: nonlinear, mode: lockstep, substeps: 1, stop_on_lock_s: 0.5}
     speed: {profile: ramp, from_kmh: 400, to_kmh: 560, rate_kmh_per_s: 8}
-    aero: {cl: 0.6, cth: 0.0, publish_rate_hz: 100}
+    aero: {cl: 0.6, cth: 0.0, publish_rate_hz: 100,
+           events: [{preset: passing_train, t0: 1.0}]}   # optional: unsteady events (docs/events.md)
     controller: {type: pd, kp: 1800, kd: 200, ki: 0, delay_samples: 0,
                  frames: [{kp: 1800, kd: 200}, {kp: 1800, kd: 200}, {kp: 1400, kd: 160},
                           {kp: 1400, kd: 160}]}       # optional: per-frame gains
@@ -113,6 +114,8 @@ class Scenario:
     cars: tuple | None = None
     #: the car of the initial disturbance (a train)
     disturbance_car: int = 1
+    #: ``aero.events``: unsteady aerodynamic events (maglev_core.model.events.AeroEvent)
+    events: tuple = ()
 
     @property
     def n_cars(self) -> int:
@@ -221,10 +224,11 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     sp = speed_profile(prof, points=speed.get("points") or (), where=f"{src}: speed", **values)
 
     aero = _section(data, "aero", src)
-    _check_keys(aero, {"cl", "cth", "publish_rate_hz"}, src, "aero.")
+    _check_keys(aero, {"cl", "cth", "publish_rate_hz", "events"}, src, "aero.")
     cl = _param(aero, "cl", src, "aero.")
     cth = _param(aero, "cth", src, "aero.")
     aero_rate = _param(aero, "publish_rate_hz", src, "aero.")
+    events = _events(aero, src)
 
     ctl = _section(data, "controller", src)
     _check_keys(ctl, {"type", "kp", "kd", "ki", "delay_samples", "frames", "process"}, src, "controller.")
@@ -289,6 +293,10 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     mon_params = {k: _param(monitor, k, src, "monitor.")
                   for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
     cars, dist_car = _train(data, src, aero, plant, guideway_spec)
+    n_cars = 1 if cars is None else len(cars)
+    for i, e in enumerate(events):
+        if e.car > n_cars:
+            raise _err(src, f"aero.events[{i}].car", f"car {e.car}, but the run has {n_cars} car(s)")
     return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
@@ -299,7 +307,25 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     monitor_params=mon_params, source=src, frame_gains=frame_gains,
                     delay_samples=delay, controller_process=cprocess,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)},
-                    guideway=guideway_spec, cars=cars, disturbance_car=dist_car)
+                    guideway=guideway_spec, cars=cars, disturbance_car=dist_car, events=events)
+
+
+def _events(aero, src) -> tuple:
+    """``aero.events``: the unsteady events (maglev_core.model.events), checked as the aero node
+    takes them (its ``events_json``)."""
+    if "events" not in aero:
+        return ()
+    from maglev_core.errors import EventError
+    from maglev_core.model.events import event_from_dict, events_from_json, events_to_json
+    raw = aero["events"]
+    if not isinstance(raw, list) or not raw:
+        raise _err(src, "aero.events", f"expected a non-empty list of events, got {raw!r}")
+    try:
+        events = tuple(event_from_dict(d, f"aero.events[{i}]") for i, d in enumerate(raw))
+        events_from_json(events_to_json(events), n_cars=max(e.car for e in events), where="aero.events")
+    except EventError as exc:
+        raise ScenarioError(f"{src}: {exc}") from None
+    return events
 
 
 def _train(data, src, aero, plant, guideway_spec):
@@ -372,9 +398,6 @@ def _coef(c, key, src, i):
 def load_scenario(path) -> Scenario:
     path = Path(path)
     text = read_text(path, "scenario file", ScenarioError)
-    import yaml
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML ({exc})") from None
+    from maglev_core.files import load_yaml
+    data = load_yaml(text, path, "scenario file", ScenarioError)
     return scenario_from_dict(data, source=str(path))

@@ -87,6 +87,9 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     else:
         aero["table_t_s"] = [p[0] for p in sp.points]
         aero["table_kmh"] = [p[1] for p in sp.points]
+    if getattr(sc, "events", ()):
+        from maglev_core.model.events import events_to_json
+        aero["events_json"] = events_to_json(sc.events)
     nodes["aero"] = ("aero", "maglev_aero", aero)
     delay = int(getattr(sc, "delay_samples", 0) or 0)
     frame_gains = getattr(sc, "frame_gains", None)
@@ -114,6 +117,8 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
              "real_time_factor": float(sc.real_time_factor), "delay_samples": delay}
     if n_cars > 1:
         plant.update(n_cars=n_cars, disturbance_car=int(sc.disturbance_car))
+    if getattr(sc, "events", ()):
+        plant["aero_events"] = True
     if getattr(sc, "guideway", None) is not None:
         from maglev_core.ride import guideway
         plant["guideway_json"] = guideway.spec_to_json(sc.guideway)

@@ -40,3 +40,7 @@ class UncertaintyError(MaglevError, ValueError):
 
 class MissingExtra(MaglevError, ImportError):
     """An optional dependency of a study is not installed; the message names the extra."""
+
+
+class EventError(MaglevError, ValueError):
+    """An unsteady aerodynamic event that cannot be built; the message names the field and value."""

@@ -49,3 +49,34 @@ def output_folder(path, error, flag: str = "--out") -> Path:
     except OSError as exc:
         raise error(f"{flag} {out}: cannot create the folder ({exc.strerror})") from None
     return out
+
+
+def load_yaml(text: str, path, what: str, error):
+    """The YAML document ``text`` (of ``path``, a ``what``) with safe types only; a key given
+    twice in one mapping is an error naming it and its line (YAML would keep the last one
+    silently, so a file that says a value twice says nothing for sure)."""
+    import yaml
+    base = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+    class _Loader(base):  # noqa: D401 - a loader that refuses duplicate keys
+        pass
+
+    def mapping(loader, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            try:
+                hash(key)
+            except TypeError:
+                continue          # the base constructor says what is wrong with it
+            if key in seen:
+                raise error(f"{path}: key {key!r} is given twice in one mapping (lines "
+                            f"{seen[key] + 1} and {key_node.start_mark.line + 1}) of this {what}")
+            seen[key] = key_node.start_mark.line
+        return base.construct_mapping(loader, node, deep=deep)
+
+    _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        raise error(f"{path}: not valid YAML ({exc})") from None

@@ -62,6 +62,11 @@ GAPS = "/maglev/gaps"
 CURRENTS = "/maglev/currents"
 AERO = "/maglev/aero"
 SPEED = "/maglev/speed"
+#: the increments of the load that unsteady aerodynamic events add (geometry_msgs/WrenchStamped:
+#: force.z = dF N, torque.y = dM N m, the sign of AERO), stamped like AERO and published with
+#: each of its samples when the scenario has events (docs/events.md): a disturbance the plant
+#: adds to the load; the controllers feed forward AERO only
+AERO_EVENT = "/maglev/aero_event"
 VOLTAGE_TEMPLATE = "/maglev/frame{j}/voltage"
 #: the guideway irregularity each magnet sees (docs/guideway.md), published by the plant each
 #: step when the scenario has a ``guideway``
@@ -94,6 +99,7 @@ TYPES = {
     GAPS: "sensor_msgs/msg/JointState",
     CURRENTS: "sensor_msgs/msg/JointState",
     AERO: "geometry_msgs/msg/WrenchStamped",
+    AERO_EVENT: "geometry_msgs/msg/WrenchStamped",
     SPEED: "geometry_msgs/msg/TwistStamped",
     GUIDEWAY: "sensor_msgs/msg/JointState",
     CAR_BODY: "sensor_msgs/msg/JointState",
@@ -140,6 +146,7 @@ QOS_CLASS = {
     "/maglev/currents": "sensor",
     "/maglev/frame{j}/voltage": "sensor",
     "/maglev/aero": "state",
+    "/maglev/aero_event": "state",
     "/maglev/speed": "state",
     "/maglev/guideway": "sensor",
     "/maglev/car_body": "sensor",
@@ -179,7 +186,7 @@ def qos_class(topic: str) -> str:
 
 
 #: the topics each car of a train has of its own (the rest are the train's)
-PER_CAR = (GAPS, CURRENTS, AERO, GUIDEWAY, CAR_BODY, VOLTAGE_TEMPLATE, GAINS_TEMPLATE)
+PER_CAR = (GAPS, CURRENTS, AERO, AERO_EVENT, GUIDEWAY, CAR_BODY, VOLTAGE_TEMPLATE, GAINS_TEMPLATE)
 
 
 def car_topic(topic: str, car: int = 0) -> str:

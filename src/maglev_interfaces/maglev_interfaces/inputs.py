@@ -28,19 +28,33 @@ class StampedInputs:
     #: than the aero node's lead, so the plant, waiting for it, is never held up for good)
     UNPAIRED_AFTER = 3
 
-    def __init__(self, rejects, ours, with_speed: bool = True, aero_topic: str = contract.AERO):
+    def __init__(self, rejects, ours, with_speed: bool = True, aero_topic: str = contract.AERO,
+                 event_topic: str | None = None):
         from maglev_core.model import AeroLoad
         self._AeroLoad = AeroLoad
         self.rejects, self.ours, self.with_speed = rejects, ours, with_speed
         #: the load's topic (a car's of a train: /maglev/car{i}/aero), as counts name it
         self.aero_topic = aero_topic
-        self.t, self.loads, self.speeds = [], [], []
-        self._load, self._speed = {}, {}
+        #: with events (the plant of a scenario with ``aero.events``): the increments'
+        #: topic, a third part of each sample; :attr:`loads` then hold the load acting (the
+        #: steady load plus the events') and :attr:`events` the increments
+        self.event_topic = event_topic
+        self.with_event = event_topic is not None
+        self.reset()
         self.horizon_ns = int(contract.INPUT_HORIZON_S * 1e9)
 
     def reset(self):
-        self.t, self.loads, self.speeds = [], [], []
-        self._load, self._speed = {}, {}
+        self.t, self.loads, self.speeds, self.events = [], [], [], []
+        self._load, self._speed, self._event = {}, {}, {}
+
+    def _parts(self):
+        """The pending parts of a sample that must all be there: (topic, stamp -> value)."""
+        parts = [(self.aero_topic, self._load)]
+        if self.with_speed:
+            parts.append((contract.SPEED, self._speed))
+        if self.with_event:
+            parts.append((self.event_topic, self._event))
+        return parts
 
     def _stamp_ok(self, topic, t, now_ns) -> bool:
         if self.t and t <= self.t[-1]:
@@ -74,6 +88,22 @@ class StampedInputs:
         self._load[t] = self._AeroLoad(float(lift), float(mom))
         self._commit()
 
+    def add_event(self, m, now_ns: int):
+        """An event increment (``event_topic``): force.z = dF, torque.y = dM."""
+        topic = self.event_topic
+        if not self.ours(m.header.frame_id):
+            self.rejects.ignore(topic, "another run", repr(m.header.frame_id))
+            return
+        lift, mom = m.wrench.force.z, m.wrench.torque.y
+        t = stamp_to_ns(m.header.stamp)
+        if not (math.isfinite(lift) and math.isfinite(mom)):
+            self.rejects.reject(topic, "non-finite value", f"lift={lift}, moment={mom}")
+            return
+        if not self._stamp_ok(topic, t, now_ns):
+            return
+        self._event[t] = self._AeroLoad(float(lift), float(mom))
+        self._commit()
+
     def add_speed(self, m, now_ns: int):
         if not self.ours(m.header.frame_id):
             self.rejects.ignore(contract.SPEED, "another run", repr(m.header.frame_id))
@@ -89,31 +119,36 @@ class StampedInputs:
         self._commit()
 
     def _commit(self):
-        """Move the pending stamps to the samples held, in stamp order. The two topics arrive
+        """Move the pending stamps to the samples held, in stamp order. The topics arrive
         independently, so a later stamp complete first waits for the earliest; an earliest stamp
-        still missing a half when :data:`UNPAIRED_AFTER` later ones are complete will not be
-        completed (its half was rejected, or lost): it is dropped and counted."""
-        load, speed = self._load, self._speed
+        still missing a part when :data:`UNPAIRED_AFTER` later ones are complete will not be
+        completed (its part was rejected, or lost): it is dropped and counted."""
+        parts = self._parts()
+        load = self._load
         while load:
-            t = min(load) if not self.with_speed else min(min(load), min(speed, default=math.inf))
-            if t in load and (not self.with_speed or t in speed):
-                v = speed.pop(t, 0.0)
+            t = min(min(d, default=math.inf) for _, d in parts)
+            if all(t in d for _, d in parts):
                 x = load.pop(t)
+                v = self._speed.pop(t, 0.0)
+                e = self._event.pop(t, None)
                 if not self.t or t > self.t[-1]:
                     self.t.append(t)
+                    if e is not None:
+                        x = self._AeroLoad(x.lift + e.lift, x.moment + e.moment)
                     self.loads.append(x)
                     self.speeds.append(v)
+                    self.events.append(e)
                 continue
-            later = sum(1 for u in load if u > t and u in speed)
+            later = sum(1 for u in load if u > t and all(u in d for _, d in parts))
             if later < self.UNPAIRED_AFTER:
-                break                               # waiting for its other half
-            topic = contract.SPEED if t in load else self.aero_topic
-            load.pop(t, None)
-            speed.pop(t, None)
-            self.rejects.reject(topic, "sample without its pair",
-                                f"stamp {t * 1e-9:.6f} s: no {topic} of that stamp")
-        for d in (load, speed):
-            if len(d) > self.MAX_PENDING:        # halves that never pair (a broken publisher)
+                break                               # waiting for its other part(s)
+            missing = [topic for topic, d in parts if t not in d]
+            for _, d in parts:
+                d.pop(t, None)
+            self.rejects.reject(missing[0], "sample without its pair",
+                                f"stamp {t * 1e-9:.6f} s: no {missing[0]} of that stamp")
+        for _, d in parts:
+            if len(d) > self.MAX_PENDING:        # parts that never pair (a broken publisher)
                 for t in sorted(d)[: len(d) - self.MAX_PENDING]:
                     del d[t]
 
@@ -130,7 +165,7 @@ class StampedInputs:
     def forget_before(self, i: int) -> int:
         """Drop the samples before index ``i`` (they can no longer apply); the new index of ``i``."""
         if i > 512:
-            del self.t[:i], self.loads[:i], self.speeds[:i]
+            del self.t[:i], self.loads[:i], self.speeds[:i], self.events[:i]
             return 0
         return i
 
@@ -141,8 +176,9 @@ class CarInputs:
     run's one speed, a :class:`StampedInputs` per car (``cars``). A sim time's inputs are known
     once every car's are; :meth:`at` gives the sample of each car applying then."""
 
-    def __init__(self, rejects, ours, aero_topics, with_speed: bool = True):
-        self.cars = [StampedInputs(rejects, ours, with_speed, t) for t in aero_topics]
+    def __init__(self, rejects, ours, aero_topics, with_speed: bool = True, event_topics=None):
+        ev = event_topics if event_topics is not None else [None] * len(aero_topics)
+        self.cars = [StampedInputs(rejects, ours, with_speed, t, e) for t, e in zip(aero_topics, ev)]
 
     def reset(self):
         for c in self.cars:
@@ -156,6 +192,10 @@ class CarInputs:
     def add_load(self, n: int, m, now_ns: int):
         """A load of car ``n`` (0-based: the order of ``aero_topics``)."""
         self.cars[n].add_load(m, now_ns)
+
+    def add_event(self, n: int, m, now_ns: int):
+        """An event increment of car ``n`` (0-based)."""
+        self.cars[n].add_event(m, now_ns)
 
     def known(self, t_ns: int) -> bool:
         return all(c.known(t_ns) for c in self.cars)

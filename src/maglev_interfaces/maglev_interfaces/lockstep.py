@@ -80,6 +80,9 @@ class LoopDeclaration:
     run: str = ""
     #: cars of the train (1: the lone car and its one-car topics)
     n_cars: int = contract.ONE_CAR
+    #: the plant adds the aero node's event increments (/maglev/aero_event) to the load; an aero
+    #: node with events publishes nothing to a plant that would not take them
+    aero_events: bool = False
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -102,8 +105,11 @@ class LoopDeclaration:
         if isinstance(n_cars, bool) or not isinstance(n_cars, int) or not 1 <= n_cars <= contract.MAX_CARS:
             raise ValueError(f"loop declaration: n_cars must be a whole number 1..{contract.MAX_CARS}, "
                              f"got {n_cars!r}")
+        events = d.get("aero_events", False)
+        if not isinstance(events, bool):
+            raise ValueError(f"loop declaration: aero_events must be true or false, got {events!r}")
         return cls(rate, delay, str(d.get("vehicle_file", "")), str(d.get("model", "")),
-                   str(d.get("node", "")), run, n_cars)
+                   str(d.get("node", "")), run, n_cars, events)
 
 
 def loop_publisher(node):

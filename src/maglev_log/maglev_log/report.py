@@ -44,7 +44,8 @@ def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None
     params = load_vehicle_params(vehicle_file)
     datas = load_logs(path, progress=progress, namespace=namespace, cars=None if car is None else [car])
     from maglev_core.ride.quality import point_positions
-    reps = [analyze(d, params.delta0, window_s=window_s, ride_points=point_positions(params)) for d in datas]
+    reps = [analyze(d, params.delta0, window_s=window_s, ride_points=point_positions(params),
+                    min_allowed_gap_m=params.min_allowed_gap) for d in datas]
     files = {}
     train = car is None and datas[0].car
     if plots:

@@ -22,6 +22,7 @@ from maglev_core.analysis.observe import MIN_AMPLITUDE_M, judge, trend_order
 from maglev_core.model.params import VehicleParams
 from maglev_core.modes import MAGNET_LOCK, STABLE
 from maglev_core.analysis.eigen import eigen_analysis
+from maglev_core.analysis.event import gap_verdict
 from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_monitor.monitor_params import MONITOR
 
@@ -58,6 +59,12 @@ class MonitorState:
     measured_frequency_hz: float | None = None
     disagreement: str | None = None
     first_failure: FirstFailure | None = None
+    #: the smallest measured gap so far (m), its magnet (name) and sim time (s), and the
+    #: transient verdict of it against the vehicle's allowed minimum (analysis.event.gap_verdict)
+    min_gap_m: float | None = None
+    min_gap_magnet: str | None = None
+    min_gap_time_s: float | None = None
+    transient_verdict: str | None = None
     #: a train's: the car and frame of the failure now, of the predicted one (None: the lone car)
     failure_car: int | None = None
     failure_frame: int | None = None
@@ -154,8 +161,18 @@ class StabilityMonitor:
                 self._buf_v.clear()
             else:
                 return                        # a re-published step
+        g = np.array(gaps, dtype=float)
         self._buf_t.append(float(t))
-        self._buf_g.append(np.array(gaps, dtype=float))
+        self._buf_g.append(g)
+        i = int(np.argmin(g))
+        s = self.state
+        if s.min_gap_m is None or g[i] < s.min_gap_m:
+            s.min_gap_m, s.min_gap_magnet, s.min_gap_time_s = float(g[i]), self.magnet_names[i], float(t)
+            verdict = gap_verdict(s.min_gap_m, self.params.min_allowed_gap)
+            if verdict != s.transient_verdict:
+                s.transient_verdict = verdict
+                if verdict != "clear":
+                    self._summarize()
         self._buf_v.append(self.speed_mps)
         while self._buf_t and self._buf_t[0] < t - self.window_s:
             self._buf_t.popleft()
@@ -292,6 +309,12 @@ class StabilityMonitor:
         elif meas_bad:
             s.level = ERROR
             parts.append(f"{s.measured_verdict.replace('_', ' ')} (measured)")
+        elif s.transient_verdict not in (None, "clear"):
+            s.level = ERROR
+            parts.append(f"gap margin violated: smallest gap {s.min_gap_m * 1e3:.2f} mm at "
+                         f"{s.min_gap_magnet}, t = {s.min_gap_time_s:.3f} s (allowed "
+                         f"{self.params.min_allowed_gap * 1e3:g} mm)"
+                         + ("; the magnet reached the stop" if s.transient_verdict == "contact" else ""))
         elif s.margin_kmh is not None and s.margin_kmh < self.warn_margin:
             s.level = WARN
             parts.append(f"{s.margin_kmh:.1f} km/h below the predicted "
@@ -341,6 +364,11 @@ class StabilityMonitor:
             "predicted_car": s.predicted_car, "predicted_frame": s.predicted_frame,
             "control_rate_hz": self.control_rate_hz,
             "delay_samples": self.delay_samples,
+            "min_gap_mm": None if s.min_gap_m is None else s.min_gap_m * 1e3,
+            "min_gap_magnet": s.min_gap_magnet, "min_gap_time_s": s.min_gap_time_s,
+            "min_allowed_gap_mm": self.params.min_allowed_gap * 1e3,
+            "transient_verdict": s.transient_verdict,
+            "gap_margin_violated": s.transient_verdict in ("margin_violated", "contact"),
             "gains": None if self.gains is None else (
                 gains_to_dict(self.gains) if not isinstance(self.gains, tuple)
                 else [gains_to_dict(g) for g in self.gains]),

@@ -10,7 +10,10 @@ N m), both stamped t_m with the run identity as frame_id (maglev_interfaces.iden
 node takes its time from this run's gaps, never from ``/clock``: another clock on the domain
 does not move it. A train (``cars_cl``, ``cars_cth``: one pair per car) gets each car's load
 on ``/maglev/car{i}/aero``, all of the stamps of the one ``/maglev/speed``, and the node takes
-its time from car 1's gaps. The plant and the controllers apply at step k the latest
+its time from car 1's gaps. With ``events_json`` (unsteady events, docs/events.md) each sample's
+load increments of the events go out on ``/maglev/aero_event`` (a train's, per car) just
+before its load, to a plant that declares it takes them (``aero_events``; to any other, nothing
+is published at all: a run never goes on without its events). The plant and the controllers apply at step k the latest
 sample stamped at or before t_k, and the plant does not step before it holds a sample
 stamped at or after t_k: the load takes effect at a stated sim time, not on arrival, and
 two runs of a scenario are identical.
@@ -33,6 +36,7 @@ from sensor_msgs.msg import JointState
 
 from maglev_core.errors import MaglevError
 from maglev_core.model import aero_load
+from maglev_core.model.events import event_coefficients, events_from_json
 from maglev_core.model.params import load_vehicle_params
 from maglev_core.speed import speed_profile
 from maglev_interfaces import contract, lockstep
@@ -69,6 +73,7 @@ class AeroNode(Node):
                              else [(self.cl, self.cth)])
         self.n_cars = len(self.coefficients)
         cars = contract.cars_of(self.n_cars)
+        self.events = events_from_json(P["events_json"], self.n_cars)
         self.period_ns = int(round(1e9 / P["publish_rate_hz"]))
         if P["lead_periods"] * self.period_ns > contract.INPUT_HORIZON_S * 1e9:
             raise MaglevError(f"parameters lead_periods and publish_rate_hz: a lead of {P['lead_periods']} "
@@ -79,6 +84,11 @@ class AeroNode(Node):
         pub = lambda t, m: self.create_publisher(m, contract.local(t), qos_for(t, "publisher"))  # noqa: E731
         self.pub_speed = pub(contract.SPEED, TwistStamped)
         self.pubs_aero = [pub(contract.car_topic(contract.AERO, i), WrenchStamped) for i in cars]
+        # the events' increments, per car: made when the plant declares that it takes them
+        self._event_topics = [contract.car_topic(contract.AERO_EVENT, i) for i in cars]
+        self._pub = pub
+        self.pubs_event = []
+        self.m_event = WrenchStamped()
         self.pub_diag = pub(contract.DIAGNOSTICS, DiagnosticArray)
         self.io = io_node(self)
         self.rejects = Rejects(self.get_logger())
@@ -108,6 +118,14 @@ class AeroNode(Node):
         set_stamp(self.m_speed.header.stamp, t_ns)
         set_stamp(self.m_aero.header.stamp, t_ns)
         self.pub_speed.publish(self.m_speed)     # first: a consumer pairs them by stamp
+        if self.pubs_event:                       # before the load: the load completes a sample
+            set_stamp(self.m_event.header.stamp, t_ns)
+            for car, pub in enumerate(self.pubs_event, start=1):
+                dcl, dcth = event_coefficients(self.events, t, car=car)
+                inc = aero_load(self.params, v, float(dcl), float(dcth))
+                self.m_event.wrench.force.z = inc.lift
+                self.m_event.wrench.torque.y = inc.moment
+                pub.publish(self.m_event)
         for pub, (cl, cth) in zip(self.pubs_aero, self.coefficients):
             load = aero_load(self.params, v, cl, cth)
             self.m_aero.wrench.force.z = load.lift
@@ -129,12 +147,22 @@ class AeroNode(Node):
             self.get_logger().error(f"the plant runs {decl.n_cars} cars, this node's cars_cl/cars_cth give "
                                     f"{self.n_cars}: nothing published")
             return False
+        if self.events and not decl.aero_events:
+            self.rejects.reject(contract.LOOP, "a plant that takes no events",
+                                "this node has events; the plant's aero_events is false")
+            self.get_logger().error(f"this node has {len(self.events)} event(s) but the plant does not add "
+                                    f"them to the load (its parameter aero_events is false): nothing "
+                                    "published, so no run goes on without its events")
+            return False
+        if decl.aero_events and not self.pubs_event:
+            self.pubs_event = [self._pub(t, WrenchStamped) for t in self._event_topics]
         run = decl.run
         if self.c_gaps is None or self.c_gaps.frame_id != run:
             if self.c_gaps is not None:
                 self.lead.next_m = 0          # a new run: its samples from t_0 again
             self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=run)
             self.m_speed.header.frame_id = self.m_aero.header.frame_id = run
+            self.m_event.header.frame_id = run
             if self.params is not None:
                 self.publish_until(0)
         try:
@@ -182,6 +210,7 @@ class AeroNode(Node):
         if self.rejects.total:
             msg += f"; rejected {self.rejects.total} messages"
         vals = {"samples_published": self.next_m, "lead_periods": self.lead.lead, "n_cars": self.n_cars,
+                "events": len(self.events),
                 "have_loop_declaration": self.params is not None,
                 "last_step_s": None if self.last_clock_ns is None else self.last_clock_ns * 1e-9,
                 "run_id": self.loop_decl.run or "", **self.rejects.diagnostic_values()}

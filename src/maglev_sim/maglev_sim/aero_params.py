@@ -18,6 +18,9 @@ AERO = ParameterTable("maglev_aero", [
     Param("cars_cl", "double_array", [], "a train: each car's C_L, car 1 first (one load per car on "
           "/maglev/car{i}/aero); empty = the lone car of cl and cth"),
     Param("cars_cth", "double_array", [], "a train: each car's C_theta (as many as cars_cl)"),
+    Param("events_json", "string", "", "unsteady aerodynamic events (a JSON list of {preset, t0, car} "
+          "or {shape, dcl, dcth, tau, t0, car}, docs/events.md): their load increments go out on "
+          "/maglev/aero_event with each sample; \"\" = none"),
     Param("publish_rate_hz", "double", 100.0, "samples per second of sim time", unit="Hz",
           range=(0.0, 1e5), exclusive_low=True),
     Param("lead_periods", "integer", contract.AERO_LEAD_PERIODS, "samples published ahead of "
@@ -25,4 +28,5 @@ AERO = ParameterTable("maglev_aero", [
     Param("batch_period_s", "double", 0.005, "nap after reading /clock (at most a quarter of the "
           "lead at the measured rate)", unit="s (wall)", range=(0.0, 1.0)),
     run_id_param(),
-], summary="publishes the speed and the steady aerodynamic load (Eq. 4), stamped ahead of /clock")
+], summary="publishes the speed, the steady aerodynamic load (Eq. 4) and the events' increments, "
+   "stamped ahead of /clock")

@@ -106,7 +106,9 @@ class PlantNode(Node):
         guideway_json = P["guideway_json"]
         self.add_on_set_parameters_callback(self._on_params)
         self.params = load_vehicle_params(self.vehicle_file or None)
-        opts = {"substeps": self.substeps} if self.model_kind == "nonlinear" else {}
+        # the chopper's limits of the vehicle file (none by default: every number as it was)
+        opts = ({"substeps": self.substeps, "voltage_limit": self.params.voltage_limit,
+                 "current_limit": self.params.current_limit} if self.model_kind == "nonlinear" else {})
         if self.n_cars > 1:
             self._check_train(P)
             from maglev_core.model.train import train_from
@@ -138,7 +140,7 @@ class PlantNode(Node):
         self.pub_loop = lockstep.loop_publisher(self)
         lockstep.publish_loop(self.pub_loop, lockstep.LoopDeclaration(
             self.rate, self.delay_samples, self.vehicle_file, self.model_kind, self.get_fully_qualified_name(),
-            self.run_id, self.n_cars))
+            self.run_id, self.n_cars, bool(P["aero_events"])))
         pub = lambda t: self.create_publisher(JointState if t != contract.CLOCK else Clock,  # noqa: E731
                                               contract.local(t), qos_for(t, "publisher"))
         # per car (one for the lone car): /maglev/gaps, /maglev/currents or /maglev/car{i}/...
@@ -156,13 +158,20 @@ class PlantNode(Node):
         self.subs_aero = [self.io.create_subscription(WrenchStamped, contract.local(t), noop,
                                                       qos_for(t, "lockstep")) for t in self.aero_topics]
         self.sub_aero = self.subs_aero[0]
+        # unsteady events: their load increments, a third part of each stamped sample
+        self.event_topics = ([contract.car_topic(contract.AERO_EVENT, i) for i in self.cars]
+                             if P["aero_events"] else None)
+        self.subs_event = [self.io.create_subscription(WrenchStamped, contract.local(t), noop,
+                                                       qos_for(t, "lockstep"))
+                           for t in (self.event_topics or [])]
         self.sub_speed = self.io.create_subscription(TwistStamped, contract.local(contract.SPEED), noop,
                                                      qos_for(contract.SPEED, "lockstep"))
         self.rejects = Rejects(self.get_logger())
         self.server = lockstep.StepServer(
             self, self.io, self.pubs_gaps, self.rate, self.ack_from, P["ack_window_steps"],
             P["stall_republish_s"], self.voltage_timeout, self.startup_timeout, self.rejects,
-            extra_subscriptions=[*self.subs_aero, self.sub_speed], run=self.run_id, n_cars=self.n_cars)
+            extra_subscriptions=[*self.subs_aero, *self.subs_event, self.sub_speed], run=self.run_id,
+            n_cars=self.n_cars)
         self.server.on_inputs = self._drain_aero
         # SIGINT/SIGTERM only set a flag (run_node(own_signals=True)): the loop ends between
         # two steps, so the history, the counts and what was published agree
@@ -171,7 +180,8 @@ class PlantNode(Node):
         self.load = None
         # stamped inputs (this run's, paired by stamp); the index applied now
         # (a train: each car's load paired with the train's speed; the step applies them together)
-        self.car_inputs = CarInputs(self.rejects, lambda f: f == self.run_id, self.aero_topics)
+        self.car_inputs = CarInputs(self.rejects, lambda f: f == self.run_id, self.aero_topics,
+                                    event_topics=self.event_topics)
         self.inputs = self.car_inputs.cars[0]
         self.loads = None          # a train: each car's load applied now
         self._load_i = None
@@ -190,6 +200,9 @@ class PlantNode(Node):
         self.step = 0
         self.lock_since = None
         self.locked_magnets = []
+        #: the chopper's limits reached (None: the plant has none)
+        self.limit_hits = ({} if getattr(self.plant, "voltage_limit", None) is not None
+                           or getattr(self.plant, "current_limit", None) is not None else None)
         self.status = "running"
         self.error = None
         self.others = []           # co-hosted hosts of nodes (maglev_bringup loop)
@@ -265,6 +278,9 @@ class PlantNode(Node):
         for n, sub in enumerate(self.subs_aero):
             for m in take_all(sub, WrenchStamped):
                 inp.add_load(n, m, now)
+        for n, sub in enumerate(self.subs_event):
+            for m in take_all(sub, WrenchStamped):
+                inp.add_event(n, m, now)
         if self.load is None and inp.at(0) is not None:
             self.loads = inp.loads(inp.at(0))
             self.load, self.speed = self.loads[0], inp.speed(inp.at(0))
@@ -539,7 +555,24 @@ class PlantNode(Node):
             return EXIT_DIVERGED
         return code
 
+    def _track_limits(self):
+        """When and where the chopper's limits were first reached, and for how many steps."""
+        for what in ("voltage", "current"):
+            flags = getattr(self.plant, f"{what}_limited", None)
+            if flags is not None and flags.any():
+                h = self.limit_hits.get(what)
+                if h is None:
+                    n = int(np.argmax(flags))
+                    h = self.limit_hits[what] = {"limit": what, "first_t_s": self.plant.time,
+                                                 "first_magnet": n + 1, "first_magnet_name": self.all_names[n],
+                                                 "steps_at_limit": 0}
+                    self.get_logger().warning(f"{what} limit reached: {self.all_names[n]} at "
+                                              f"t = {self.plant.time:.3f} s")
+                h["steps_at_limit"] += 1
+
     def check_state(self):
+        if self.limit_hits is not None:
+            self._track_limits()
         if not self.plant.is_finite():
             self.error = f"state diverged to non-finite values at t = {self.plant.time:.3f} s"
             self.status = "stopped: state diverged"
@@ -660,6 +693,7 @@ class PlantNode(Node):
                 "pace_lag_max_s": self.pace_lag_max_s, "pace_late_steps": self.pace_late_steps,
                 "final_ack_wait_s": self.final_ack_wait_s,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
+                "limits_reached": list((self.limit_hits or {}).values()),
                 "names": self.all_names, "n_cars": self.n_cars}
         try:
             self._hist.close(meta)

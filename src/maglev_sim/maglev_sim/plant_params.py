@@ -63,5 +63,7 @@ PLANT = ParameterTable("maglev_plant", [
           "tabulate", unit="s", range=(0.0, 1e9)),
     Param("publish_car_body", "bool", False, "publish /maglev/car_body every step (always with a "
           "guideway)"),
+    Param("aero_events", "bool", False, "add the aero node's event increments (/maglev/aero_event, "
+          "each car's) to the load: every step also waits for them (a scenario with aero.events)"),
     run_id_param(plant=True),
 ], summary="integrates the 36-state vehicle and serves the lock-step loop")

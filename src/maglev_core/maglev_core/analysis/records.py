@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from maglev_core import jsonio
+from maglev_core.analysis.event import gap_transient
 from maglev_core.analysis.observe import (GROWTH_TOL, MAGNET_LOCK, STABLE, STATIC, dominant_mode,
                                  judge_record)
 
@@ -78,6 +79,9 @@ class LogReport:
     #: the largest gap deviation within the judged window (m; None without one): the size of
     #: the mode judged, not of a start-up transient
     window_gap_deviation_m: float | None = None
+    #: the smallest gap, where and when, and its verdict against the vehicle's allowed minimum
+    #: (analysis.event.gap_transient); None when no allowed minimum was given
+    transient: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -103,7 +107,11 @@ class LogReport:
                  f"| judged window | {'–' if not self.judged_window_s else '%.2f–%.2f s' % tuple(self.judged_window_s)} |",
                  f"| final / highest speed | {f(self.final_speed_kmh)} / {f(self.max_speed_kmh, unit=' km/h')} |",
                  f"| largest gap deviation | {f(self.max_gap_deviation_m * 1e3, '{:.3f}', ' mm')} |",
-                 f"| smallest gap | {f(self.min_gap_m * 1e3, '{:.3f}', ' mm')} |",
+                 f"| smallest gap | {f(self.min_gap_m * 1e3, '{:.3f}', ' mm')}"
+                 + ("" if not self.transient else
+                    f" at {self.transient['worst_magnet_name']}, t = {self.transient['t_min_gap_s']:.3f} s: "
+                    f"{self.transient['verdict'].replace('_', ' ')} (allowed "
+                    f"{self.transient['min_allowed_gap_mm']:g} mm)") + " |",
                  f"| magnets at the stop | {', '.join(self.locked_magnets) or 'none'}"
                  f"{'' if self.contact_time_s is None else ' (first contact t = %.3f s)' % self.contact_time_s} |"]
         m = self.monitor_first_failure
@@ -292,7 +300,7 @@ def ride_from_log(data, points: dict, skip_s: float = RIDE_SKIP_S, end_s: float 
 
 
 def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float | None = None,
-            ride_points: dict | None = None) -> LogReport:
+            ride_points: dict | None = None, min_allowed_gap_m: float | None = None) -> LogReport:
     """The report of a log. ``window_s`` (default: the last 30 % of the record, at most
     6 s, when the speed changes; everything after the first 2 s at constant speed).
     ``ride_points`` (name -> x, m) are the car-body points of the ride indices (default:
@@ -369,4 +377,5 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
         monitor_first_failure=first, monitor_prediction=pred, gains=dict(data.gains), loop=dict(getattr(data, "loop", {}) or {}),
         counts=dict(data.counts), truncated=bool(data.truncated), missing_samples=int(missing),
         bad_messages=int(getattr(data, "bad_messages", 0)), notes=notes,
-        ride=ride)
+        ride=ride, transient=(None if min_allowed_gap_m is None else
+                              gap_transient(t, g, data.names, min_allowed_gap_m)))

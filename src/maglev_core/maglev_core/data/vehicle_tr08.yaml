@@ -46,9 +46,10 @@ train:
   coupler_damping:          {value: 50000.0,  unit: N*s/m,  source: "chosen (issue: A train of cars)"}
   coupler_offset:           {value: 12.5,     unit: m,       source: "chosen (issue: A train of cars): half a car length"}
 
-# A train of cars (maglev_core.model.train): the vertical coupler between the rear of car i
-# and the front of car i + 1, at x = -e and x = +e from each car body's centre.
-train:
-  coupler_stiffness:        {value: 1000000.0, unit: N/m,    source: "chosen (issue: A train of cars)"}
-  coupler_damping:          {value: 50000.0,  unit: N*s/m,  source: "chosen (issue: A train of cars)"}
-  coupler_offset:           {value: 12.5,     unit: m,       source: "chosen (issue: A train of cars): half a car length"}
+# Limits of a transient (maglev_core.analysis.event, docs/events.md): the smallest gap an
+# aerodynamic event may leave before the verdict says "margin violated" (the stop at gap 0 is
+# the hard limit: "contact"), and the chopper's voltage and current limits (null: none).
+limits:
+  min_allowed_gap:          {value: 0.004,    unit: m,       source: "chosen (issue: unsteady aerodynamic events): 40 % of the nominal gap"}
+  voltage_limit:            {value: null,     unit: V,       source: "none: the paper's loop is unlimited"}
+  current_limit:            {value: null,     unit: A,       source: "none: the paper's loop is unlimited"}

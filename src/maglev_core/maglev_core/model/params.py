@@ -79,6 +79,12 @@ class VehicleParams:
     coupler_stiffness: float = 1.0e6
     coupler_damping: float = 5.0e4
     coupler_offset: float = 12.5
+    #: the optional section ``limits`` (maglev_core.analysis.event): the smallest gap a transient
+    #: may reach before its verdict says so (m; the stop at gap 0 is the hard limit), and the
+    #: magnet supply's voltage limit (V) and the coil current limit (A), None: no limit
+    min_allowed_gap: float = 0.004
+    voltage_limit: float | None = None
+    current_limit: float | None = None
 
     # ---- derived quantities -------------------------------------------------
     @property
@@ -213,28 +219,45 @@ def params_from_dict(data, source: str = "<dict>") -> VehicleParams:
             if kind == "nonnegative" and v < 0.0:
                 raise ParameterError(f"{where}: must be non-negative (in {unit}), got {v}")
             values[attr] = v
-    tr = data.get("train", {})
-    if not isinstance(tr, dict):
-        raise ParameterError(f"{source}: section 'train' must be a mapping, got {type(tr).__name__}")
-    for attr, (key, unit, kind) in _TRAIN_SCHEMA.items():
-        if key not in tr:
+    for section, schema in (("train", _TRAIN_SCHEMA), ("limits", _LIMITS_SCHEMA)):
+        _optional_section(data, section, schema, values, source)
+    if values.get("min_allowed_gap", 0.0) >= values["delta0"]:
+        raise ParameterError(f"{source}: limits.min_allowed_gap: {values['min_allowed_gap']} m is not "
+                             f"below the nominal gap magnet.nominal_gap ({values['delta0']} m)")
+    return VehicleParams(source=source, **values)
+
+
+def _optional_section(data, section, schema, values, source):
+    """Read the optional ``section`` (attr -> (key, unit, kind) in ``schema``) into ``values``;
+    absent keys keep the defaults. kind: ``positive``, ``nonnegative``, or ``positive_or_none``
+    (null: no limit)."""
+    sec = data.get(section, {})
+    if not isinstance(sec, dict):
+        raise ParameterError(f"{source}: section '{section}' must be a mapping, got {type(sec).__name__}")
+    for attr, (key, unit, kind) in schema.items():
+        if key not in sec:
             continue
-        where = f"{source}: train.{key}"
-        entry = tr[key]
+        where = f"{source}: {section}.{key}"
+        entry = sec[key]
         if isinstance(entry, dict):
             if entry.get("unit") is not None and str(entry["unit"]) != unit:
                 raise ParameterError(f"{where}: unit is {entry['unit']!r}, expected {unit!r}")
             entry = entry.get("value")
+        if entry is None and kind == "positive_or_none":
+            values[attr] = None
+            continue
         v = _number(entry, where, unit)
-        if (kind == "positive" and v <= 0.0) or (kind == "nonnegative" and v < 0.0):
-            raise ParameterError(f"{where}: must be {'positive' if kind == 'positive' else 'non-negative'} "
-                                 f"(in {unit}), got {v}")
+        if kind == "positive_or_none" and v <= 0.0:
+            raise ParameterError(f"{where}: must be positive (in {unit}) or null for no limit, got {v}")
+        if kind == "positive" and v <= 0.0:
+            raise ParameterError(f"{where}: must be positive (in {unit}), got {v}")
+        if kind == "nonnegative" and v < 0.0:
+            raise ParameterError(f"{where}: must be non-negative (in {unit}), got {v}")
         values[attr] = v
-    unknown = sorted(set(tr) - {k for k, _, _ in _TRAIN_SCHEMA.values()})
+    unknown = sorted(set(sec) - {k for k, _, _ in schema.values()})
     if unknown:
-        raise ParameterError(f"{source}: train: unknown key(s) {', '.join(unknown)} (known: "
-                             f"{', '.join(k for k, _, _ in _TRAIN_SCHEMA.values())})")
-    return VehicleParams(source=source, **values)
+        raise ParameterError(f"{source}: {section}: unknown key(s) {', '.join(unknown)} (known: "
+                             f"{', '.join(k for k, _, _ in schema.values())})")
 
 
 #: the optional ``train`` section: attr -> (key, unit, kind); absent keys keep the defaults
@@ -245,15 +268,20 @@ _TRAIN_SCHEMA = {
 }
 
 
+#: the optional ``limits`` section: attr -> (key, unit, kind); absent keys keep the defaults
+_LIMITS_SCHEMA = {
+    "min_allowed_gap": ("min_allowed_gap", "m", "nonnegative"),
+    "voltage_limit": ("voltage_limit", "V", "positive_or_none"),
+    "current_limit": ("current_limit", "A", "positive_or_none"),
+}
+
+
 def load_vehicle_params(path=None) -> VehicleParams:
     """Load and validate a vehicle parameter file (default: TR08 with ERRATA values)."""
     path = Path(path) if path is not None else default_vehicle_file()
     text = read_text(path, "parameter file", ParameterError)
-    import yaml  # local: keeps `import maglev_core` light
-    try:
-        data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML ({exc})") from None
+    from maglev_core.files import load_yaml
+    data = load_yaml(text, path, "parameter file", ParameterError)
     return params_from_dict(data, source=str(path))
 
 

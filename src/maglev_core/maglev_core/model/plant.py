@@ -74,10 +74,21 @@ class NonlinearPlant:
     kind = "nonlinear"
 
     def __init__(self, params: VehicleParams, substeps: int = 1, stop_gap: float = 0.0,
-                 unipolar_current: bool = False):
+                 unipolar_current: bool = False, voltage_limit: float | None = None,
+                 current_limit: float | None = None):
         if substeps < 1:
             raise ValueError("substeps must be >= 1")
+        for name, lim in (("voltage_limit", voltage_limit), ("current_limit", current_limit)):
+            if lim is not None and not (math.isfinite(lim) and lim > 0):
+                raise ValueError(f"{name} must be positive or None (no limit), got {lim!r}")
         self.unipolar_current = bool(unipolar_current)
+        #: the chopper's limits (None: none): a coil voltage is held within +-voltage_limit, a
+        #: coil current within +-current_limit (the current controller of the supply clamps it)
+        self.voltage_limit = voltage_limit
+        self.current_limit = current_limit
+        #: the magnets at a limit during the last step (bool (16,) each)
+        self.voltage_limited = np.zeros(params.n_magnets, dtype=bool)
+        self.current_limited = np.zeros(params.n_magnets, dtype=bool)
         self.p = params
         self.substeps = int(substeps)
         self.stop_gap = float(stop_gap)
@@ -198,6 +209,10 @@ class NonlinearPlant:
     def step(self, voltages, dt: float):
         """Advance by ``dt`` with the 16 coil voltages held (V)."""
         V = np.asarray(voltages, dtype=float)
+        if self.voltage_limit is not None:
+            lim = self.voltage_limit
+            self.voltage_limited = np.abs(V) > lim
+            V = np.clip(V, -lim, lim)
         self._V = V
         n = self.substeps
         if self.min_gap() < self.stop_gap + CONTACT_ZONE:
@@ -212,6 +227,7 @@ class NonlinearPlant:
             R, RD = gw.series(self._gw_X + v * (0.5 * h) * np.arange(2 * n + 1), v)
         y = self._y
         f = self._deriv
+        hit = np.zeros(len(V), dtype=bool)
         for i in range(n):
             r0, r1, r2 = R[2 * i], R[2 * i + 1], R[2 * i + 2]
             d0, d1, d2 = RD[2 * i], RD[2 * i + 1], RD[2 * i + 2]
@@ -222,6 +238,12 @@ class NonlinearPlant:
             y = y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
             if self.unipolar_current:
                 np.maximum(y[20:], 0.0, out=y[20:])
+            if self.current_limit is not None:
+                over = np.abs(y[20:]) > self.current_limit
+                hit |= over
+                if over.any():
+                    np.clip(y[20:], -self.current_limit, self.current_limit, out=y[20:])
+        self.current_limited = hit
         self._y = y
         self.time += dt
         if gw is not None:

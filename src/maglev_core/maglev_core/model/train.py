@@ -179,13 +179,9 @@ def parse_cars(text: str, where: str = "--cars") -> list:
 def cars_from_file(path) -> tuple:
     """``(cars, coupler_stiffness or None, coupler_damping or None)`` of a train file (YAML:
     ``cars: [{cl, cth}, ...]``, optional ``coupler_stiffness``, ``coupler_damping``)."""
-    import yaml
-    from maglev_core.files import read_text
+    from maglev_core.files import load_yaml, read_text
     text = read_text(path, "train file", ParameterError)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML ({exc})") from None
+    data = load_yaml(text, path, "train file", ParameterError)
     if not isinstance(data, dict) or not isinstance(data.get("cars"), list) or not data["cars"]:
         raise ParameterError(f"{path}: expected a mapping with a non-empty list 'cars'")
     unknown = sorted(set(data) - {"cars", "coupler_stiffness", "coupler_damping"})

@@ -109,6 +109,39 @@ def plot_time_response(result, magnets=(5,), ax=None, title=None):
     return ax
 
 
+def plot_event_response(result, magnets=None, axes=None, title=None):
+    """Gaps (with the allowed minimum), coil currents and voltages over an event; by default the
+    worst magnet and its frame's others."""
+    plt = _pyplot()
+    if axes is None:
+        fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True, constrained_layout=True)
+    if magnets is None:
+        w = result.worst_magnet
+        j = (w - 1) // 4
+        magnets = [4 * j + k for k in range(1, 5)]
+    for m in magnets:
+        idx = (result.names.index(m) if isinstance(m, str) else int(m) - 1)
+        label = f"magnet {idx + 1} ({result.names[idx]})"
+        axes[0].plot(result.t, result.gap[:, idx] * 1e3, label=label)
+        axes[1].plot(result.t, result.current[:, idx], label=label)
+        axes[2].plot(result.t, result.voltage[:, idx], label=label)
+    axes[0].axhline(result.min_allowed_gap * 1e3, color="tab:red", ls="--", lw=1,
+                    label="minimum allowed gap")
+    axes[0].axhline(0.0, color="k", lw=1)
+    axes[0].set_ylabel("gap (mm)")
+    axes[1].set_ylabel("coil current (A)")
+    axes[2].set_ylabel("coil voltage (V)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    rate = f"{result.control_rate_hz:g} Hz control" if result.control_rate_hz else "continuous control"
+    axes[0].set_title(title or f"{', '.join(e.name or e.shape for e in result.events)} at "
+                      f"{result.speed_kmh:g} km/h, C_L = {result.cl:g}, C_θ = {result.cth:g}, "
+                      f"{result.plant} plant, {rate}: {result.verdict}", fontsize=9)
+    return axes[0]
+
+
 def save(ax, path):
     ax.figure.savefig(path, dpi=150)
     _pyplot().close(ax.figure)

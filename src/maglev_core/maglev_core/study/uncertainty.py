@@ -231,10 +231,7 @@ def uncertainty_from_dict(data, params: VehicleParams, source="<dict>") -> Uncer
 
 def load_uncertainty(path, params: VehicleParams) -> UncertaintySpec:
     """Read and validate an uncertainty file."""
-    import yaml
+    from maglev_core.files import load_yaml
     text = read_text(path, "uncertainty file", UncertaintyError)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise UncertaintyError(f"{path}: not valid YAML ({exc})") from None
+    data = load_yaml(text, path, "uncertainty file", UncertaintyError)
     return uncertainty_from_dict(data, params, source=str(path))
