@@ -8,4 +8,5 @@
     kp: 1800.0  # proportional gain (V/m); [0.0, 10000000]
     kd: 200.0  # derivative gain (V s/m); [0.0, 10000000]
     ki: 50.0  # integral gain (pid only) (V/(m s)); [0.0, 10000000]
+    known_events: false  # feed forward the known unsteady events too (their increments on /maglev/aero_known, docs/events.md); the lone car only; true | false
     run_id: ""  # the run to follow: messages of any other run are ignored and counted ("" = the run the plant declares on /maglev/loop, the latest); text

@@ -187,6 +187,18 @@ def test_a_known_event_is_fed_forward_and_moves_no_gap_in_the_linear_loop():
     assert np.max(np.abs(unknown.gap - P.delta0)) > 1e-4
 
 
+def test_a_known_event_in_the_sampled_and_nonlinear_loops_moves_the_gaps_little():
+    """Sampled (the feedforward computed each period from the known load of its start, as the
+    controller nodes do) and nonlinear: the known pulse moves the gaps by under 2 % of what it
+    does unknown."""
+    ev = [preset("passing_train", known=True)]
+    kw = dict(control_rate_hz=1000.0, duration_s=1.5)
+    for plant in ("linear", "nonlinear"):
+        k = event_response(P, V, CL, 0.0, PD, ev, plant=plant, **kw)
+        u = event_response(P, V, CL, 0.0, PD, [replace(e, known=False) for e in ev], plant=plant, **kw)
+        assert np.max(np.abs(k.gap - P.delta0)) < 0.02 * np.max(np.abs(u.gap - P.delta0)), plant
+
+
 def test_the_survivable_factor_is_the_linear_ratio():
     """Linear: the gap deviation is linear in the amplitude, so the largest factor is
     (delta0 - min_allowed_gap) / (delta0 - smallest gap at factor 1); the bisection finds it."""
@@ -324,8 +336,15 @@ def test_scenario_events_are_checked_and_given_to_aero_and_plant():
     assert ev[0].dcth == preset("passing_train").dcth
     plain = scenario_from_dict({**base, "aero": {"cl": 0.6}})
     assert "aero_events" not in node_parameters(plain, "")["plant"][2]
-    for bad, msg in (([{"preset": "gust", "known": True}], r"aero.events\[0\].known: true"),
-                     ([{"preset": "gust", "car": 2}], r"aero.events\[0\].car.*1 car"),
+    known = scenario_from_dict({**base, "aero": {"cl": 0.6, "events": [{"preset": "gust", "known": True}]}})
+    kn = node_parameters(known, "")
+    assert kn["controller1"][2]["known_events"] is True and kn["plant"][2]["aero_events"] is True
+    assert "known_events" not in nodes["controller1"][2]
+    train = {**base, "aero": {"events": [{"preset": "gust", "known": True, "car": 2}]},
+             "train": {"cars": [{"cl": 0.6, "cth": 1.0}, {"cl": 0.1, "cth": 0.035}]}}
+    with pytest.raises(ScenarioError, match=r"aero.events\[0\].known: true: .*train"):
+        scenario_from_dict(train)
+    for bad, msg in (([{"preset": "gust", "car": 2}], r"aero.events\[0\].car: 2.*1 car"),
                      ([{"shape": "one_minus_cos", "dcl": 0.1}], "positive duration"),
                      ([], "non-empty list")):
         with pytest.raises(ScenarioError, match=msg):

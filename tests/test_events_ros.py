@@ -93,3 +93,25 @@ def test_a_larger_pulse_violates_the_gap_margin_and_the_monitor_flags_it(maglev_
     assert last, "no monitor diagnostics with the margin violation in the log"
     _, level, msg, _ = last[-1]
     assert level == 2 and "gap margin violated" in msg     # DiagnosticStatus.ERROR
+
+
+def test_a_known_event_is_fed_forward_by_the_controller_nodes(maglev_exe, tmp_path):
+    """known: true: the aero node publishes the known increments on /maglev/aero_known, the frame
+    nodes feed them forward (their known_events), and the run records the core's nonlinear
+    response with the feedforward (1 %): the gaps move by under 2 % of the unknown pulse's."""
+    sc = yaml.safe_load(SCENARIO.read_text())
+    sc["aero"]["events"] = [{"preset": "passing_train", "t0": 0.5, "known": True}]
+    sc["duration_s"] = 1.5
+    f = tmp_path / "known.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    s = _run(maglev_exe, f, tmp_path / "known")
+    P = load_vehicle_params()
+    ev = [event_from_dict(e) for e in sc["aero"]["events"]]
+    kw = dict(control_rate_hz=1000.0, plant="nonlinear", duration_s=1.5, load_rate_hz=1000.0)
+    core = event_response(P, 400.0, 0.6, 0.0, Gains(1800, 200), ev, **kw)
+    dev = 1e3 * P.delta0 - s["transient"]["min_gap_mm"]
+    assert dev == pytest.approx(1e3 * (P.delta0 - core.min_gap_m), rel=0.01)
+    unknown = event_response(P, 400.0, 0.6, 0.0, Gains(1800, 200),
+                             [event_from_dict({**sc["aero"]["events"][0], "known": False})], **kw)
+    assert 0 < dev < 0.02 * 1e3 * (P.delta0 - unknown.min_gap_m)
+    assert s["recorded"].get("/maglev/aero_known", 0) >= 1500 and not s["rejected_messages"]

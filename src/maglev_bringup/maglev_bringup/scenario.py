@@ -294,9 +294,13 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                   for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
     cars, dist_car = _train(data, src, aero, plant, guideway_spec)
     n_cars = 1 if cars is None else len(cars)
-    for i, e in enumerate(events):
-        if e.car > n_cars:
-            raise _err(src, f"aero.events[{i}].car", f"car {e.car}, but the run has {n_cars} car(s)")
+    if events:       # as the aero node takes them (its events_json), with the run's cars
+        from maglev_core.errors import EventError
+        from maglev_core.model.events import events_from_json, events_to_json
+        try:
+            events_from_json(events_to_json(events), n_cars, where="aero.events")
+        except EventError as exc:
+            raise ScenarioError(f"{src}: {exc}") from None
     return Scenario(duration_s=duration, control_rate_hz=rate, speed=sp, cl=cl, cth=cth,
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
@@ -316,16 +320,14 @@ def _events(aero, src) -> tuple:
     if "events" not in aero:
         return ()
     from maglev_core.errors import EventError
-    from maglev_core.model.events import event_from_dict, events_from_json, events_to_json
+    from maglev_core.model.events import event_from_dict
     raw = aero["events"]
     if not isinstance(raw, list) or not raw:
         raise _err(src, "aero.events", f"expected a non-empty list of events, got {raw!r}")
     try:
-        events = tuple(event_from_dict(d, f"aero.events[{i}]") for i, d in enumerate(raw))
-        events_from_json(events_to_json(events), n_cars=max(e.car for e in events), where="aero.events")
+        return tuple(event_from_dict(d, f"aero.events[{i}]") for i, d in enumerate(raw))
     except EventError as exc:
         raise ScenarioError(f"{src}: {exc}") from None
-    return events
 
 
 def _train(data, src, aero, plant, guideway_spec):

@@ -104,6 +104,8 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
                     p.update(car=i, n_cars=n_cars)
                 if sc.controller_type == "pid":
                     p["ki"] = float(ki)
+                if any(e.known for e in getattr(sc, "events", ())):
+                    p["known_events"] = True
                 nodes[f"controller{j}" if not i else f"controller{i}_{j}"] = (
                     sc.controller_type, frame_node_name(sc.controller_type, j, i), p)
     plant = {"model": sc.plant_model, "mode": sc.plant_mode,

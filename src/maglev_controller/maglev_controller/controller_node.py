@@ -78,6 +78,10 @@ class ControllerNode(Node):
         self.n_cars = P["n_cars"] if self.car else 1
         if self.car > self.n_cars:
             raise MaglevError(f"parameters car and n_cars: car {self.car} of a train of {self.n_cars} cars")
+        self.known_events = P["known_events"]
+        if self.known_events and self.car:
+            raise MaglevError("parameter known_events: a known event's feedforward models one car body on "
+                              "its suspension; a car of a train (parameter car > 0) has none")
         #: the answering slot of this frame in the plant's step (maglev_interfaces.lockstep)
         self.slot = self.frame if not self.car else (self.car, self.frame)
         self.run_id = P["run_id"]
@@ -169,9 +173,10 @@ class ControllerNode(Node):
         self.pub_gains.publish(String(data=json.dumps(self.declaration(g))))
 
     # ---- data -----------------------------------------------------------
-    def answer(self, ns, pos, vel, load_stamp, load, eq=None):
+    def answer(self, ns, pos, vel, load_stamp, load, eq=None, known_ff=None):
         """Answer the gaps stamped ``ns`` with the load stamped ``load_stamp`` (<= ns); ``eq``: the
-        equilibrium of that load, computed once for every frame of the process."""
+        equilibrium of that load, computed once for every frame of the process; ``known_ff``: the
+        16 voltage changes of the known events' feedforward for this step (None: no known events)."""
         kind = self.stamps.classify(ns)
         if kind == lockstep.AnswerStamps.AGAIN:
             # the plant said step k again (its first sample may not have got through): answer
@@ -197,6 +202,8 @@ class ControllerNode(Node):
             self.load_stamp = load_stamp
         dt = self.stamps.dt(ns)
         v = self.law.voltages(pos[self.sl], vel[self.sl], dt)
+        if known_ff is not None:
+            v = v + known_ff[self.sl]
         self._last_v = self.c_v.encode(ns, effort=v)
         self._publish_raw(self._last_v)
         self.n_answered += 1
@@ -208,7 +215,8 @@ class ControllerNode(Node):
         if self.rejects.total:
             msg += f", rejected {self.rejects.total}"
         vals = {"frame": self.frame, "car": self.car, "law": self.law_kind, "have_aero_load": self.load_stamp is not None,
-                "gaps_held_waiting_for_load": self.waiting_for_load, "kp": self.gains.kp,
+                "gaps_held_waiting_for_load": self.waiting_for_load, "known_events": self.known_events,
+                "kp": self.gains.kp,
                 "kd": self.gains.kd, "ki": self.gains.ki, "answered": self.n_answered,
                 "have_loop_declaration": self.params is not None, **self.rejects.diagnostic_values()}
         arr = DiagnosticArray()
@@ -253,8 +261,15 @@ class ControllerIO:
         # the run's stamped loads (another run's ignored; non-finite, out of order, beyond the
         # horizon rejected: all counted); a car of a train holds it at the train's equilibrium:
         # every car's load
-        self.loads = None if shared_loads else LoadReader(self.io, self.rejects, self._ours, self.n_cars if self.car else 1)
+        if any(c.known_events != first.known_events for c in self.controllers):
+            raise MaglevError("parameter known_events: the frame nodes of one process must agree")
+        self.known_events = first.known_events
+        self.loads = None if shared_loads else LoadReader(self.io, self.rejects, self._ours,
+                                                          self.n_cars if self.car else 1, self.known_events)
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
+        # the known events' feedforward (maglev_core.analysis.event.KnownFeedforward): advanced
+        # once per step of the run, whatever the frames; the step it was last advanced for
+        self._kf, self._kf_load, self._kf_ns, self._kf_u = None, None, None, None
 
     @property
     def car_inputs(self) -> CarInputs:
@@ -290,12 +305,32 @@ class ControllerIO:
             self._eq_stamp = key
             self._load = self._feedforward_load(inputs.loads(idx))
             self._eq = core_model.equilibrium(self.params, self._load)
+        known_ff = self._known_feedforward(ns, inputs.events(idx)[0]) if self.known_events else None
         for c in self.controllers:
-            c.answer(ns, pos, vel, key, self._load, self._eq)
+            c.answer(ns, pos, vel, key, self._load, self._eq, known_ff)
         for inp in inputs.cars:
             if len(inp.t) > 2 * self.KEEP_LOADS:
                 inp.forget_before(len(inp.t) - self.KEEP_LOADS)
         return True
+
+    def _known_feedforward(self, ns, inc):
+        """The known events' voltage changes for the step stamped ``ns`` (``inc``: their load
+        increments of the sample applying then): advanced once per new step, the same again for
+        a step said again, from rest after the clock went back (a new run)."""
+        from maglev_core.analysis.event import KnownFeedforward
+        if self._kf is not None and self._kf_ns is not None and ns < self._kf_ns - 1_000_000_000:
+            self._kf = None                         # a new run
+        if self._kf is None or self._kf_load != self._load:
+            z = None if self._kf is None else self._kf.z
+            self._kf = KnownFeedforward(self.params, self._eq, 1.0 / self.loop_decl.declaration.control_rate_hz)
+            if z is not None:
+                self._kf.z = z                      # a new equilibrium: the same car-body motion
+            self._kf_load, self._kf_ns = self._load, None if z is None else self._kf_ns
+        if self._kf_ns is not None and ns <= self._kf_ns:
+            return self._kf_u                       # the step said again (or an old one): the same
+        self._kf_u = self._kf.voltages((inc.lift, inc.moment))
+        self._kf_ns = ns
+        return self._kf_u
 
     def _feedforward_load(self, loads):
         """The load the car's magnets carry at equilibrium: its aero load; of a car of a train,
@@ -414,20 +449,30 @@ class LoadReader:
     """The run's stamped aero loads of every car (``n_cars`` 1: the lone car's ``/maglev/aero``),
     on a data path's node: one subscription per car's topic, held as :class:`CarInputs`."""
 
-    def __init__(self, io, rejects, ours, n_cars: int):
+    def __init__(self, io, rejects, ours, n_cars: int, known_events: bool = False):
         topics = [contract.car_topic(contract.AERO, i) for i in contract.cars_of(n_cars)]
         self.subs = [io.create_subscription(WrenchStamped, contract.local(t), lambda m: None,
                                             qos_for(contract.AERO, "lockstep")) for t in topics]
-        self.inputs = CarInputs(rejects, ours, topics, with_speed=False)
+        # known events: their increments, a second part of each sample (the loads stay steady)
+        known = [contract.car_topic(contract.AERO_KNOWN, i) for i in contract.cars_of(n_cars)] if known_events else []
+        self.subs_known = [io.create_subscription(WrenchStamped, contract.local(t), lambda m: None,
+                                                  qos_for(contract.AERO_KNOWN, "lockstep")) for t in known]
+        self.inputs = CarInputs(rejects, ours, topics, with_speed=False, event_topics=known or None,
+                                add_event=False)
+        self.subs = self.subs + self.subs_known
+        self._n_aero = len(topics)
         self._ptrs = {s.handle.pointer for s in self.subs}
 
     def take(self, ready, run_known: bool, now_ns: int):
         """Take the loads waiting (``ready``: the wait set's ready pointers; None: look at every
         subscription). Before the run is known they wait in their queue: they are latched."""
         if run_known and (ready is None or not self._ptrs.isdisjoint(ready)):
-            for n, sub in enumerate(self.subs):
+            for n, sub in enumerate(self.subs[:self._n_aero]):
                 for m in take_all(sub, WrenchStamped):
                     self.inputs.add_load(n, m, now_ns)
+            for n, sub in enumerate(self.subs_known):
+                for m in take_all(sub, WrenchStamped):
+                    self.inputs.add_event(n, m, now_ns)
 
 
 class CarGroups:

@@ -24,6 +24,8 @@ CONTROLLER = ParameterTable("maglev_{law}_frame{j}", [
     Param("kd", "double", 200.0, "derivative gain", unit="V s/m", range=GAIN_RANGE, read_only=False),
     Param("ki", "double", 50.0, "integral gain (pid only)", unit="V/(m s)", range=GAIN_RANGE,
           read_only=False),
+    Param("known_events", "bool", False, "feed forward the known unsteady events too (their increments "
+          "on /maglev/aero_known, docs/events.md); the lone car only"),
     run_id_param(),
 ], summary="computes one frame's four coil voltages from its gaps (PD or PID, Eq. 11)")
 

@@ -67,6 +67,9 @@ SPEED = "/maglev/speed"
 #: each of its samples when the scenario has events (docs/events.md): a disturbance the plant
 #: adds to the load; the controllers feed forward AERO only
 AERO_EVENT = "/maglev/aero_event"
+#: the increments of the *known* events alone (same message and stamps as AERO_EVENT), published
+#: when a scenario marks an event ``known: true``: what the controllers feed forward
+AERO_KNOWN = "/maglev/aero_known"
 VOLTAGE_TEMPLATE = "/maglev/frame{j}/voltage"
 #: the guideway irregularity each magnet sees (docs/guideway.md), published by the plant each
 #: step when the scenario has a ``guideway``
@@ -100,6 +103,7 @@ TYPES = {
     CURRENTS: "sensor_msgs/msg/JointState",
     AERO: "geometry_msgs/msg/WrenchStamped",
     AERO_EVENT: "geometry_msgs/msg/WrenchStamped",
+    AERO_KNOWN: "geometry_msgs/msg/WrenchStamped",
     SPEED: "geometry_msgs/msg/TwistStamped",
     GUIDEWAY: "sensor_msgs/msg/JointState",
     CAR_BODY: "sensor_msgs/msg/JointState",
@@ -147,6 +151,7 @@ QOS_CLASS = {
     "/maglev/frame{j}/voltage": "sensor",
     "/maglev/aero": "state",
     "/maglev/aero_event": "state",
+    "/maglev/aero_known": "state",
     "/maglev/speed": "state",
     "/maglev/guideway": "sensor",
     "/maglev/car_body": "sensor",
@@ -186,7 +191,7 @@ def qos_class(topic: str) -> str:
 
 
 #: the topics each car of a train has of its own (the rest are the train's)
-PER_CAR = (GAPS, CURRENTS, AERO, AERO_EVENT, GUIDEWAY, CAR_BODY, VOLTAGE_TEMPLATE, GAINS_TEMPLATE)
+PER_CAR = (GAPS, CURRENTS, AERO, AERO_EVENT, AERO_KNOWN, GUIDEWAY, CAR_BODY, VOLTAGE_TEMPLATE, GAINS_TEMPLATE)
 
 
 def car_topic(topic: str, car: int = 0) -> str:

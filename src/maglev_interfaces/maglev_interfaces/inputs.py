@@ -29,7 +29,7 @@ class StampedInputs:
     UNPAIRED_AFTER = 3
 
     def __init__(self, rejects, ours, with_speed: bool = True, aero_topic: str = contract.AERO,
-                 event_topic: str | None = None):
+                 event_topic: str | None = None, add_event: bool = True):
         from maglev_core.model import AeroLoad
         self._AeroLoad = AeroLoad
         self.rejects, self.ours, self.with_speed = rejects, ours, with_speed
@@ -40,6 +40,8 @@ class StampedInputs:
         #: steady load plus the events') and :attr:`events` the increments
         self.event_topic = event_topic
         self.with_event = event_topic is not None
+        #: False (a controller's known increments): :attr:`loads` stay the steady loads
+        self.adds_event = bool(add_event)
         self.reset()
         self.horizon_ns = int(contract.INPUT_HORIZON_S * 1e9)
 
@@ -133,7 +135,7 @@ class StampedInputs:
                 e = self._event.pop(t, None)
                 if not self.t or t > self.t[-1]:
                     self.t.append(t)
-                    if e is not None:
+                    if e is not None and self.adds_event:
                         x = self._AeroLoad(x.lift + e.lift, x.moment + e.moment)
                     self.loads.append(x)
                     self.speeds.append(v)
@@ -176,9 +178,11 @@ class CarInputs:
     run's one speed, a :class:`StampedInputs` per car (``cars``). A sim time's inputs are known
     once every car's are; :meth:`at` gives the sample of each car applying then."""
 
-    def __init__(self, rejects, ours, aero_topics, with_speed: bool = True, event_topics=None):
+    def __init__(self, rejects, ours, aero_topics, with_speed: bool = True, event_topics=None,
+                 add_event: bool = True):
         ev = event_topics if event_topics is not None else [None] * len(aero_topics)
-        self.cars = [StampedInputs(rejects, ours, with_speed, t, e) for t, e in zip(aero_topics, ev)]
+        self.cars = [StampedInputs(rejects, ours, with_speed, t, e, add_event)
+                     for t, e in zip(aero_topics, ev)]
 
     def reset(self):
         for c in self.cars:
@@ -212,6 +216,10 @@ class CarInputs:
 
     def loads(self, idx) -> list:
         return [c.loads[i] for c, i in zip(self.cars, idx)]
+
+    def events(self, idx) -> list:
+        """Each car's event increment of the samples ``idx`` (None without events)."""
+        return [c.events[i] for c, i in zip(self.cars, idx)]
 
     def speed(self, idx) -> float:
         return self.cars[0].speeds[idx[0]]

@@ -13,7 +13,8 @@ on ``/maglev/car{i}/aero``, all of the stamps of the one ``/maglev/speed``, and 
 its time from car 1's gaps. With ``events_json`` (unsteady events, docs/events.md) each sample's
 load increments of the events go out on ``/maglev/aero_event`` (a train's, per car) just
 before its load, to a plant that declares it takes them (``aero_events``; to any other, nothing
-is published at all: a run never goes on without its events). The plant and the controllers apply at step k the latest
+is published at all: a run never goes on without its events); the increments of the events
+marked ``known`` alone go out on ``/maglev/aero_known`` for the controllers to feed forward. The plant and the controllers apply at step k the latest
 sample stamped at or before t_k, and the plant does not step before it holds a sample
 stamped at or after t_k: the load takes effect at a stated sim time, not on arrival, and
 two runs of a scenario are identical.
@@ -89,6 +90,10 @@ class AeroNode(Node):
         self._pub = pub
         self.pubs_event = []
         self.m_event = WrenchStamped()
+        # the known events' increments (what the controllers feed forward), when there are any
+        self.known = [e for e in self.events if e.known]
+        self.pubs_known = ([pub(contract.car_topic(contract.AERO_KNOWN, i), WrenchStamped) for i in cars]
+                           if self.known else [])
         self.pub_diag = pub(contract.DIAGNOSTICS, DiagnosticArray)
         self.io = io_node(self)
         self.rejects = Rejects(self.get_logger())
@@ -120,12 +125,13 @@ class AeroNode(Node):
         self.pub_speed.publish(self.m_speed)     # first: a consumer pairs them by stamp
         if self.pubs_event:                       # before the load: the load completes a sample
             set_stamp(self.m_event.header.stamp, t_ns)
-            for car, pub in enumerate(self.pubs_event, start=1):
-                dcl, dcth = event_coefficients(self.events, t, car=car)
-                inc = aero_load(self.params, v, float(dcl), float(dcth))
-                self.m_event.wrench.force.z = inc.lift
-                self.m_event.wrench.torque.y = inc.moment
-                pub.publish(self.m_event)
+            for pubs, events in ((self.pubs_known, self.known), (self.pubs_event, self.events)):
+                for car, pub in enumerate(pubs, start=1):
+                    dcl, dcth = event_coefficients(events, t, car=car)
+                    inc = aero_load(self.params, v, float(dcl), float(dcth))
+                    self.m_event.wrench.force.z = inc.lift
+                    self.m_event.wrench.torque.y = inc.moment
+                    pub.publish(self.m_event)
         for pub, (cl, cth) in zip(self.pubs_aero, self.coefficients):
             load = aero_load(self.params, v, cl, cth)
             self.m_aero.wrench.force.z = load.lift

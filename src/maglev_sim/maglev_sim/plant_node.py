@@ -109,6 +109,11 @@ class PlantNode(Node):
         # the chopper's limits of the vehicle file (none by default: every number as it was)
         opts = ({"substeps": self.substeps, "voltage_limit": self.params.voltage_limit,
                  "current_limit": self.params.current_limit} if self.model_kind == "nonlinear" else {})
+        limits = [k for k in ("voltage_limit", "current_limit") if getattr(self.params, k) is not None]
+        if limits and (self.n_cars > 1 or self.model_kind != "nonlinear"):
+            raise PlantError(f"{self.params.source}: limits.{limits[0]}: the chopper's limits act in the lone "
+                             f"car's nonlinear plant only, not in {'a train' if self.n_cars > 1 else 'the linear plant'}"
+                             "; leave them out (null) for this run")
         if self.n_cars > 1:
             self._check_train(P)
             from maglev_core.model.train import train_from

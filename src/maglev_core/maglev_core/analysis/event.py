@@ -20,7 +20,9 @@ A *known* event (``known=True``) is fed forward as well: the feedforward is the 
 of the linear model that keeps every gap at delta0 while the car body rides the event on its
 secondary suspension: the frames held, the magnets carry the spring forces (the least-squares
 share of each frame's heave and pitch over its four magnets), and the voltage is
-L0 di/dt + R i of those currents. In the linear continuous loop the gaps then do not move at all.
+L0 di/dt + R i of those currents. In the linear continuous loop the gaps then do not move at all;
+a sampled loop (the sampled and nonlinear responses, and the controller nodes) computes it each
+period from the known load of the period's start (:class:`KnownFeedforward`).
 
 Outputs are at the sample instants (every ``dt``, or every control period). The gap, coil
 current and voltage are absolute (m, A, V); the changes are from the steady equilibrium.
@@ -228,6 +230,29 @@ def feedforward_model(params: VehicleParams, ss) -> tuple:
     return Az, Ez, Ci, Cff, Dff
 
 
+class KnownFeedforward:
+    """The feedforward of known events in a sampled loop (the controller nodes' and the core's
+    nonlinear and sampled responses): each period ``voltages(d)`` gives the 16 voltage changes
+    Cff z + Dff d for the known load increments ``d`` = (dF, dM) of the period's start, and
+    advances the car body's model z with ``d`` held over the period (zero-order hold, as the
+    load is). Its matrices depend on the equilibrium (k_i of each magnet), not on the gains."""
+
+    def __init__(self, params: VehicleParams, eq, T: float):
+        ss = model.state_space(params, eq, Gains(0.0, 0.0))
+        Az, Ez, _, self.Cff, self.Dff = feedforward_model(params, ss)
+        self.Pz, self.Gz = zoh(Az, Ez, float(T))
+        self.z = np.zeros(4)
+
+    def voltages(self, d) -> np.ndarray:
+        d = np.asarray(d, dtype=float)
+        u = self.Cff @ self.z + self.Dff @ d
+        self.z = self.Pz @ self.z + self.Gz @ d
+        return u
+
+    def reset(self):
+        self.z = np.zeros(4)
+
+
 def _checked(params, speed_kmh, cl, cth, events, plant, control_rate_hz):
     if plant not in PLANTS:
         raise EventError(f"plant {plant!r}: choose one of {', '.join(PLANTS)}")
@@ -352,8 +377,7 @@ def _linear_sampled(params, ss, gains, F, du, dk, T, d, x0):
     Phi, G0, G1 = foh(ss.A, E, T)
     _, Gam = zoh(ss.A, ss.B, T)
     Gu = Gam[:, 20:36]
-    Az, Ez, _, Cff, Dff = feedforward_model(params, ss)
-    Pz, Gz0, Gz1 = foh(Az, Ez, T)
+    kf = KnownFeedforward(params, ss.equilibrium, T)
     Ku = ss.K[20:36, :]
     Ki = np.eye(N_MAGNETS) * (gains.ki if isinstance(gains, Gains) else np.array(gains.ki))
     D = du + dk
@@ -361,11 +385,10 @@ def _linear_sampled(params, ss, gains, F, du, dk, T, d, x0):
     X = np.zeros((steps, n))
     X[0, :N_STATES] = x0
     U = np.zeros((steps, N_MAGNETS))            # the voltage change applied over [t_k, t_k+1)
-    z = np.zeros(4)
     c = N_STATES + ni                            # the delay chain's newest slot
     for k in range(steps):
         x = X[k]
-        uff = Cff @ z + Dff @ dk[k]
+        uff = kf.voltages(dk[k])
         if d == 0:
             U[k] = Ku @ x[:N_STATES] + (Ki @ x[N_STATES:N_STATES + ni] if ni else 0.0) + uff
         else:
@@ -379,7 +402,6 @@ def _linear_sampled(params, ss, gains, F, du, dk, T, d, x0):
         else:
             nxt[c:c + N_MAGNETS] += uff
         X[k + 1] = nxt
-        z = Pz @ z + Gz0 @ dk[k] + Gz1 @ (dk[k + 1] - dk[k])
     Cs, _ = model.gap_output_matrix(params, n)
     return X @ Cs.T, X[:, 20:36], U
 
@@ -402,12 +424,9 @@ def _nonlinear(params, speed_kmh, cl, cth, gains, events, t, T, d, substeps, ini
     for law in laws:
         law.set_load(steady)
     du, dk = _disturbance(params, speed_kmh, events, t if t_load is None else t_load)
-    eqk = None
+    kf = None
     if any(e.known for e in events):
-        eq = model.equilibrium(params, steady)
-        eqk = feedforward_model(params, model.state_space(params, eq, gains))
-        Pz, Gz0, Gz1 = foh(eqk[0], eqk[1], T)
-        z = np.zeros(4)
+        kf = KnownFeedforward(params, model.equilibrium(params, steady), T)
     nm = params.n_magnets_per_frame
     n = len(t)
     gap = np.empty((n, N_MAGNETS))
@@ -420,10 +439,8 @@ def _nonlinear(params, speed_kmh, cl, cth, gains, events, t, T, d, substeps, ini
         gap[k], cur[k] = g, plant.currents()
         V = np.concatenate([law.voltages(g[nm * i:nm * (i + 1)], r[nm * i:nm * (i + 1)], T)
                             for i, law in enumerate(laws)])
-        if eqk is not None:
-            V = V + eqk[3] @ z + eqk[4] @ dk[k]
-            if k + 1 < n:
-                z = Pz @ z + Gz0 @ dk[k] + Gz1 @ (dk[k + 1] - dk[k])
+        if kf is not None:
+            V = V + kf.voltages(dk[k])
         if d:
             queue.append(V)
             V = queue.popleft()

@@ -242,10 +242,10 @@ def events_from_json(text: str, n_cars: int = 1, where: str = "parameter events_
     for i, e in enumerate(out):
         if e.car > n_cars:
             raise EventError(f"{where}[{i}].car: {e.car}, but the run has {n_cars} car(s)")
-        if e.known:
-            raise EventError(f"{where}[{i}].known: true: over ROS the controllers' feedforward follows "
-                             "the steady load of /maglev/aero only, so a known event is not fed forward "
-                             "there (maglev event --known computes it in the core)")
+        if e.known and n_cars > 1:
+            raise EventError(f"{where}[{i}].known: true: a known event's feedforward models one car "
+                             "body on its suspension; a train's coupled car bodies are not (leave it "
+                             "a disturbance, known: false)")
     return out
 
 
