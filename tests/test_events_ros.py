@@ -115,3 +115,26 @@ def test_a_known_event_is_fed_forward_by_the_controller_nodes(maglev_exe, tmp_pa
                              [event_from_dict({**sc["aero"]["events"][0], "known": False})], **kw)
     assert 0 < dev < 0.02 * 1e3 * (P.delta0 - unknown.min_gap_m)
     assert s["recorded"].get("/maglev/aero_known", 0) >= 1500 and not s["rejected_messages"]
+
+
+def test_a_trains_event_acts_on_its_own_car(maglev_exe, tmp_path):
+    """A train: the pulse on car 3 goes out on /maglev/car3/aero_event (every car's increments
+    are published, the others' zero) and car 3 has the smallest gap."""
+    sc = {"duration_s": 1.5, "control_rate_hz": 1000, "plant": {"model": "nonlinear"},
+          "speed": {"profile": "constant", "kmh": 400.0},
+          "aero": {"events": [{"preset": "passing_train", "t0": 0.5, "car": 3}]},
+          "controller": {"type": "pd", "kp": 1800.0, "kd": 200.0}, "disturbance": {"dz_m": 0.0},
+          "train": {"cars": [{"cl": 0.6, "cth": 1.0}, {"cl": 0.1, "cth": 0.035}, {"cl": 0.35, "cth": 0.78}]},
+          "record": True}
+    f = tmp_path / "train.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    s = _run(maglev_exe, f, tmp_path / "train")
+    assert s["transient"]["worst_car"] == 3 and s["transient"]["worst_magnet_name"].startswith("car3/")
+    assert s["recording_complete"] and not s["rejected_messages"]
+    for i in (1, 2, 3):
+        assert s["recorded"][f"/maglev/car{i}/aero_event"] >= 150      # 100 Hz over 1.5 s
+    quiet = dict(sc, aero={})
+    f.write_text(yaml.safe_dump(quiet))
+    q = _run(maglev_exe, f, tmp_path / "quiet")
+    assert q["transient"]["min_gap_mm"] > s["transient"]["min_gap_mm"] + 1.0   # the pulse did it
+    assert "/maglev/car3/aero_event" not in q["recorded"]
