@@ -57,6 +57,10 @@ class MonitorState:
     measured_verdict: str | None = None
     measured_growth_rate_per_s: float | None = None
     measured_frequency_hz: float | None = None
+    #: the measured oscillation is a sustained cycle larger than observe.LIMIT_CYCLE_FRACTION of
+    #: the gap (a dynamic instability by its amplitude), and its amplitude (m)
+    measured_limit_cycle: bool = False
+    measured_amplitude_m: float | None = None
     disagreement: str | None = None
     first_failure: FirstFailure | None = None
     #: the smallest measured gap so far (m), its magnet (name) and sim time (s), and the
@@ -288,6 +292,8 @@ class StabilityMonitor:
         s.measured_verdict = v.verdict
         s.measured_growth_rate_per_s = v.growth_rate_per_s
         s.measured_frequency_hz = v.frequency_hz
+        s.measured_limit_cycle = v.limit_cycle
+        s.measured_amplitude_m = v.amplitude_m
         if v.verdict not in (STABLE, None):
             self._first(v.verdict, t, self.speed_mps * 3.6, "measurement", car=self.measured_car())
         self._summarize()
@@ -308,7 +314,9 @@ class StabilityMonitor:
             parts.append(f"{s.failure_mode.replace('_', ' ')} (model{_where(s.failure_car, s.failure_frame)})")
         elif meas_bad:
             s.level = ERROR
-            parts.append(f"{s.measured_verdict.replace('_', ' ')} (measured)")
+            parts.append(f"{s.measured_verdict.replace('_', ' ')} (measured"
+                         + (f": a limit cycle of {s.measured_amplitude_m * 1e3:.1f} mm at "
+                            f"{s.measured_frequency_hz:.2f} Hz)" if s.measured_limit_cycle else ")"))
         elif s.transient_verdict not in (None, "clear"):
             s.level = ERROR
             parts.append(f"gap margin violated: smallest gap {s.min_gap_m * 1e3:.2f} mm at "
@@ -355,6 +363,8 @@ class StabilityMonitor:
             "measured_verdict": s.measured_verdict,
             "measured_growth_rate_per_s": s.measured_growth_rate_per_s,
             "measured_frequency_hz": s.measured_frequency_hz,
+            "measured_limit_cycle": s.measured_limit_cycle,
+            "measured_amplitude_mm": None if s.measured_amplitude_m is None else s.measured_amplitude_m * 1e3,
             "first_failure_mode": None if f is None else f.mode,
             "first_failure_speed_kmh": None if f is None else f.speed_kmh,
             "first_failure_time_s": None if f is None else f.sim_time_s,

@@ -259,6 +259,8 @@ def _checked(params, speed_kmh, cl, cth, events, plant, control_rate_hz):
     if not events:
         raise EventError("no event given")
     for e in events:
+        if e is None:
+            continue                 # (nonlinear_response: no event)
         if e.car != 1:
             raise EventError(f"event on car {e.car}: a lone car's response takes events on car 1 "
                              "(a train's events act per car over ROS)")
@@ -461,6 +463,33 @@ def _nonlinear(params, speed_kmh, cl, cth, gains, events, t, T, d, substeps, ini
             raise EventError(f"the nonlinear plant diverged at t = {t[k]:.4f} s")
     limits = tuple(LimitHit(what, h[0][0], h[0][1], h[1]) for what, h in hits.items() if h[0])
     return gap, cur, volt, limits
+
+
+def nonlinear_response(params: VehicleParams, speed_kmh: float, cl: float, cth: float, gains,
+                       control_rate_hz: float, duration_s: float, initial: dict | None = None,
+                       delay_samples: int = 0, substeps: int = 1) -> EventResponse:
+    """The core's nonlinear plant closed by the frame laws at ``control_rate_hz`` from the
+    equilibrium plus ``initial`` displacements (e.g. ``{"z_b1": 1e-4}``), the steady load only:
+    what the ROS loop does at a constant speed without events (an :class:`EventResponse` with no
+    events; its verdict is the smallest gap's)."""
+    from maglev_core.analysis.eigen import check_delay, loop_eigenvalues
+    eq = _checked(params, speed_kmh, cl, cth, (None,), "nonlinear", control_rate_hz)
+    if not duration_s > 0:
+        raise EventError(f"duration ({duration_s} s) must be positive")
+    gains = model.simplify_gains(gains)
+    T = 1.0 / float(control_rate_hz)
+    check_delay(delay_samples, T)
+    lam, _ = loop_eigenvalues(params, eq.k_i, eq.k_c, gains, T, delay_samples)
+    t = np.arange(int(round(duration_s / T)) + 1) * T
+    gap, cur, volt, limits = _nonlinear(params, speed_kmh, cl, cth, gains, (), t, T, int(delay_samples),
+                                        substeps, initial)
+    I0 = np.nan_to_num(eq.current.reshape(-1), nan=0.0)
+    return EventResponse(t=t, gap=gap, current=cur, voltage=volt, gap0=np.full(N_MAGNETS, params.delta0),
+                         current0=I0, voltage0=params.R * I0, names=tuple(params.magnet_names()),
+                         speed_kmh=float(speed_kmh), cl=float(cl), cth=float(cth), events=(),
+                         plant="nonlinear", control_rate_hz=float(control_rate_hz),
+                         delay_samples=int(delay_samples), min_allowed_gap=params.min_allowed_gap,
+                         stable=bool(np.max(lam.real) < 0), limits=limits)
 
 
 # --------------------------------------------------------------------------

@@ -8,7 +8,9 @@ rate (1/s) and frequency (Hz).
 
 :func:`judge` turns a record into a verdict: ``magnet_lock`` if any gap
 reached the mechanical stop (with the growth and frequency of the approach),
-``dynamic_instability`` for a growing oscillation, ``static_instability`` for a growing drift (or an oscillation
+``dynamic_instability`` for a growing oscillation, or a sustained one larger than
+:data:`LIMIT_CYCLE_FRACTION` of the gap whatever its growth (a limit cycle: ``limit_cycle``
+with its amplitude), ``static_instability`` for a growing drift (or an oscillation
 slower than ``static_frequency_hz``: with integral action the static mode
 oscillates slowly, paper Fig. 10b), else ``stable``.
 """
@@ -29,6 +31,18 @@ GROWTH_TOL = 0.004
 #: A measured growing mode counts once the gap deviation exceeds this (m) and has grown
 #: over the window: the rule of the monitor, ``maglev run`` and ``maglev analyze``.
 MIN_AMPLITUDE_M = 2.0e-5
+#: A sustained oscillation whose amplitude (half its peak-to-peak, the largest of the magnets, at
+#: the end of the judged window) exceeds this fraction of the nominal gap is a dynamic instability
+#: whatever its growth in the window: a limit cycle, the saturated end of one (issue 25: a 3 Hz
+#: cycle between 0.75 and 20.8 mm fits with growth -0.03 1/s). A quarter of the gap: 2.5 mm of
+#: TR08's 10 mm, ten times the plant's tolerance of the stop.
+LIMIT_CYCLE_FRACTION = 0.25
+#: ... sustained: its amplitude (half the peak-to-peak over 1.5 periods or an eighth of the
+#: window, whichever is longer) at the window's end is not smaller than the largest it had in the
+#: window by more than this rate (1/s). The fitted growth rate cannot say it: a saturated cycle is no sinusoid,
+#: and over 4 s its fit decays at -0.075 1/s. A lightly damped ring after a pulse (-0.12 1/s at
+#: 400 km/h, C_L 0.6) is a transient, however large.
+LIMIT_CYCLE_DECAY = 0.05
 #: On a speed profile the gaps follow the changing load (a smooth, forced drift that grows as
 #: a static boundary comes near: the slow mode's gain rises). That drift is a polynomial of
 #: this order over a window and is removed before a mode counts as a divergence, so that a
@@ -155,13 +169,18 @@ class Verdict:
     locked_magnets: tuple = ()
     window_s: tuple | None = None
     contact_time_s: float | None = None
+    #: a sustained oscillation larger than LIMIT_CYCLE_FRACTION of the gap (a dynamic
+    #: instability judged by its amplitude), and that amplitude (m) at the window's end
+    limit_cycle: bool = False
+    amplitude_m: float | None = None
 
     def to_dict(self) -> dict:
         return {"verdict": self.verdict, "growth_rate_per_s": self.growth_rate_per_s,
                 "frequency_hz": self.frequency_hz, "onset_time_s": self.onset_time_s,
                 "locked_magnets": list(self.locked_magnets),
                 "window_s": None if self.window_s is None else list(self.window_s),
-                "contact_time_s": self.contact_time_s}
+                "contact_time_s": self.contact_time_s, "limit_cycle": self.limit_cycle,
+                "amplitude_m": self.amplitude_m}
 
 
 def _polyfit_channels(t, w, order):
@@ -219,18 +238,36 @@ def judge(t, gaps, nominal_gap: float, names=None, stop_gap: float = 0.0,
     if est is None:
         return Verdict(STABLE, None, None, window_s=(float(t[sel][0]), float(t[-1])))
     v = classify(est.growth_rate_per_s, est.frequency_hz, growth_tol, static_frequency_hz)
+    w = g[sel] - nominal_gap
+    if trend > 0:
+        w = w - _polyfit_channels(t[sel], w, trend)
+    n8 = max(len(w) // 8, 1)
     if v != STABLE and min_amplitude_m > 0:
-        w = g[sel] - nominal_gap
-        if trend > 0:
-            w = w - _polyfit_channels(t[sel], w, trend)
-        n8 = max(len(w) // 8, 1)
         head, tail = float(np.max(np.abs(w[:n8]))), float(np.max(np.abs(w[-n8:])))
         # a growing fit counts only if the trace really grew over the window and is no
         # longer negligible (on a speed ramp a decaying transient can fit as growth)
         if tail < min_amplitude_m or tail < 1.05 * head:
             v = STABLE
+    # a cycle is judged by its amplitude as well: sustained and large is a dynamic instability
+    ts = t[sel]
+    dt = float(np.median(np.diff(ts))) if len(ts) > 1 else 1.0
+    seg = max(n8, int(math.ceil(1.5 / max(est.frequency_hz, static_frequency_hz) / dt)))
+    amp_tail = float(np.max(np.ptp(w[-seg:], axis=0))) / 2
+    cycle = False
+    if 2 * seg <= len(w) and est.frequency_hz >= static_frequency_hz \
+            and amp_tail >= LIMIT_CYCLE_FRACTION * nominal_gap:
+        # the amplitude of consecutive segments back from the end: a cycle holds its largest
+        # amplitude (a ring after a pulse decays from it, at its own rate)
+        n_seg = len(w) // seg
+        amps = [float(np.max(np.ptp(w[len(w) - (i + 1) * seg:len(w) - i * seg], axis=0))) / 2
+                for i in range(n_seg)]                  # amps[0]: the last segment
+        i_max = int(np.argmax(amps))
+        cycle = i_max == 0 or math.log(amp_tail / amps[i_max]) / (i_max * seg * dt) >= -LIMIT_CYCLE_DECAY
+    if cycle:
+        v = DYNAMIC
     return Verdict(v, est.growth_rate_per_s, est.frequency_hz,
-                   window_s=(float(t[sel][0]), float(t[-1])))
+                   window_s=(float(t[sel][0]), float(t[-1])), limit_cycle=bool(cycle),
+                   amplitude_m=amp_tail)
 
 
 def judge_record(t, gaps, nominal_gap: float, speed_varies: bool, names=None,

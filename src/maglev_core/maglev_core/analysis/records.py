@@ -82,6 +82,10 @@ class LogReport:
     #: the smallest gap, where and when, and its verdict against the vehicle's allowed minimum
     #: (analysis.event.gap_transient); None when no allowed minimum was given
     transient: dict | None = None
+    #: the judged oscillation is a sustained cycle larger than observe.LIMIT_CYCLE_FRACTION of the
+    #: gap (a dynamic instability by its amplitude), and its amplitude at the window's end (m)
+    limit_cycle: bool = False
+    cycle_amplitude_m: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -99,7 +103,9 @@ class LogReport:
                     f"{f(self.onset_speed_kmh, unit=' km/h')}" if self.failure_mode != STABLE else ""),
                  "", "| quantity | value |", "| --- | --- |",
                  f"| duration (sim) | {f(self.duration_s, '{:.2f}', ' s')} ({self.samples} gap samples) |",
-                 f"| measured failure mode | {mode} |",
+                 f"| measured failure mode | {mode}"
+                 + (f" (a limit cycle of {self.cycle_amplitude_m * 1e3:.2f} mm)" if self.limit_cycle else "")
+                 + " |",
                  f"| onset time | {f(self.onset_time_s, '{:.3f}', ' s')} |",
                  f"| onset speed | {f(self.onset_speed_kmh, unit=' km/h')} |",
                  f"| growth rate of the dominant mode | {f(self.growth_rate_per_s, '{:+.4f}', ' 1/s')} |",
@@ -377,5 +383,6 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
         monitor_first_failure=first, monitor_prediction=pred, gains=dict(data.gains), loop=dict(getattr(data, "loop", {}) or {}),
         counts=dict(data.counts), truncated=bool(data.truncated), missing_samples=int(missing),
         bad_messages=int(getattr(data, "bad_messages", 0)), notes=notes,
-        ride=ride, transient=(None if min_allowed_gap_m is None else
+        ride=ride, limit_cycle=v.limit_cycle, cycle_amplitude_m=v.amplitude_m if v.limit_cycle else None,
+        transient=(None if min_allowed_gap_m is None else
                               gap_transient(t, g, data.names, min_allowed_gap_m)))
