@@ -25,3 +25,24 @@ def test_a_limit_cycle_over_ros_is_a_dynamic_instability(maglev_exe, tmp_path): 
     m = s["monitor"]
     assert m["measured_verdict"] == "dynamic_instability" and m["measured_limit_cycle"]
     assert s["failure_mode"] == "dynamic_instability"
+
+
+def test_the_demo_recordings_onset_is_the_crossing(maglev_exe, tmp_path, repo_root):  # noqa: F811
+    """The demo (config/scenarios/demo_ramp_dynamic.yaml: C_L 0.6, kp 1800, kd 200, 380 -> 520
+    km/h at 6 km/h/s, 1 kHz) recorded and analysed: the onset maglev analyze reports is the 1 kHz
+    critical speed of the core within 1 % (the envelope's minimum; a fit of the growth put it at
+    488 km/h, 4 % late)."""
+    import json
+    import subprocess
+    from maglev_core import CriticalSpeedSolver, Gains, load_vehicle_params
+    v_T = CriticalSpeedSolver(load_vehicle_params()).critical_speed(0.6, 0.0, Gains(1800, 200), 1000)
+    out = tmp_path / "demo"
+    p = subprocess.run([maglev_exe, "run", str(repo_root / "config" / "scenarios" / "demo_ramp_dynamic.yaml"),
+                        "--out", str(out), "--json"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    a = subprocess.run([maglev_exe, "analyze", str(out / "recording"), "--out", str(out / "report"),
+                        "--no-plots", "--quiet", "--json"], capture_output=True, text=True, timeout=300)
+    assert a.returncode == 0, a.stderr
+    rep = json.loads(a.stdout)
+    assert rep["failure_mode"] == "dynamic_instability"
+    assert rep["onset_speed_kmh"] == pytest.approx(v_T.critical_speed_kmh, rel=0.01)

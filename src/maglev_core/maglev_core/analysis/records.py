@@ -266,6 +266,47 @@ def growth_onset(t, dev, growth_tol=GROWTH_TOL, oscillating=True):
     return float(tc[i - 1] + (tc[i] - tc[i - 1]) * (0.0 - r0) / (r1 - r0)) if r1 != r0 else float(tc[i])
 
 
+#: the onset of a growing oscillation from its envelope: a Gaussian band of this half-width (Hz)
+#: about the mode's frequency, the envelope smoothed over ENVELOPE_SMOOTH_S, the ends of the record
+#: (ENVELOPE_EDGE_S each) left out of the search (the filter's edges)
+ENVELOPE_BAND_HZ = 0.4
+ENVELOPE_SMOOTH_S = 0.5
+ENVELOPE_EDGE_S = 2.0
+
+
+def envelope_onset(t, dev, frequency_hz, band_hz=ENVELOPE_BAND_HZ, smooth_s=ENVELOPE_SMOOTH_S,
+                   edge_s=ENVELOPE_EDGE_S):
+    """Sim time where an oscillation at ``frequency_hz`` starts to grow for good: the minimum of
+    its envelope (the RMS over the magnets of the band-passed gaps' analytic amplitude). On a
+    slow speed ramp d(ln A)/dt is the growth rate of the mode, so the envelope is least where the
+    growth rate crosses zero: where the eigenvalue crosses, not where a fit of the growth first
+    sees it (which needs the oscillation grown well above the rest: 4 % late on the demo). None
+    when the envelope does not grow from its minimum to the end, or the record is too short."""
+    from scipy.signal import hilbert
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(dev, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    n = len(t)
+    if n < 16 or not frequency_hz or frequency_hz <= 0 or t[-1] - t[0] < 3 * edge_s:
+        return None
+    dt = float(np.median(np.diff(t)))
+    f = np.fft.rfftfreq(n, dt)
+    H = np.exp(-0.5 * ((f - frequency_hz) / band_hz) ** 2)
+    xb = np.fft.irfft(np.fft.rfft(x - x.mean(axis=0), axis=0) * H[:, None], n=n, axis=0)
+    env = np.sqrt(np.mean(np.abs(hilbert(xb, axis=0)) ** 2, axis=1))
+    k = max(1, int(round(smooth_s / dt)))
+    env = np.convolve(env, np.ones(k) / k, mode="same")
+    inside = (t >= t[0] + edge_s) & (t <= t[-1] - edge_s)
+    idx = np.flatnonzero(inside)
+    if len(idx) < 3:
+        return None
+    i = idx[int(np.argmin(env[idx]))]
+    if i == idx[0] or i == idx[-1] or env[idx[-1]] < 1.05 * env[i]:
+        return None                 # no minimum inside, or no growth after it
+    return float(t[i])
+
+
 def _uniform(t, g):
     """The samples on an even grid of the median step (linear interpolation of gaps)."""
     dt = float(np.median(np.diff(t)))
@@ -328,7 +369,12 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
     onset = v.onset_time_s
     if v.verdict not in (STABLE, MAGNET_LOCK):
         end = len(t) if v.contact_time_s is None else int(np.searchsorted(t, v.contact_time_s))
-        onset = growth_onset(t[:end], dev[:end], oscillating=v.verdict != STATIC)
+        onset = None
+        if v.verdict != STATIC and varying and v.frequency_hz:
+            # on a speed ramp: where the oscillation's envelope is least (the crossing)
+            onset = envelope_onset(t[:end], dev[:end], v.frequency_hz)
+        if onset is None:
+            onset = growth_onset(t[:end], dev[:end], oscillating=v.verdict != STATIC)
         if onset is None:
             onset = float(v.window_s[0]) if v.window_s else None
     if (v.verdict == MAGNET_LOCK and v.growth_rate_per_s is not None and v.frequency_hz is not None
