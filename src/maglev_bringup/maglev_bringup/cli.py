@@ -8,6 +8,7 @@ sweep      critical speed versus one gain or the control rate
 locus      closed-loop eigenvalues versus speed (root locus, Fig. 2)
 response   linear time history of the gaps after the paper's disturbance
 event      response to an unsteady aerodynamic event (smallest gap, verdict, --survive)
+beyond     the nonlinear outcome near and past the critical speed, and the bifurcation
 run        run a scenario: plant, aero and controller nodes over ROS 2
 """
 from __future__ import annotations
@@ -27,7 +28,7 @@ from maglev_bringup.cli_common import (EXIT_ERROR, EXIT_USAGE, CliError, Parser,
 #: modules adding subcommands (``register(sub)``); they take the shared helpers from
 #: :mod:`maglev_bringup.cli_common`
 EXTENSIONS = ("maglev_bringup.cli_ride", "maglev_bringup.cli_history", "maglev_bringup.cli_study",
-              "maglev_bringup.cli_event")
+              "maglev_bringup.cli_event", "maglev_bringup.cli_beyond")
 
 
 def add_train(p):

@@ -171,6 +171,13 @@ def add_common(p):
                    help="vehicle parameter file (default: config/vehicle_tr08.yaml)")
 
 
+def add_outputs(p, out_help: str, plot_help: str):
+    """Add --json, --out FILE (.csv or .json) and --plot FILE.png to ``p``."""
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--out", metavar="FILE", help=out_help)
+    p.add_argument("--plot", metavar="FILE.png", help=plot_help)
+
+
 # -- from the parsed arguments -------------------------------------------------------
 def vehicle_params(args):
     """Return the ``VehicleParams`` of ``--params`` (the default vehicle when unset)."""

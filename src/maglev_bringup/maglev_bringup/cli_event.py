@@ -15,7 +15,7 @@ the controllers' feedforward follows the steady load only, unless ``--known``.
 from __future__ import annotations
 
 from maglev_core import jsonio
-from maglev_bringup.cli_common import (CliError, add_common, add_load_and_gains, check_delay,
+from maglev_bringup.cli_common import (CliError, add_common, add_load_and_gains, add_outputs, check_delay,
                                        gains_from_args, number_range, positive, save_plot,
                                        vehicle_params, write_rows)
 
@@ -47,9 +47,8 @@ def register(sub):
                         "or above the vehicle file's limits.min_allowed_gap")
     p.add_argument("--max-factor", type=positive("--max-factor"), default=100.0, metavar="K",
                    help="top of the --survive search")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--out", metavar="FILE", help="write the time series (or the --survive rows), .csv or .json")
-    p.add_argument("--plot", metavar="FILE.png", help="save a plot (gaps, currents, voltages; or the map)")
+    add_outputs(p, "write the time series (or the --survive rows), .csv or .json",
+                "save a plot (gaps, currents, voltages; or the map)")
     p.set_defaults(func=cmd_event)
 
 

@@ -412,57 +412,87 @@ def _law_kind(gains) -> str:
     return "pid" if gains.has_integral else "pd"
 
 
+class ClosedLoop:
+    """The core's nonlinear plant closed by the frame laws of :mod:`maglev_core.laws` at period
+    ``T`` (the loop the ROS nodes close: the laws' feedforward at the steady load, a computation
+    delay of d periods, the vehicle file's chopper limits), stepped one period at a time.
+
+    ``voltages(feedforward)`` is the voltage applied over the next period (the laws' answer to the
+    gaps now, plus a feedforward, through the delay queue); ``advance(V, increment)`` steps the
+    plant with it and the load's increment (dF, dM) held over the period."""
+
+    def __init__(self, params: VehicleParams, speed_kmh: float, cl: float, cth: float, gains,
+                 T: float, delay_samples: int = 0, substeps: int = 1, initial: dict | None = None):
+        from maglev_core.laws import make_law
+        if not isinstance(gains, Gains):
+            raise EventError("the nonlinear plant's loop takes the paper's uniform gains (kp, kd[, ki])")
+        self.params, self.T = params, float(T)
+        self.steady = model.aero_load(params, speed_kmh * model.KMH, cl, cth)
+        self.plant = NonlinearPlant(params, substeps=substeps, voltage_limit=params.voltage_limit,
+                                    current_limit=params.current_limit)
+        self.plant.reset(self.steady, initial)
+        self.laws = [make_law(_law_kind(gains), params, j, gains) for j in range(1, params.n_frames + 1)]
+        for law in self.laws:
+            law.set_load(self.steady)
+        self._nm = params.n_magnets_per_frame
+        self.queue = deque([params.R * self.plant.currents()] * int(delay_samples))
+        self.hits = {"voltage": [None, 0], "current": [None, 0]}
+        self.k = 0
+
+    @property
+    def t(self) -> float:
+        return self.k * self.T
+
+    def voltages(self, feedforward=None) -> np.ndarray:
+        g, r = self.plant.gaps(), self.plant.gap_rates()
+        nm = self._nm
+        V = np.concatenate([law.voltages(g[nm * i:nm * (i + 1)], r[nm * i:nm * (i + 1)], self.T)
+                            for i, law in enumerate(self.laws)])
+        if feedforward is not None:
+            V = V + feedforward
+        if self.queue:
+            self.queue.append(V)
+            V = self.queue.popleft()
+        return V
+
+    def advance(self, V, increment=(0.0, 0.0)):
+        dF, dM = increment
+        self.plant.set_load(model.AeroLoad(self.steady.lift + dF, self.steady.moment + dM))
+        self.plant.step(V, self.T)
+        for what, flags in (("voltage", self.plant.voltage_limited), ("current", self.plant.current_limited)):
+            if flags.any():
+                h = self.hits[what]
+                if h[0] is None:
+                    h[0] = (self.t, int(np.argmax(flags)) + 1)
+                h[1] += 1
+        if not self.plant.is_finite():
+            raise EventError(f"the nonlinear plant diverged at t = {self.t:.4f} s")
+        self.k += 1
+
+    def limits(self) -> tuple:
+        return tuple(LimitHit(what, h[0][0], h[0][1], h[1]) for what, h in self.hits.items() if h[0])
+
+
 def _nonlinear(params, speed_kmh, cl, cth, gains, events, t, T, d, substeps, initial=None, t_load=None):
     """The core's nonlinear plant closed by the frame laws at period T (module docstring)."""
-    from maglev_core.laws import make_law
-    if not isinstance(gains, Gains):
-        raise EventError("the nonlinear event response takes the paper's uniform gains (kp, kd[, ki])")
-    v = speed_kmh * model.KMH
-    steady = model.aero_load(params, v, cl, cth)
-    plant = NonlinearPlant(params, substeps=substeps, voltage_limit=params.voltage_limit,
-                           current_limit=params.current_limit)
-    plant.reset(steady, initial)
-    laws = [make_law(_law_kind(gains), params, j, gains) for j in range(1, params.n_frames + 1)]
-    for law in laws:
-        law.set_load(steady)
+    loop = ClosedLoop(params, speed_kmh, cl, cth, gains, T, d, substeps, initial)
     du, dk = _disturbance(params, speed_kmh, events, t if t_load is None else t_load)
     kf = None
     if any(e.known for e in events):
-        kf = KnownFeedforward(params, model.equilibrium(params, steady), T)
-    nm = params.n_magnets_per_frame
+        kf = KnownFeedforward(params, model.equilibrium(params, loop.steady), T)
     n = len(t)
     gap = np.empty((n, N_MAGNETS))
     cur = np.empty((n, N_MAGNETS))
     volt = np.empty((n, N_MAGNETS))
-    queue = deque([params.R * plant.currents()] * d)
-    hits = {"voltage": [None, 0], "current": [None, 0]}
+    lim = params.voltage_limit
     for k in range(n):
-        g, r = plant.gaps(), plant.gap_rates()
-        gap[k], cur[k] = g, plant.currents()
-        V = np.concatenate([law.voltages(g[nm * i:nm * (i + 1)], r[nm * i:nm * (i + 1)], T)
-                            for i, law in enumerate(laws)])
-        if kf is not None:
-            V = V + kf.voltages(dk[k])
-        if d:
-            queue.append(V)
-            V = queue.popleft()
-        lim = params.voltage_limit
+        gap[k], cur[k] = loop.plant.gaps(), loop.plant.currents()
+        V = loop.voltages(None if kf is None else kf.voltages(dk[k]))
         volt[k] = V if lim is None else np.clip(V, -lim, lim)
         if k + 1 == n:
             break
-        dF, dM = du[k] + dk[k]
-        plant.set_load(model.AeroLoad(steady.lift + dF, steady.moment + dM))
-        plant.step(V, T)
-        for what, flags in (("voltage", plant.voltage_limited), ("current", plant.current_limited)):
-            if flags.any():
-                h = hits[what]
-                if h[0] is None:
-                    h[0] = (float(t[k]), int(np.argmax(flags)) + 1)
-                h[1] += 1
-        if not plant.is_finite():
-            raise EventError(f"the nonlinear plant diverged at t = {t[k]:.4f} s")
-    limits = tuple(LimitHit(what, h[0][0], h[0][1], h[1]) for what, h in hits.items() if h[0])
-    return gap, cur, volt, limits
+        loop.advance(V, du[k] + dk[k])
+    return gap, cur, volt, loop.limits()
 
 
 def nonlinear_response(params: VehicleParams, speed_kmh: float, cl: float, cth: float, gains,

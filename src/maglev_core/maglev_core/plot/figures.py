@@ -142,6 +142,35 @@ def plot_event_response(result, magnets=None, axes=None, title=None):
     return axes[0]
 
 
+def plot_beyond(result, ax=None, title=None):
+    """The bifurcation diagram: each run's cycle amplitude (or its contact) against speed, the
+    critical speed and the contact line at the gap."""
+    ax = _axes(ax)
+    marks = {"decays": ("o", "tab:green"), "limit_cycle": ("s", "tab:orange"),
+             "contact": ("x", "tab:red"), "drifts": ("v", "tab:purple")}
+    gap_mm = None
+    for kind, (m, c) in marks.items():
+        pts = [p for p in result.points if p.outcome == kind]
+        if not pts:
+            continue
+        y = [p.amplitude_mm if p.outcome in ("decays", "limit_cycle") and p.amplitude_mm is not None
+             else float("nan") for p in pts]
+        if kind in ("contact", "drifts"):
+            from maglev_core.model import load_vehicle_params
+            gap_mm = gap_mm or 1e3 * load_vehicle_params().delta0
+            y = [gap_mm] * len(pts)
+        ax.plot([p.speed_kmh for p in pts], y, m, color=c, label=kind.replace("_", " "), ls="none")
+    if result.critical_speed_kmh:
+        ax.axvline(result.critical_speed_kmh, color="k", ls="--", lw=1, label="critical speed")
+    ax.axhline(gap_mm or 10.0, color="tab:red", lw=1, label="contact (the nominal gap)")
+    ax.set_xlabel("speed (km/h)")
+    ax.set_ylabel("oscillation amplitude (mm)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"Past the boundary: {result.bifurcation} ({result.control_rate_hz:g} Hz)", fontsize=9)
+    return ax
+
+
 def save(ax, path):
     ax.figure.savefig(path, dpi=150)
     _pyplot().close(ax.figure)
