@@ -60,4 +60,5 @@
     ack_period_steps: 10  # acknowledge on /maglev/progress every this many gaps; [1, 50]
     batch_period_s: 0.005  # nap after taking gaps, to take them in batches (never more than a quarter of the acknowledgement window at the measured rate) (s (wall)); [0.0, 1.0]
     n_cars: 1  # cars of the train watched (every car's gaps, load and gains under /maglev/car{i}/); must be the plant's; [1, 8]
+    past_boundary: true  # compute what lies past the predicted critical speed for the loop that runs (the nonlinear outcome at 1.05, 1.1 and 1.2 of it, and the kind of bifurcation), once per loop, in a worker process; true | false
     run_id: ""  # the run to follow: messages of any other run are ignored and counted ("" = the run the plant declares on /maglev/loop, the latest); text

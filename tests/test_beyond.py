@@ -18,7 +18,8 @@ import sys
 
 import pytest
 
-from maglev_core.analysis.beyond import Outcome, bifurcation_kind, outcome
+from maglev_core.analysis.beyond import Outcome, OutcomePoint, bifurcation_kind, outcome, outcomes
+from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_core.model import Gains, load_vehicle_params
 
 P = load_vehicle_params()
@@ -74,3 +75,19 @@ def test_maglev_beyond_cli():
     assert r["largest_decaying_disturbance_mm"] == {"420.0": 0.1}
     bad = subprocess.run(cmd[:-1] + ["--disturbance-mm", "x"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--disturbance-mm" in bad.stderr
+
+
+@pytest.mark.parametrize("cl,kp,kd,mode", [(0.6, 1800, 200, "dynamic_instability"),
+                                           (-0.6, 1400, 160, "static_instability")],
+                         ids=["dynamic", "static"])
+def test_the_outcome_turns_from_decays_at_the_critical_speed(cl, kp, kd, mode):
+    """Issue 25, part 2, through the outcome itself: 0.5 % below the 1 kHz critical speed a 0.1 mm
+    heave decays (its amplitude measured falling), 0.5 % above it grows (measured rising; the
+    outcome is no decay), so the outcome changes within 0.5 % of v*."""
+    crit = CriticalSpeedSolver(P).critical_speed(cl, 0.0, Gains(kp, kd), 1000.0)
+    assert crit.mode == mode
+    v = crit.critical_speed_kmh
+    below, above = outcomes(P, [OutcomePoint(f * v, cl, 0.0, Gains(kp, kd), 1e-4) for f in (0.995, 1.005)],
+                            1000.0, max_s=40.0)
+    assert below.outcome == "decays" and below.amplitude_rate_per_s < 0
+    assert above.outcome != "decays" and above.amplitude_rate_per_s > 0

@@ -1,4 +1,5 @@
-"""Issue 12, item 4: a map and a robust study on a real Dask cluster equal the serial ones.
+"""Issue 12, item 4: a map and a robust study on a real Dask cluster equal the serial ones
+(and issue 25, part 3: an outcome map).
 
 The cluster is real: `dask scheduler` and `dask worker --nworkers 2` run as separate
 processes on 127.0.0.1 (random free ports, no dashboards), found through a scheduler
@@ -83,6 +84,22 @@ def test_map_on_dask_equals_serial(cluster):
     np.testing.assert_array_equal(dask_map.critical_speed_kmh, serial.critical_speed_kmh)
     np.testing.assert_array_equal(dask_map.mode_code, serial.mode_code)
     np.testing.assert_array_equal(dask_map.frequency_hz, serial.frequency_hz)
+
+
+def test_outcome_map_on_dask_equals_serial(cluster):
+    """An outcome map (issue 25, part 3: the nonlinear loop's outcome over kp and speed, two
+    heaves) on the cluster equals the serial one with the same chunking, bit for bit."""
+    from maglev_core.study.outcome_map import OutcomeMapSpec, compute_outcome_map
+    params = load_vehicle_params()
+    spec = OutcomeMapSpec((("kp", (1600.0, 1800.0)), ("speed_kmh", (400.0, 560.0))), (0.1, 3.0),
+                          (("kd", 200.0), ("cl", 0.6)), 1000.0, 0, 4.0)
+    serial = compute_outcome_map(params, spec, engine=SerialEngine(), chunk_size=3, progress=False)
+    with DaskEngine(cluster) as eng:
+        on_dask = compute_outcome_map(params, spec, engine=eng, chunk_size=3, progress=False)
+    assert on_dask.info["engine"].startswith("dask at ") and on_dask.info["chunks"] == 3
+    for k, v in serial.arrays.items():
+        np.testing.assert_array_equal(on_dask.arrays[k], v, err_msg=k)
+    assert sum(serial.counts().values()) == 8
 
 
 def test_robust_on_dask_equals_serial_and_env_address(cluster, monkeypatch):

@@ -2,7 +2,8 @@
 written from docs/interfaces.md; tests/test_closed_loop_ros.py's) at 560 km/h with C_L 0.6,
 1.2 times the 1 kHz critical speed. The gaps settle into a 3 Hz cycle between about 0.75 and
 20.8 mm; summary.json said "observed: stable". It is a dynamic instability, a limit cycle, for
-maglev run and for the monitor."""
+maglev run and for the monitor. The demo's recorded onset is the crossing, and its monitor's table
+of what lies past the boundary is the core's for that loop (issue 25, part 5)."""
 import pytest
 
 from test_closed_loop_ros import _start_external, _stop, maglev_exe, run, scenario  # noqa: F401
@@ -25,7 +26,8 @@ def test_a_limit_cycle_over_ros_is_a_dynamic_instability(maglev_exe, tmp_path): 
     m = s["monitor"]
     assert m["measured_verdict"] == "dynamic_instability" and m["measured_limit_cycle"]
     assert s["failure_mode"] == "dynamic_instability"
-
+    # an outside controller declares no gains: the monitor cannot know what lies past the boundary
+    assert m["past_boundary_status"] == "waiting for the controllers to declare their gains"
 
 def test_the_demo_recordings_onset_is_the_crossing(maglev_exe, tmp_path, repo_root):  # noqa: F811
     """The demo (config/scenarios/demo_ramp_dynamic.yaml: C_L 0.6, kp 1800, kd 200, 380 -> 520
@@ -46,3 +48,11 @@ def test_the_demo_recordings_onset_is_the_crossing(maglev_exe, tmp_path, repo_ro
     rep = json.loads(a.stdout)
     assert rep["failure_mode"] == "dynamic_instability"
     assert rep["onset_speed_kmh"] == pytest.approx(v_T.critical_speed_kmh, rel=0.01)
+    # what lies past the boundary for the loop that ran (issue 25, part 5): the core's table
+    from maglev_core.analysis.beyond import past_boundary
+    m = json.loads((out / "monitor_result.json").read_text())
+    want = past_boundary(load_vehicle_params(), 0.6, 0.0, Gains(1800, 200), 1000.0)
+    assert m["past_boundary_status"] == "ready" and m["past_boundary_bifurcation"] == want["bifurcation"]
+    assert [p["outcome"] for p in m["past_boundary"]] == [p["outcome"] for p in want["points"]]
+    for a, b in zip(m["past_boundary"], want["points"]):
+        assert a["amplitude_mm"] == pytest.approx(b["amplitude_mm"], abs=1e-9)

@@ -5,6 +5,8 @@ Examples::
     maglev beyond --cl 0.6 --kp 1800 --kd 200 --control-rate 1000 --around 0.9:1.2:0.05 \\
         --disturbance-mm 0.1,1,3 --json
     maglev beyond --cl -0.6 --kp 1400 --kd 160 --speeds 700:800:25 --plot beyond.png
+    maglev outcome-map --kp 1000:3000:100 --around 0.9:1.1:0.01 --cl 0.6 --kd 200 \
+        --disturbance-mm 0.1,1,3 --out outcome.nc --plot outcome.png --json
 
 Conventions and the settling criteria: docs/beyond.md.
 """
@@ -48,6 +50,37 @@ def register(sub):
     add_outputs(p, "write the points, .csv or .json", "the bifurcation diagram")
     p.set_defaults(func=cmd_beyond)
 
+    from maglev_bringup.cli_study import _add_engine, _value_or_range
+    p = sub.add_parser("outcome-map", help="the nonlinear outcome over two of the gains, the speed and C_L "
+                                           "(and the disturbance), on local processes or Dask")
+    for dim, flag, default in OUTCOME_FLAGS:
+        p.add_argument(flag, dest=f"map_{dim}", type=_value_or_range(flag), default=None,
+                       metavar="V|START:STOP:STEP",
+                       help=f"{dim}: a number (fixed) or START:STOP:STEP / a,b,c (swept)"
+                            + (f"; default {default:g}" if default is not None else ""))
+    p.add_argument("--disturbance-mm", type=_mm_list, default=[0.1], metavar="D,D,...",
+                   help="initial heaves of frame 1 (mm): the last dimension; default 0.1")
+    p.add_argument("--control-rate", type=positive("--control-rate"), default=None, metavar="HZ",
+                   help=f"control rate (default {PLANT.default('control_rate_hz'):g} Hz)")
+    p.add_argument("--delay-samples", type=int, default=0, metavar="D",
+                   help="computation delay in control periods (default 0)")
+    p.add_argument("--max-time", type=positive("--max-time"), default=None, metavar="S",
+                   help="the longest run before an outcome is called unsettled (s of sim time; default 120)")
+    add_common(p)
+    p.add_argument("--out", metavar="FILE.nc", help="write the map (.nc netCDF3, or .zarr)")
+    p.add_argument("--table", metavar="FILE", help="write the map as a table (.csv or .json)")
+    p.add_argument("--plot", metavar="FILE.png", help="outcome regions, one panel per disturbance")
+    p.add_argument("--no-resume", action="store_true",
+                   help="ignore partial results next to --out and start afresh")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    _add_engine(p)
+    p.set_defaults(func=cmd_outcome_map)
+
+
+#: outcome-map flag -> dimension (maglev_core.study.outcome_map.OUTCOME_AXES), with its default
+OUTCOME_FLAGS = (("kp", "--kp", 1800.0), ("kd", "--kd", 200.0), ("ki", "--ki", 0.0), ("cl", "--cl", 0.0),
+                 ("cth", "--cth", 0.0), ("speed_kmh", "--speed", None), ("speed_ratio", "--around", None))
+
 
 def cmd_beyond(args):
     from maglev_core.analysis.beyond import MAX_S, beyond
@@ -82,4 +115,104 @@ def cmd_beyond(args):
                      "decays": ""}[p.outcome]
             print(f"  {p.speed_kmh:7.1f} km/h  {p.disturbance_mm:6.3f} mm  {p.outcome:11s} "
                   f"{'' if p.settled else '(unsettled after %.0f s) ' % p.sim_time_s}{extra}")
+    return 0
+
+
+def _outcome_spec(args):
+    from maglev_core.study.outcome_map import OutcomeMapSpec
+    axes, fixed = [], {}
+    for dim, flag, _ in OUTCOME_FLAGS:
+        v = getattr(args, f"map_{dim}")
+        if v is None:
+            continue
+        kind, val = v
+        if kind == "swept":
+            axes.append((dim, tuple(val)))
+        else:
+            fixed[dim] = val
+    if args.map_speed_kmh is not None and args.map_speed_ratio is not None:
+        raise CliError("maglev outcome-map: give --speed (km/h) or --around (fractions of each point's "
+                       "critical speed), not both")
+    if args.map_speed_kmh is None and args.map_speed_ratio is None:
+        raise CliError("maglev outcome-map: give the speed: --speed KMH or --around FRACTION "
+                       "(a number or START:STOP:STEP)")
+    if not axes:
+        raise CliError("maglev outcome-map: sweep one or two parameters, e.g. --kp 1000:3000:100 "
+                       "--around 0.9:1.1:0.01")
+    if len(axes) > 2:
+        raise CliError(f"maglev outcome-map: at most two swept parameters, got {', '.join(a for a, _ in axes)}")
+    size = len(args.disturbance_mm)
+    for _, v in axes:
+        size *= len(v)
+    if size > 1_000_000:
+        raise CliError(f"maglev outcome-map: {size} points is too many (max 1 000 000)")
+    try:
+        return OutcomeMapSpec(tuple(axes), tuple(args.disturbance_mm), tuple(fixed.items()),
+                              args.control_rate or PLANT.default("control_rate_hz"), args.delay_samples,
+                              args.max_time or _max_s())
+    except ValueError as exc:
+        raise CliError(f"maglev outcome-map: {exc}") from None
+
+
+def _max_s():
+    from maglev_core.analysis.beyond import MAX_S
+    return MAX_S
+
+
+def cmd_outcome_map(args):
+    from maglev_core.errors import MaglevError
+    from maglev_core.study.engine import MissingExtra
+    from maglev_core.study.maps import partial_dir_for
+    from maglev_core.study.outcome_map import compute_outcome_map
+    from maglev_bringup.cli_study import _engine
+    spec = _outcome_spec(args)
+    if args.out and not (args.out.endswith(".nc") or args.out.endswith(".zarr")):
+        raise CliError(f"--out {args.out}: expected a .nc (netCDF) or .zarr file name")
+    if args.table and not (args.table.endswith(".csv") or args.table.endswith(".json")):
+        raise CliError(f"--table {args.table}: expected a .csv or .json file name")
+    if args.plot and not args.plot.endswith(".png"):
+        raise CliError(f"--plot {args.plot}: expected a .png file name")
+    if args.out:
+        try:
+            import xarray  # noqa: F401
+        except ImportError:
+            raise CliError("maglev outcome-map: --out needs xarray: pip install 'maglev_core[study]'") from None
+    params = vehicle_params(args)
+    partial = None
+    if args.out:
+        partial = partial_dir_for(args.out)
+        if args.no_resume and partial.exists():
+            import shutil
+            shutil.rmtree(partial)
+    with _engine(args) as eng:
+        try:
+            m = compute_outcome_map(params, spec, engine=eng, chunk_size=args.chunk_size,
+                                    partial_dir=partial, progress=args.progress)
+        except MissingExtra as exc:
+            raise CliError(f"maglev outcome-map: {exc}") from None
+        except (ValueError, MaglevError) as exc:
+            raise CliError(f"maglev outcome-map: {exc}") from None
+    if args.out:
+        m.save(args.out)
+    if args.table:
+        write_rows(args.table, m.to_rows())
+    if args.plot:
+        save_plot(m.plot(), args.plot)
+    summary = {"dims": list(spec.dims), "shape": list(spec.shape), "points": spec.size,
+               "engine": m.info["engine"], "chunks": m.info["chunks"],
+               "resumed_chunks": m.info["resumed_chunks"], "worker_cpu_s": m.info["worker_cpu_s"],
+               "outcome_counts": m.counts(), "unsettled": int(((m.arrays["settled"] == 0)
+                                                               & (m.arrays["outcome"] < 4)).sum()),
+               "out": args.out}
+    if args.json:
+        print(jsonio.dumps(summary, indent=1))
+    else:
+        print(f"outcome map over {' x '.join(f'{d} ({n})' for d, n in zip(spec.dims, spec.shape))}: "
+              f"{spec.size} points on {m.info['engine']}, {m.info['chunks']} chunks"
+              + (f" ({m.info['resumed_chunks']} resumed)" if m.info["resumed_chunks"] else ""))
+        print("  outcomes: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in summary["outcome_counts"].items() if v)
+              + (f" ({summary['unsettled']} unsettled after {spec.max_s:g} s)" if summary["unsettled"] else ""))
+        for what, path in (("map", args.out), ("table", args.table), ("plot", args.plot)):
+            if path:
+                print(f"  {what}: {path}")
     return 0

@@ -74,6 +74,10 @@ class MonitorState:
     failure_frame: int | None = None
     predicted_car: int | None = None
     predicted_frame: int | None = None
+    #: what lies past the predicted critical speed for the loop that runs (the nonlinear table of
+    #: analysis.beyond.past_boundary, computed apart once per loop): its status and the table
+    past_status: str = "waiting for the loop"
+    past_table: dict | None = None
     eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
 
 
@@ -101,7 +105,8 @@ class StabilityMonitor:
                  update_rate_hz: float = MONITOR.default("update_rate_hz"),
                  warn_margin_kmh: float = MONITOR.default("warn_margin_kmh"),
                  window_s: float = MONITOR.default("window_s"), judge_period_s: float = 0.5,
-                 min_amplitude_m: float = MIN_AMPLITUDE_M):
+                 min_amplitude_m: float = MIN_AMPLITUDE_M,
+                 past_boundary: bool = MONITOR.default("past_boundary")):
         self.params = params
         self.control_period = 1.0 / control_rate_hz if control_rate_hz else None
         self.control_rate_hz = control_rate_hz
@@ -123,6 +128,9 @@ class StabilityMonitor:
         self._buf_g = deque()
         self._buf_v = deque()              # the speed at each gap sample
         self.n_updates = 0
+        #: the table past the boundary wanted for the loop that runs: (key, arguments) or None
+        self.past_wanted = None
+        self.past_enabled = bool(past_boundary)
 
     # ---- inputs -----------------------------------------------------------
     def set_gains(self, gains):
@@ -258,8 +266,69 @@ class StabilityMonitor:
         else:
             s.predicted_critical_speed_kmh = s.predicted_mode = s.margin_kmh = None
             s.continuous_critical_speed_kmh = None
+        self._want_past(d)
         self._summarize()
         return True
+
+    # ---- past the boundary ------------------------------------------------------
+    def _want_past(self, d):
+        """Ask for the table past the boundary of the loop that runs at load direction ``d``, or
+        say why there is none. The table is computed apart (the node runs it in a worker process:
+        seconds of nonlinear runs are no part of the loop's path) and set by :meth:`set_past`."""
+        s = self.state
+        why = None
+        if not self.past_enabled:
+            why = "not computed: past_boundary is false"
+        elif self.gains is None or d is None:
+            why = ("waiting for the controllers to declare their gains" if self.gains is None
+                   else "waiting for a speed")
+        elif not isinstance(self.gains, model.Gains):
+            why = "not computed: per-frame gains (the nonlinear table takes uniform gains)"
+        elif self.control_rate_hz is None:
+            why = "not computed: a continuous loop (the nonlinear table needs the control rate)"
+        elif not s.predicted_critical_speed_kmh:
+            why = "not computed: no critical speed"
+        if why is not None:
+            self.past_wanted = None
+            s.past_status, s.past_table = why, None
+            return
+        cl, cth = round(float(d[0]), 3), round(float(d[1]), 3)     # a new table per 0.001 of C_L
+        key = (self.params.source, cl, cth, self.gains, self.control_rate_hz, self.delay_samples)
+        if self.past_wanted is not None and self.past_wanted[0] == key:
+            return
+        self.past_wanted = (key, (self.params, cl, cth, self.gains, self.control_rate_hz, self.delay_samples))
+        s.past_status, s.past_table = "computing", None
+
+    def set_past(self, key, table=None, error=None):
+        """The table computed for ``key`` (ignored unless it is still the loop that runs)."""
+        if self.past_wanted is None or self.past_wanted[0] != key:
+            return False
+        s = self.state
+        if error is not None:
+            s.past_status, s.past_table = f"failed: {error}", None
+        else:
+            s.past_status, s.past_table = "ready", table
+        self._summarize()
+        return True
+
+    def _past_text(self) -> str:
+        """The table in a sentence: "past it (PD, 0.1 mm heave): limit cycle of 9.6 mm at 1.05 v*,
+        ... (subcritical)"."""
+        t = self.state.past_table
+        if not t or not t.get("points"):
+            return ""
+        bits = []
+        for p in t["points"]:
+            what = p["outcome"].replace("_", " ")
+            if p["outcome"] == "limit_cycle" and p["amplitude_mm"] is not None:
+                what += f" of {p['amplitude_mm']:.1f} mm"
+            elif p["outcome"] in ("contact", "drifts"):
+                at = p["contact_time_s"] or p["departure_time_s"]
+                if at is not None:
+                    what += f" ({'contact' if p['contact_time_s'] else 'hold lost'} after {at:.1f} s)"
+            bits.append(f"{what} at {p['speed_ratio']:g} v*")
+        return (f"past it ({t['disturbance_mm']:g} mm heave): " + ", ".join(bits)
+                + (f" ({t['bifurcation']})" if t.get("bifurcation") else ""))
 
     def _first(self, mode, t, v_kmh, source, car=None):
         if self.state.first_failure is None:
@@ -337,6 +406,9 @@ class StabilityMonitor:
                              f"(margin {s.margin_kmh:.1f} km/h)")
             else:
                 parts.append("stable")
+        past = self._past_text()
+        if past and s.level != ERROR:
+            parts.append(past)
         if self.gains is None:
             parts.append("no controller declared its gains: judging from measurements only")
             if s.level == OK:
@@ -378,6 +450,9 @@ class StabilityMonitor:
             "min_gap_magnet": s.min_gap_magnet, "min_gap_time_s": s.min_gap_time_s,
             "min_allowed_gap_mm": self.params.min_allowed_gap * 1e3,
             "transient_verdict": s.transient_verdict,
+            "past_boundary_status": s.past_status,
+            "past_boundary_bifurcation": None if not s.past_table else s.past_table.get("bifurcation"),
+            "past_boundary": None if not s.past_table else s.past_table.get("points"),
             "gap_margin_violated": s.transient_verdict in ("margin_violated", "contact"),
             "gains": None if self.gains is None else (
                 gains_to_dict(self.gains) if not isinstance(self.gains, tuple)

@@ -6,7 +6,9 @@ Inputs: ``/maglev/gaps`` (sim time from their stamps), ``/maglev/aero`` and
 rejected-message counts). Outputs: ``/diagnostics`` (status "maglev stability
 monitor": level, a sentence, and values failure_mode, largest real part,
 critical frequency, predicted critical speed, margin, measured verdict, first
-failure) and ``/maglev/monitor/eigenvalues`` (std_msgs/Float64MultiArray:
+failure; past_boundary_status, past_boundary_bifurcation and past_boundary: the nonlinear outcome
+just past the predicted critical speed, a JSON list, computed once per loop in a worker process,
+:mod:`maglev_monitor.past_worker`) and ``/maglev/monitor/eigenvalues`` (std_msgs/Float64MultiArray:
 real and imaginary parts interleaved, continuous equivalents of the sampled
 loop).
 
@@ -58,6 +60,7 @@ from maglev_interfaces.wait import Batcher, WaitLoop, take_all, take_raw
 
 from .monitor_core import ERROR, OK, WARN, StabilityMonitor
 from .monitor_params import MONITOR
+from .past_worker import PastWorker
 
 EIGENVALUES_TOPIC = contract.MONITOR_EIGENVALUES
 STATUS_NAME = "maglev stability monitor"
@@ -72,7 +75,9 @@ class MonitorNode(Node):
         super().__init__("maglev_monitor")
         P = declare_table(self, MONITOR)
         self._core_options = dict(update_rate_hz=P["update_rate_hz"], warn_margin_kmh=P["warn_margin_kmh"],
-                                  window_s=P["window_s"])
+                                  window_s=P["window_s"], past_boundary=P["past_boundary"])
+        # what lies past the boundary: a table per loop, computed in a worker process
+        self.past = PastWorker() if P["past_boundary"] else None
         self.vehicle_file = None        # the loop's, once declared ("" = the installed TR08)
         self.params = load_vehicle_params(None)
         self.n_cars = P["n_cars"]
@@ -370,6 +375,8 @@ class MonitorNode(Node):
                 "inputs_stale": stale, "eigen_updates": self.core.n_updates,
                 **self.rejects.diagnostic_values(), "prediction_errors": self.prediction_errors,
                 "rejected_by_other_nodes": json.dumps(self.others_rejected, sort_keys=True)}
+        if vals.get("past_boundary") is not None:
+            vals["past_boundary"] = json.dumps(vals["past_boundary"])
         arr = DiagnosticArray()
         arr.header.frame_id = self.loop_decl.run or ""
         set_stamp(arr.header.stamp, int(self.sim_t * 1e9))
@@ -394,6 +401,8 @@ class MonitorNode(Node):
                 self.prediction_errors += 1
                 self.get_logger().error(f"prediction failed: {type(exc).__name__}: {exc}",
                                         throttle_duration_sec=5.0)
+            if self.past is not None and self.past.poll(self.core):
+                self._diagnostics(force=True)      # the table is in: said at once
             self.core.judge_measurement(self.sim_t)
             f = self.core.state.first_failure
             if f is not None and not self._reported_first:
@@ -429,8 +438,13 @@ class MonitorNode(Node):
 
     def destroy_node(self):
         try:
+            if self.past is not None:
+                self.past.poll(self.core)
+                self.past.finish(self.core)        # the result holds the table of the loop that ran
             self.write_result()
         finally:
+            if self.past is not None:
+                self.past.close()
             self.loop.destroy()
             self.io.destroy_node()
             super().destroy_node()

@@ -22,5 +22,8 @@ MONITOR = ParameterTable("maglev_monitor", [
           unit="s (wall)", range=(0.0, 1.0)),
     Param("n_cars", "integer", 1, "cars of the train watched (every car's gaps, load and gains under "
           "/maglev/car{i}/); must be the plant's", range=(1, contract.MAX_CARS)),
+    Param("past_boundary", "bool", True, "compute what lies past the predicted critical speed for the "
+          "loop that runs (the nonlinear outcome at 1.05, 1.1 and 1.2 of it, and the kind of bifurcation), "
+          "once per loop, in a worker process"),
     run_id_param(),
 ], summary="computes the closed-loop eigenvalues online and flags the failure modes")

@@ -36,6 +36,7 @@ class TrainStabilityMonitor(StabilityMonitor):
 
     def __init__(self, params: VehicleParams, control_rate_hz: float | None, n_cars: int, **options):
         super().__init__(params, control_rate_hz, **options)
+        self.state.past_status = "not computed: a train (the nonlinear table covers one car)"
         self.n_cars = int(n_cars)
         self.loads = [AeroLoad(0.0, 0.0)] * self.n_cars
         self._names = list(magnet_names(params, self.n_cars))

@@ -1,8 +1,9 @@
 """Past the boundary: what the nonlinear vehicle does near and beyond its critical speed.
 
 For a speed and an initial disturbance (a heave of frame 1, as a scenario's ``disturbance``) the
-core's nonlinear plant closed by the frame laws at the control rate
-(:class:`maglev_core.analysis.event.ClosedLoop`, the loop the ROS nodes close) runs until its
+core's nonlinear plant closed by the frame laws at the control rate (the loop the ROS nodes close,
+:class:`maglev_core.analysis.event.ClosedLoop`; many points at once in a
+:class:`maglev_core.analysis.batch_loop.BatchLoop`, the same arithmetic row by row) runs until its
 outcome is settled:
 
 ``contact``
@@ -16,14 +17,17 @@ outcome is settled:
     the loop is linearly unstable there, but the oscillation has stopped growing: its amplitude
     (half the peak-to-peak, the largest magnet's) has changed by less than
     :data:`CYCLE_STEADY_PER_S` per second over the last :data:`JUDGE_S` seconds, while the linear
-    growth rate is at least 4 times that; with its amplitude and frequency;
+    growth rate is at least 4 times that, and it oscillates (at :data:`DRIFT_FREQUENCY_HZ` or
+    faster: the steady spread of a slow drift is no cycle); with its amplitude and frequency;
 ``decays``
     the amplitude falls, and has fallen below :data:`DECAYED_FRACTION` of its largest, or falls
     at the linear loop's own decay rate (within :data:`RATE_MATCH`) while smaller than the
     disturbance: the response is back in the linear regime, where it decays.
 
 A run that settles on none of these within ``max_s`` says so (``settled`` false) with what it
-was doing. Choices a dynamics engineer would defend, written in docs/beyond.md.
+was doing: where the loop is linearly unstable, ``drifts`` when the motion is slower than
+:data:`DRIFT_FREQUENCY_HZ`, else ``limit_cycle``; where it is stable, ``decays`` when the amplitude
+fell over the last seconds, else ``limit_cycle``. Choices a dynamics engineer would defend, written in docs/beyond.md.
 """
 from __future__ import annotations
 
@@ -72,6 +76,9 @@ class Outcome:
     contact_time_s: float | None = None
     magnet: str | None = None
     departure_time_s: float | None = None
+    #: the amplitude's measured rate of change over the last JUDGE_S seconds (1/s; a log-linear
+    #: fit of the chunk amplitudes), None when the run ended sooner
+    amplitude_rate_per_s: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -102,62 +109,156 @@ def linear_mode(params: VehicleParams, speed_kmh, cl, cth, gains, control_rate_h
 
 def outcome(params: VehicleParams, speed_kmh: float, cl: float, cth: float, gains,
             control_rate_hz: float, disturbance_m: float = 1e-4, delay_samples: int = 0,
-            max_s: float = MAX_S, substeps: int = 1) -> Outcome:
-    """The settled outcome of the nonlinear loop (module docstring)."""
-    from maglev_core.analysis.event import ClosedLoop
-    sigma, f_lin = linear_mode(params, speed_kmh, cl, cth, gains, control_rate_hz, delay_samples)
+            max_s: float = MAX_S) -> Outcome:
+    """The settled outcome of the nonlinear loop at one point (module docstring)."""
+    return outcomes(params, [OutcomePoint(speed_kmh, cl, cth, gains, disturbance_m)], control_rate_hz,
+                    delay_samples, max_s)[0]
+
+
+@dataclass(frozen=True)
+class OutcomePoint:
+    """One run of :func:`outcomes`: speed (km/h), load coefficients, uniform gains, heave (m)."""
+    speed_kmh: float
+    cl: float
+    cth: float
+    gains: object
+    disturbance_m: float = 1e-4
+
+
+class _Judge:
+    """The outcome of one row from its gaps, chunk by chunk (module docstring)."""
+
+    def __init__(self, params, point, sigma, f_lin, judge_n):
+        self.names = params.magnet_names()
+        self.d0 = params.delta0
+        self.sigma, self.judge_n = sigma, judge_n
+        self.dist = float(point.disturbance_m)
+        self.amps, self.chunks = [], []
+        self.base = dict(speed_kmh=float(point.speed_kmh), disturbance_mm=1e3 * self.dist,
+                         linear_growth_rate_per_s=sigma, linear_frequency_hz=f_lin)
+
+    def _recent(self, chunks_t, tail_t=None, tail=None):
+        tt = list(chunks_t[-len(self.chunks):]) if self.chunks else []
+        dd = list(self.chunks)
+        if tail is not None:
+            tt.append(tail_t)
+            dd.append(tail)
+        if not tt:
+            return np.zeros(0), np.zeros((0, len(self.names)))
+        return np.concatenate(tt), np.concatenate(dd)
+
+    def at_stop(self, t, g, chunks_t, tail_t, tail) -> Outcome:
+        tt, dd = self._recent(chunks_t, tail_t, tail)
+        f = _frequency(tt, dd) if len(tt) > 40 else None
+        kind = "drifts" if f is not None and f < DRIFT_FREQUENCY_HZ else "contact"
+        return Outcome(outcome=kind, settled=True, sim_time_s=t, contact_time_s=t,
+                       magnet=self.names[int(np.argmin(g))], frequency_hz=f, **self.base)
+
+    def departed(self, t, g, chunks_t, tail_t, tail) -> Outcome:
+        tt, dd = self._recent(chunks_t, tail_t, tail)
+        f = _frequency(tt, dd) if len(tt) > 40 else None
+        return Outcome(outcome="drifts", settled=True, sim_time_s=t, departure_time_s=t,
+                       magnet=self.names[int(np.argmax(g))], frequency_hz=f, **self.base)
+
+    def chunk(self, t, chunks_t, dev) -> Outcome | None:
+        """A chunk of gap deviations ended at ``t``: the settled outcome, or None."""
+        self.amps.append(_amplitude(dev))
+        self.chunks.append(dev)
+        del self.chunks[:-self.judge_n]
+        verdict = _settled(self.amps, self.sigma, self.judge_n, CHUNK_S, self.dist)
+        if verdict is None:
+            return None
+        tt, dd = self._recent(chunks_t)
+        f = _frequency(tt, dd)
+        if verdict == "limit_cycle" and (f is None or f < DRIFT_FREQUENCY_HZ):
+            return None         # a steady spread of a slow drift is no cycle: the drift goes on
+        return Outcome(outcome=verdict, settled=True, sim_time_s=t, amplitude_mm=1e3 * self.amps[-1],
+                       frequency_hz=f, amplitude_rate_per_s=self._measured_rate(), **self.base)
+
+    def _measured_rate(self):
+        return _rate(self.amps, self.judge_n, CHUNK_S) if len(self.amps) >= self.judge_n else None
+
+    def unsettled(self, t, chunks_t) -> Outcome:
+        """The run ended unsettled: what it was doing."""
+        rate = _rate(self.amps, self.judge_n, CHUNK_S)
+        tt, dd = self._recent(chunks_t)
+        f = _frequency(tt, dd) if len(tt) > 40 else None
+        if self.sigma > 0:          # a linearly unstable loop does not decay to its equilibrium
+            kind = "drifts" if f is not None and f < DRIFT_FREQUENCY_HZ else "limit_cycle"
+        else:
+            kind = "decays" if rate < 0 else "limit_cycle"
+        return Outcome(outcome=kind, settled=False, sim_time_s=t,
+                       amplitude_mm=1e3 * self.amps[-1] if self.amps else None, frequency_hz=f,
+                       amplitude_rate_per_s=self._measured_rate(), **self.base)
+
+
+def outcomes(params: VehicleParams, points, control_rate_hz: float, delay_samples: int = 0,
+             max_s: float = MAX_S) -> list:
+    """The settled outcome of the nonlinear loop at every :class:`OutcomePoint`, in order.
+
+    The points run together, a row each, in one :class:`maglev_core.analysis.batch_loop.BatchLoop`
+    (a row leaves the batch when its outcome is known); each row is judged alone, so a point's
+    outcome does not depend on the others."""
+    from maglev_core.analysis.batch_loop import BatchLoop
+    from maglev_core.model import Gains
+    points = list(points)
+    if not points:
+        return []
+    for pt in points:
+        if not isinstance(pt.gains, Gains):
+            raise MaglevError("the nonlinear loop takes the paper's uniform gains (kp, kd[, ki])")
     T = 1.0 / control_rate_hz
-    loop = ClosedLoop(params, speed_kmh, cl, cth, gains, T, delay_samples, substeps,
-                      {"z_b1": float(disturbance_m)} if disturbance_m else None)
-    names = params.magnet_names()
     per = max(1, int(round(CHUNK_S / T)))
     judge_n = max(2, int(round(JUDGE_S / CHUNK_S)))
-    amps, chunks_t, chunks_d = [], [], []
+    judges = []
+    for pt in points:
+        sigma, f_lin = linear_mode(params, pt.speed_kmh, pt.cl, pt.cth, pt.gains, control_rate_hz,
+                                   delay_samples)
+        judges.append(_Judge(params, pt, sigma, f_lin, judge_n))
+    loop = BatchLoop(params, [pt.speed_kmh for pt in points], [pt.cl for pt in points],
+                     [pt.cth for pt in points], [(pt.gains.kp, pt.gains.kd, pt.gains.ki) for pt in points],
+                     T, delay_samples, [pt.disturbance_m for pt in points])
     d0 = params.delta0
-    base = dict(speed_kmh=float(speed_kmh), disturbance_mm=1e3 * float(disturbance_m),
-                linear_growth_rate_per_s=sigma, linear_frequency_hz=f_lin)
-    steps = int(round(max_s / T))
+    contact_gap = loop._pl.stop_gap + STOP_TOLERANCE_M
+    out = [None] * len(points)
+    chunks_t = []
     buf_t = np.empty(per)
-    buf = np.empty((per, params.n_magnets))
+    buf = np.empty((per, len(points), params.n_magnets))
     i = 0
-    for k in range(steps):
-        g = loop.plant.gaps()
-        buf_t[i], buf[i] = loop.t, g - d0
-        if g.min() <= loop.plant.stop_gap + STOP_TOLERANCE_M:
-            tt = np.concatenate(chunks_t[-judge_n:] + [buf_t[:i + 1]])
-            dd = np.concatenate(chunks_d[-judge_n:] + [buf[:i + 1]])
-            f = _frequency(tt, dd) if len(tt) > 40 else None
-            kind = "drifts" if f is not None and f < DRIFT_FREQUENCY_HZ else "contact"
-            return Outcome(outcome=kind, settled=True, sim_time_s=loop.t, contact_time_s=loop.t,
-                           magnet=names[int(np.argmin(g))], frequency_hz=f, **base)
-        if g.max() >= DEPARTED_GAPS * d0:
-            tt = np.concatenate(chunks_t[-judge_n:] + [buf_t[:i + 1]])
-            dd = np.concatenate(chunks_d[-judge_n:] + [buf[:i + 1]])
-            f = _frequency(tt, dd) if len(tt) > 40 else None
-            return Outcome(outcome="drifts", settled=True, sim_time_s=loop.t, departure_time_s=loop.t,
-                           magnet=names[int(np.argmax(g))], frequency_hz=f, **base)
+    for _ in range(int(round(max_s / T))):
+        g = loop.gaps()
+        buf_t[i] = loop.t
+        buf[i, :len(g)] = g - d0
+        ended = (g.min(axis=1) <= contact_gap) | (g.max(axis=1) >= DEPARTED_GAPS * d0)
+        if ended.any():
+            for r in np.flatnonzero(ended):
+                j = judges[loop.rows[r]]
+                how = j.at_stop if g[r].min() <= contact_gap else j.departed
+                out[loop.rows[r]] = how(loop.t, g[r], chunks_t, buf_t[:i + 1].copy(), buf[:i + 1, r].copy())
+            keep = ~ended
+            buf[:, :int(keep.sum())] = buf[:, :len(g)][:, keep]
+            loop.keep(keep)
+            if not len(loop.rows):
+                return out
         i += 1
         if i == per:
             i = 0
-            amps.append(_amplitude(buf))
             chunks_t.append(buf_t.copy())
-            chunks_d.append(buf.copy())
-            verdict = _settled(amps, sigma, judge_n, CHUNK_S, float(disturbance_m))
-            if verdict is not None:
-                tt, dd = np.concatenate(chunks_t[-judge_n:]), np.concatenate(chunks_d[-judge_n:])
-                f = _frequency(tt, dd)
-                return Outcome(outcome=verdict, settled=True, sim_time_s=loop.t,
-                               amplitude_mm=1e3 * amps[-1], frequency_hz=f, **base)
-        loop.advance(loop.voltages())
-    # unsettled: say what it was doing
-    rate = _rate(amps, judge_n, CHUNK_S)
-    tt = np.concatenate(chunks_t[-judge_n:]) if chunks_t else np.zeros(0)
-    dd = np.concatenate(chunks_d[-judge_n:]) if chunks_d else np.zeros((0, params.n_magnets))
-    f = _frequency(tt, dd) if len(tt) > 40 else None
-    kind = ("drifts" if f is not None and f < DRIFT_FREQUENCY_HZ and rate > 0
-            else "decays" if rate < 0 else "limit_cycle")
-    return Outcome(outcome=kind, settled=False, sim_time_s=loop.t,
-                   amplitude_mm=1e3 * amps[-1] if amps else None, frequency_hz=f, **base)
+            del chunks_t[:-judge_n]
+            done = np.zeros(len(loop.rows), dtype=bool)
+            for r, row in enumerate(loop.rows):
+                o = judges[row].chunk(loop.t, chunks_t, buf[:, r].copy())
+                if o is not None:
+                    out[row], done[r] = o, True
+            if done.any():
+                keep = ~done
+                loop.keep(keep)
+                if not len(loop.rows):
+                    return out
+        loop.step()
+    for row in loop.rows:
+        out[row] = judges[row].unsettled(loop.t, chunks_t)
+    return out
 
 
 def _rate(amps, n, chunk_s) -> float:
@@ -243,7 +344,7 @@ def bifurcation_kind(points, critical_speed_kmh, mode) -> str:
 
 def beyond(params: VehicleParams, cl: float, cth: float, gains, control_rate_hz: float,
            speeds_kmh=None, around=None, disturbances_mm=(0.1,), delay_samples: int = 0,
-           max_s: float = MAX_S, progress=None) -> BeyondResult:
+           max_s: float = MAX_S) -> BeyondResult:
     """Outcomes at ``speeds_kmh`` (or at ``around`` x the loop's own critical speed) for each
     disturbance (mm), the bifurcation kind and the largest decaying disturbance below v*."""
     from maglev_core.analysis.search import CriticalSpeedSolver
@@ -253,13 +354,9 @@ def beyond(params: VehicleParams, cl: float, cth: float, gains, control_rate_hz:
         if v_star is None:
             raise MaglevError("the loop has no critical speed here: give absolute speeds (--speeds)")
         speeds_kmh = [v_star * f for f in around]
-    pts = []
-    total = len(speeds_kmh) * len(disturbances_mm)
-    for v in speeds_kmh:
-        for dmm in disturbances_mm:
-            pts.append(outcome(params, v, cl, cth, gains, control_rate_hz, 1e-3 * dmm, delay_samples, max_s))
-            if progress is not None:
-                progress(len(pts), total)
+    pts = outcomes(params, [OutcomePoint(v, cl, cth, gains, 1e-3 * dmm)
+                            for v in speeds_kmh for dmm in disturbances_mm],
+                   control_rate_hz, delay_samples, max_s)
     largest = {}
     for v in sorted({p.speed_kmh for p in pts if v_star is None or p.speed_kmh < v_star}):
         ok = [p.disturbance_mm for p in pts if p.speed_kmh == v and p.outcome == "decays"]
@@ -267,3 +364,44 @@ def beyond(params: VehicleParams, cl: float, cth: float, gains, control_rate_hz:
     return BeyondResult(critical_speed_kmh=v_star, mode=crit.mode, control_rate_hz=float(control_rate_hz),
                         points=tuple(pts), bifurcation=bifurcation_kind(pts, v_star, crit.mode),
                         largest_decaying_disturbance_mm=largest)
+
+
+#: the monitor's table of what lies past the boundary: these fractions of the critical speed, ...
+PAST_RATIOS = (1.05, 1.1, 1.2)
+#: ... after this heave of frame 1 (mm), each run at most this long (s of sim time)
+PAST_DISTURBANCE_MM = 0.1
+PAST_MAX_S = MAX_S
+
+
+def past_boundary(params: VehicleParams, cl: float, cth: float, gains, control_rate_hz: float,
+                  delay_samples: int = 0, ratios=PAST_RATIOS, disturbance_mm: float = PAST_DISTURBANCE_MM,
+                  max_s: float = PAST_MAX_S) -> dict:
+    """The small table of what the nonlinear loop does just past its critical speed (what the
+    monitor reports beside the predicted critical speed, computed once per loop): the critical
+    speed and mode, the bifurcation kind, and per fraction of the critical speed its outcome
+    (``speed_ratio``, ``speed_kmh``, ``outcome``, ``settled``, ``amplitude_mm``, ``frequency_hz``,
+    ``contact_time_s``, ``departure_time_s``, ``magnet``). A loop with no positive critical speed
+    has no table: ``{"critical_speed_kmh": ..., "mode": ..., "points": []}`` and why."""
+    from maglev_core.analysis.search import CriticalSpeedSolver
+    crit = CriticalSpeedSolver(params).critical_speed(cl, cth, gains, control_rate_hz, delay_samples)
+    v = crit.critical_speed_kmh
+    out = {"critical_speed_kmh": v, "mode": crit.mode, "disturbance_mm": float(disturbance_mm),
+           "max_s": float(max_s), "points": []}
+    if not v:
+        out["why"] = ("stable up to the search's top speed" if v is None else "unstable at rest")
+        out["bifurcation"] = None
+        return out
+    from maglev_core.modes import MAGNET_LOCK
+    if crit.mode == MAGNET_LOCK:
+        out["why"] = "past it a magnet has no equilibrium (Eq. 14): no loop to disturb"
+        out["bifurcation"] = None
+        return out
+    pts = outcomes(params, [OutcomePoint(r * v, cl, cth, gains, 1e-3 * disturbance_mm) for r in ratios],
+                   control_rate_hz, delay_samples, max_s)
+    out["bifurcation"] = bifurcation_kind(pts, v, crit.mode)
+    for r, p in zip(ratios, pts):
+        out["points"].append({"speed_ratio": float(r), "speed_kmh": p.speed_kmh, "outcome": p.outcome,
+                              "settled": p.settled, "amplitude_mm": p.amplitude_mm,
+                              "frequency_hz": p.frequency_hz, "contact_time_s": p.contact_time_s,
+                              "departure_time_s": p.departure_time_s, "magnet": p.magnet})
+    return out

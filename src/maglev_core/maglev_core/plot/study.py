@@ -200,3 +200,71 @@ def _plot_tornado(r, ax, title):
     ax.set_xlabel("elasticity d ln v* / d ln p at the nominal point")
     ax.set_title(title or "Local sensitivity of the critical speed", fontsize=10)
     return ax
+
+
+# ---------------------------------------------------------------------------
+# outcome maps (maglev outcome-map)
+# ---------------------------------------------------------------------------
+_OUTCOME_FILL = {"decays": "#c7e9c0", "limit_cycle": "#fdd0a2", "contact": "#cb181d",
+                 "drifts": "#9e9ac8", "no_equilibrium": "#d9d9d9", "no_critical_speed": "#f0f0f0"}
+
+
+def _outcome_label(name):
+    return {"speed_kmh": "speed (km/h)", "speed_ratio": "speed / the loop's critical speed",
+            **AXIS_LABELS}.get(name, name.replace("_", " "))
+
+
+def plot_outcome_map(m, title=None):
+    """One panel per disturbance. 2-D: outcome regions (filled) and the cycle amplitude's
+    contours (mm) where the loop settles on a cycle; 1-D: the amplitude against the swept
+    value, markers by outcome, and the contact line at the gap. Returns the figure."""
+    import matplotlib.colors as mcolors
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+    MAP_OUTCOMES = m.outcome_names
+    names = [a for a, _ in m.spec.axes]
+    nd = len(m.spec.disturbances_mm)
+    fig, axes = plt.subplots(1, nd, figsize=(5.2 * nd + 0.8, 4.6), constrained_layout=True, squeeze=False)
+    code = m.arrays["outcome"]
+    amp = m.arrays["amplitude"]
+    for k, ax in enumerate(axes[0]):
+        c, a = code[..., k], amp[..., k]
+        if len(names) == 2:
+            x = np.asarray(dict(m.spec.axes)[names[1]], dtype=float)
+            y = np.asarray(dict(m.spec.axes)[names[0]], dtype=float)
+            cmap = mcolors.ListedColormap([_OUTCOME_FILL[o] for o in MAP_OUTCOMES])
+            ax.pcolormesh(x, y, c.astype(float), cmap=cmap, vmin=-0.5, vmax=len(MAP_OUTCOMES) - 0.5,
+                          shading="nearest")
+            cyc = np.where(c == MAP_OUTCOMES.index("limit_cycle"), a, np.nan)
+            if np.isfinite(cyc).sum() > 3 and len(x) > 1 and len(y) > 1:
+                lo, hi = np.nanmin(cyc), np.nanmax(cyc)
+                if hi > lo:
+                    cs = ax.contour(x, y, cyc, levels=_nice_levels(lo, hi, 6), colors="0.25", linewidths=0.7)
+                    ax.clabel(cs, fmt="%.1f mm", fontsize=7)
+            ax.set_xlabel(_outcome_label(names[1]))
+            ax.set_ylabel(_outcome_label(names[0]))
+        else:
+            x = np.asarray(m.spec.axes[0][1], dtype=float)
+            for i, o in enumerate(MAP_OUTCOMES):
+                sel = c == i
+                if not sel.any():
+                    continue
+                yv = np.where(sel & np.isfinite(a), a, m.nominal_gap_mm if o in ("contact", "drifts") else np.nan)
+                ax.plot(x[sel], yv[sel], "o", color=_OUTCOME_FILL[o], mec="0.3", ls="none",
+                        label=o.replace("_", " "))
+            ax.axhline(m.nominal_gap_mm, color="tab:red", lw=1, label="contact (the nominal gap)")
+            ax.set_xlabel(_outcome_label(names[0]))
+            ax.set_ylabel("oscillation amplitude (mm)")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7, loc="best")
+        ax.set_title(f"initial heave {m.spec.disturbances_mm[k]:g} mm", fontsize=9)
+    if len(names) == 2:
+        present = sorted(set(int(v) for v in np.unique(code)))
+        fig.legend(handles=[Patch(facecolor=_OUTCOME_FILL[MAP_OUTCOMES[i]], edgecolor="0.5",
+                                  label=MAP_OUTCOMES[i].replace("_", " ")) for i in present],
+                   loc="outside lower center", ncol=len(present), fontsize=8)
+    fx = {k: v for k, v in m.spec.fixed_dict.items() if k not in names}
+    parts = [f"{k} = {v:g}" for k, v in fx.items() if not (k == "ki" and v == 0)]
+    fig.suptitle(title or f"Outcome map: {', '.join(parts)}, {m.spec.control_rate_hz:g} Hz"
+                 + (f", delay {m.spec.delay_samples} T" if m.spec.delay_samples else ""), fontsize=10)
+    return fig

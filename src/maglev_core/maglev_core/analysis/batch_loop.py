@@ -1,0 +1,145 @@
+"""Many nonlinear closed loops stepped together: one car per row, the same vehicle and period.
+
+:class:`BatchLoop` is :class:`maglev_core.analysis.event.ClosedLoop` for N independent points at
+once (each its own speed, C_L, C_theta, gains and initial heave), with the steady load held: the
+core's nonlinear plant (:class:`maglev_core.model.plant.NonlinearPlant`, its matrices and its RK4
+with the stop's short substeps) closed by the PD/PID law of :mod:`maglev_core.laws` (the
+equilibrium voltage R I0 as feedforward, ``ki`` on the forward-Euler sum of the gap error), a
+computation delay of d periods and the vehicle file's chopper limits. The rows' arithmetic is the
+serial loop's, stacked: a test holds the two to 1e-9 of the gap. Rows can be dropped when their
+outcome is known (:meth:`keep`), so a batch costs what its slowest row costs.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from maglev_core import model
+from maglev_core.errors import EventError
+from maglev_core.model.params import VehicleParams
+from maglev_core.model.plant import CONTACT_SUBSTEPS, CONTACT_ZONE, FORCE_GAP_FLOOR, NonlinearPlant, \
+    STOP_DAMPING, STOP_STIFFNESS
+
+
+class BatchLoop:
+    """N closed loops (rows) of one vehicle at period ``T`` with ``delay_samples`` of delay.
+
+    Parameters
+    ----------
+    speeds_kmh, cl, cth : (N,) the steady load of each row (Eq. 4)
+    gains : (N, 3) kp, kd, ki of each row (the same on every magnet)
+    T : control period, s
+    initial : (N,) heave of frame 1 at t = 0, m (the scenario's ``disturbance: {z_b1: ...}``)
+    """
+
+    def __init__(self, params: VehicleParams, speeds_kmh, cl, cth, gains, T: float,
+                 delay_samples: int = 0, initial=None):
+        speeds_kmh, cl, cth = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (speeds_kmh, cl, cth))
+        gains = np.atleast_2d(np.asarray(gains, dtype=float))
+        n = len(speeds_kmh)
+        if not (len(cl) == len(cth) == len(gains) == n) or gains.shape[1] != 3:
+            raise ValueError("BatchLoop: speeds, cl, cth (N,) and gains (N, 3) must match")
+        initial = np.zeros(n) if initial is None else np.broadcast_to(np.asarray(initial, dtype=float), (n,))
+        self.params, self.T = params, float(T)
+        pl = NonlinearPlant(params, voltage_limit=params.voltage_limit, current_limit=params.current_limit)
+        self._pl = pl
+        self._H = pl._H
+        self._HT = pl._HT.copy()
+        self._H2T = pl._H2.T.copy()
+        self._BqT = pl._Bq.T.copy()
+        self._BfT = pl._Bf.T.copy()
+        self.Y = np.empty((n, 36))
+        self.ext = np.empty((n, model.N_DOF))
+        self.ff = np.empty((n, params.n_magnets))
+        for i in range(n):
+            load = model.aero_load(params, speeds_kmh[i] * model.KMH, cl[i], cth[i])
+            pl.reset(load, {"z_b1": float(initial[i])} if initial[i] else None)
+            self.Y[i] = pl._y
+            self.ext[i] = pl._ext_acc
+            eq = model.equilibrium(params, load)
+            self.ff[i] = params.R * np.nan_to_num(eq.current.reshape(-1), nan=0.0)
+        self.kp, self.kd, self.ki = (gains[:, c:c + 1].copy() for c in range(3))
+        self.integral = np.zeros((n, params.n_magnets))
+        self._pid = bool(np.any(self.ki != 0.0))
+        self.queue = deque([params.R * self.Y[:, 20:].copy() for _ in range(int(delay_samples))])
+        #: the original index of each row still stepped
+        self.rows = np.arange(n)
+        self.k = 0
+
+    @property
+    def t(self) -> float:
+        return self.k * self.T
+
+    def gaps(self) -> np.ndarray:
+        """(rows, 16) gaps now, m."""
+        return self.params.delta0 + self.Y[:, :10] @ self._HT
+
+    def keep(self, mask):
+        """Go on with the rows where ``mask`` is true only."""
+        mask = np.asarray(mask, dtype=bool)
+        for a in ("Y", "ext", "ff", "kp", "kd", "ki", "integral", "rows"):
+            setattr(self, a, getattr(self, a)[mask])
+        self.queue = deque(q[mask] for q in self.queue)
+
+    def step(self):
+        """One control period: the laws' voltages from the gaps now, through the delay queue,
+        held over the period (the serial loop's ``advance(voltages())``)."""
+        p = self.params
+        e = (p.delta0 + self.Y[:, :10] @ self._HT) - p.delta0     # as the laws see it
+        rate = self.Y[:, 10:20] @ self._HT
+        V = self.ff + self.kp * e + self.kd * rate
+        if self._pid:
+            V = V + self.ki * self.integral
+            self.integral += self.T * e
+        if self.queue:
+            self.queue.append(V)
+            V = self.queue.popleft()
+        if p.voltage_limit is not None:
+            V = np.clip(V, -p.voltage_limit, p.voltage_limit)
+        near = (p.delta0 + e.min(axis=1)) < self._pl.stop_gap + CONTACT_ZONE
+        if near.any():                       # the stiff stop needs short steps (as the plant)
+            far = ~near
+            if far.any():
+                self.Y[far] = self._rk4(self.Y[far], V[far], self.ext[far], 1)
+            self.Y[near] = self._rk4(self.Y[near], V[near], self.ext[near], CONTACT_SUBSTEPS)
+        else:
+            self.Y = self._rk4(self.Y, V, self.ext, 1)
+        if not np.isfinite(self.Y).all():
+            bad = int(self.rows[np.argmax(~np.isfinite(self.Y).all(axis=1))])
+            raise EventError(f"the nonlinear plant of point {bad} diverged at t = {self.t:.4f} s")
+        self.k += 1
+
+    def _rk4(self, Y, V, ext, n):
+        h = self.T / n
+        lim = self.params.current_limit
+        f = self._deriv
+        for _ in range(n):
+            k1 = f(Y, V, ext)
+            k2 = f(Y + (0.5 * h) * k1, V, ext)
+            k3 = f(Y + (0.5 * h) * k2, V, ext)
+            k4 = f(Y + h * k3, V, ext)
+            Y = Y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            if lim is not None:
+                np.clip(Y[:, 20:], -lim, lim, out=Y[:, 20:])
+        return Y
+
+    def _deriv(self, Y, V, ext):
+        """dY/dt, row by row the plant's ``_deriv`` on a flat guideway."""
+        pl = self._pl
+        gr = Y[:, :20] @ self._H2T
+        gap = self.params.delta0 + gr[:, :16]
+        rate = gr[:, 16:]
+        geff = np.maximum(gap - pl.stop_gap, FORCE_GAP_FLOOR)
+        current = Y[:, 20:]
+        ratio = current / geff
+        force = pl._Cf * ratio * ratio
+        if gap.min() < pl.stop_gap:
+            pen = pl.stop_gap - gap
+            contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * rate, 0.0)
+            force = force - np.maximum(contact, 0.0)
+        dY = np.empty_like(Y)
+        dY[:, :10] = Y[:, 10:20]
+        dY[:, 10:20] = ext + Y[:, :20] @ self._BqT + force @ self._BfT
+        dY[:, 20:] = (V - self.params.R * current) * geff * pl._inv_2Cf + ratio * rate
+        return dY
