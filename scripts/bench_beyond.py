@@ -4,7 +4,7 @@
 1. the cost of one verdict: :func:`maglev_core.analysis.beyond.outcome` alone (one row), serially,
    at points of each kind (PD 1800/200, C_L 0.6, 1 kHz): a decay below v*, a cycle past it,
    a loss of hold after a 3 mm heave; sim time run and wall time each;
-2. a 20 x 20 x 3 campaign: kp 1000..1950 (20) x speed 0.90..1.09 v* (20) x initial heave 0.1, 1
+2. a 20 x 20 x 3 campaign: kp 1200..1960 (20) x speed 0.90..1.09 v* (20) x initial heave 0.1, 1
    and 3 mm, at kd 200, C_L 0.6, 1 kHz, on the default engine (local processes on all cores,
    wall time including the pool's start), its outcome counts, and the cost per verdict;
 3. the same campaign's points, one row at a time (the cost without batching): a random subset
@@ -53,7 +53,7 @@ def main(argv=None):
         print(f"   {what:32s}: {o.outcome:11s} after {o.sim_time_s:6.2f} s of sim in {w:6.2f} s "
               f"({1e6 * w / max(1, round(o.sim_time_s * 1000)):.0f} us per 1 ms step)")
 
-    kp = tuple(np.round(np.linspace(1000.0, 1950.0, 20), 6))
+    kp = tuple(np.round(np.linspace(1200.0, 1960.0, 20), 6))
     ratio = tuple(np.round(np.linspace(0.90, 1.09, 20), 6))
     spec = OutcomeMapSpec((("kp", kp), ("speed_ratio", ratio)), (0.1, 1.0, 3.0),
                           (("kd", 200.0), ("cl", 0.6)), 1000.0, 0, max_s)

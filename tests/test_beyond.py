@@ -77,17 +77,26 @@ def test_maglev_beyond_cli():
     assert bad.returncode == 2 and "--disturbance-mm" in bad.stderr
 
 
+@pytest.mark.parametrize("rate", [1000.0, None], ids=["1kHz", "continuous"])
 @pytest.mark.parametrize("cl,kp,kd,mode", [(0.6, 1800, 200, "dynamic_instability"),
                                            (-0.6, 1400, 160, "static_instability")],
                          ids=["dynamic", "static"])
-def test_the_outcome_turns_from_decays_at_the_critical_speed(cl, kp, kd, mode):
-    """Issue 25, part 2, through the outcome itself: 0.5 % below the 1 kHz critical speed a 0.1 mm
-    heave decays (its amplitude measured falling), 0.5 % above it grows (measured rising; the
-    outcome is no decay), so the outcome changes within 0.5 % of v*."""
-    crit = CriticalSpeedSolver(P).critical_speed(cl, 0.0, Gains(kp, kd), 1000.0)
+def test_the_outcome_turns_from_decays_at_the_critical_speed(cl, kp, kd, mode, rate):
+    """Issue 25, part 2, through the outcome itself: 0.5 % below the critical speed (of the 1 kHz
+    loop, or of the continuous one: the law evaluated in every RK4 stage) a 0.1 mm heave decays
+    (its amplitude measured falling), 0.5 % above it grows (measured rising; the outcome is no
+    decay), so the outcome changes within 0.5 % of v*; for the dynamic mode the amplitude's measured
+    rate and the frequency are the eigenvalue's within 2 % (the static drift's amplitude still holds
+    a slow stable mode of the heave there: its rate is tested by Prony in
+    test_nonlinear_small_amplitude.py)."""
+    crit = CriticalSpeedSolver(P).critical_speed(cl, 0.0, Gains(kp, kd), rate)
     assert crit.mode == mode
     v = crit.critical_speed_kmh
     below, above = outcomes(P, [OutcomePoint(f * v, cl, 0.0, Gains(kp, kd), 1e-4) for f in (0.995, 1.005)],
-                            1000.0, max_s=40.0)
+                            rate, max_s=40.0)
     assert below.outcome == "decays" and below.amplitude_rate_per_s < 0
     assert above.outcome != "decays" and above.amplitude_rate_per_s > 0
+    if mode == "dynamic_instability":    # the oscillation's amplitude grows at the eigenvalue's rate
+        for o in (below, above):
+            assert o.amplitude_rate_per_s == pytest.approx(o.linear_growth_rate_per_s, rel=0.02)
+            assert o.frequency_hz == pytest.approx(o.linear_frequency_hz, rel=0.02)

@@ -57,3 +57,30 @@ def test_the_amplitude_rule_on_synthetic_cycles(amp_mm, decay, want):
     v = judge(t, g, P.delta0, min_amplitude_m=2e-5)
     assert v.verdict == want
     assert v.limit_cycle == (want == DYNAMIC and decay <= 0.0)
+
+
+def test_the_measured_outcome_past_the_boundary(cycle_560):
+    """maglev analyze's measured outcome (analysis.records.measured_outcome, issue 25 part 5), in
+    the words of analysis.beyond: the 560 km/h cycle is a limit cycle of its judged amplitude; a
+    run that hits the stop (PD 1200/200, C_L 0.6, 1.07 times its 914.6 km/h critical speed, after a
+    1 mm heave) is a contact at the time and magnet the core's outcome gives (4.266 s, f4m1: the
+    same loop), with the time to contact from the onset."""
+    from maglev_core.analysis.beyond import outcome
+    from maglev_core.analysis.records import measured_outcome
+    r = cycle_560
+    v = judge_record(r.t, r.gap, P.delta0, False, names=r.names)
+    mo = measured_outcome(v, 1.0)
+    assert mo["outcome"] == "limit_cycle" and mo["amplitude_mm"] == pytest.approx(1e3 * v.amplitude_m, rel=1e-12)
+    assert mo["contact_time_s"] is None and mo["frequency_hz"] == v.frequency_hz
+    speed = 1.07 * 914.6276304069895
+    core = outcome(P, speed, 0.6, 0.0, Gains(1200, 200), 1000.0, 1e-3)
+    assert core.outcome == "contact"
+    hit = nonlinear_response(P, speed, 0.6, 0.0, Gains(1200, 200), 1000.0, core.contact_time_s + 0.5,
+                             {"z_b1": 1e-3})
+    v = judge_record(hit.t, hit.gap, P.delta0, False, names=hit.names)
+    mo = measured_outcome(v, 1.25)
+    assert mo["outcome"] == "contact" and mo["magnet"] == core.magnet
+    assert mo["contact_time_s"] == pytest.approx(core.contact_time_s, abs=1e-9)
+    assert mo["time_to_contact_s"] == pytest.approx(core.contact_time_s - 1.25, abs=1e-9)
+    ok = judge_record(r.t[r.t < 2.0], P.delta0 + 0 * r.gap[r.t < 2.0], P.delta0, False, names=r.names)
+    assert measured_outcome(ok, None) is None            # a stable (flat) record has none

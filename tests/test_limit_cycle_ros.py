@@ -14,8 +14,8 @@ pytestmark = pytest.mark.ros
 def test_a_limit_cycle_over_ros_is_a_dynamic_instability(maglev_exe, tmp_path):  # noqa: F811
     ext = _start_external(tmp_path, "good")
     try:
-        s, _ = run(maglev_exe, tmp_path, scenario(560.0, 0.6, 1800, 200, duration=25.0,
-                                                  controller={"type": "external"}), "cycle")
+        s, out = run(maglev_exe, tmp_path, scenario(560.0, 0.6, 1800, 200, duration=25.0,
+                                                    controller={"type": "external"}, record=True), "cycle")
     finally:
         _stop(ext)
     o = s["observed"]
@@ -28,6 +28,15 @@ def test_a_limit_cycle_over_ros_is_a_dynamic_instability(maglev_exe, tmp_path): 
     assert s["failure_mode"] == "dynamic_instability"
     # an outside controller declares no gains: the monitor cannot know what lies past the boundary
     assert m["past_boundary_status"] == "waiting for the controllers to declare their gains"
+    # maglev analyze of the recording: the measured outcome past the boundary is the cycle
+    import json
+    import subprocess
+    a = subprocess.run([maglev_exe, "analyze", str(out / "recording"), "--out", str(out / "report"),
+                        "--no-plots", "--quiet", "--json"], capture_output=True, text=True, timeout=300)
+    assert a.returncode == 0, a.stderr
+    mo = json.loads(a.stdout)["measured_outcome"]
+    assert mo["outcome"] == "limit_cycle" and 8.0 < mo["amplitude_mm"] < 11.0
+    assert abs(mo["frequency_hz"] - 3.0) < 0.2 and mo["contact_time_s"] is None
 
 def test_the_demo_recordings_onset_is_the_crossing(maglev_exe, tmp_path, repo_root):  # noqa: F811
     """The demo (config/scenarios/demo_ramp_dynamic.yaml: C_L 0.6, kp 1800, kd 200, 380 -> 520
@@ -48,6 +57,9 @@ def test_the_demo_recordings_onset_is_the_crossing(maglev_exe, tmp_path, repo_ro
     rep = json.loads(a.stdout)
     assert rep["failure_mode"] == "dynamic_instability"
     assert rep["onset_speed_kmh"] == pytest.approx(v_T.critical_speed_kmh, rel=0.01)
+    # 8 s past the crossing the oscillation still grows (at about the linear rate there): said so
+    mo = rep["measured_outcome"]
+    assert mo["outcome"] == "growing" and mo["growth_rate_per_s"] > 0.02
     # what lies past the boundary for the loop that ran (issue 25, part 5): the core's table
     from maglev_core.analysis.beyond import past_boundary
     m = json.loads((out / "monitor_result.json").read_text())

@@ -166,3 +166,5 @@ def test_outcome_map_cli(tmp_path, serial_map):
     assert none.returncode == 2 and "give the speed" in none.stderr
     bad = _cli("--kp", "1600,1800", "--around", "1", "--out", str(tmp_path / "m.txt"))
     assert bad.returncode == 2 and "m.txt" in bad.stderr
+    rate = _cli("--kp", "1600,1800", "--around", "1", "--continuous", "--control-rate", "500")
+    assert rate.returncode == 2 and "--continuous" in rate.stderr and "--control-rate" in rate.stderr

@@ -363,6 +363,9 @@ def cmd_analyze(args):
               + ("" if rep.failure_mode == STABLE else
                  f" from t = {f(rep.onset_time_s, '{:.2f}')} s at {f(rep.onset_speed_kmh)} km/h")
               + f"; growth {f(rep.growth_rate_per_s, '{:+.4f}')} 1/s, {f(rep.frequency_hz, '{:.2f}')} Hz")
+        if getattr(rep, "measured_outcome", None):
+            from maglev_core.analysis.records import outcome_text
+            print(f"  past the boundary: {outcome_text(rep.measured_outcome)}")
         for name, r in ((rep.ride or {}).get("points") or {}).items():
             print(f"  ride at the car body's {name}: W_z {r['sperling_wz']:.3f}, ISO a_w "
                   f"{r['iso_aw_mps2']:.4f} m/s^2, acceleration RMS {r['accel_rms_mps2']:.4f} m/s^2")

@@ -47,6 +47,9 @@ def register(sub):
     add_common(p)
     p.add_argument("--max-time", type=positive("--max-time"), default=None, metavar="S",
                    help="the longest run before an outcome is called unsettled (s of sim time; default 120)")
+    p.add_argument("--continuous", action="store_true",
+                   help="the continuous loop (the law in every RK4 stage) instead of the sampled one "
+                        "(default: --control-rate, else the plant's 1000 Hz)")
     add_outputs(p, "write the points, .csv or .json", "the bifurcation diagram")
     p.set_defaults(func=cmd_beyond)
 
@@ -64,6 +67,8 @@ def register(sub):
                    help=f"control rate (default {PLANT.default('control_rate_hz'):g} Hz)")
     p.add_argument("--delay-samples", type=int, default=0, metavar="D",
                    help="computation delay in control periods (default 0)")
+    p.add_argument("--continuous", action="store_true",
+                   help="the continuous loop (the law in every RK4 stage) instead of the sampled one")
     p.add_argument("--max-time", type=positive("--max-time"), default=None, metavar="S",
                    help="the longest run before an outcome is called unsettled (s of sim time; default 120)")
     add_common(p)
@@ -90,7 +95,7 @@ def cmd_beyond(args):
     gains = gains_from_args(args)
     if not isinstance(gains, Gains):
         raise CliError("maglev beyond: --frame-gains: the nonlinear loop takes uniform --kp/--kd/--ki")
-    rate = args.control_rate or PLANT.default("control_rate_hz")
+    rate = _rate(args)
     res = beyond(params, args.cl, args.cth, gains, rate,
                  speeds_kmh=None if args.speeds is None else list(args.speeds),
                  around=None if args.around is None else list(args.around),
@@ -104,7 +109,8 @@ def cmd_beyond(args):
         print(jsonio.dumps(res.to_dict(), indent=1))
     elif not args.out:
         v = res.critical_speed_kmh
-        print(f"critical speed {'-' if v is None else f'{v:.1f}'} km/h ({res.mode}) at {rate:g} Hz; "
+        print(f"critical speed {'-' if v is None else f'{v:.1f}'} km/h ({res.mode}), "
+              f"{'continuous loop' if rate is None else f'{rate:g} Hz'}; "
               f"bifurcation: {res.bifurcation}")
         for p in res.points:
             extra = {"limit_cycle": f"amplitude {p.amplitude_mm or 0:.3f} mm at {p.frequency_hz or 0:.2f} Hz",
@@ -148,10 +154,22 @@ def _outcome_spec(args):
         raise CliError(f"maglev outcome-map: {size} points is too many (max 1 000 000)")
     try:
         return OutcomeMapSpec(tuple(axes), tuple(args.disturbance_mm), tuple(fixed.items()),
-                              args.control_rate or PLANT.default("control_rate_hz"), args.delay_samples,
-                              args.max_time or _max_s())
+                              _rate(args), args.delay_samples, args.max_time or _max_s())
     except ValueError as exc:
         raise CliError(f"maglev outcome-map: {exc}") from None
+
+
+def _rate(args):
+    """The loop's control rate (Hz), or None with --continuous."""
+    if args.continuous:
+        if args.control_rate:
+            raise CliError(f"maglev {args.command}: --continuous conflicts with --control-rate "
+                           f"{args.control_rate:g}: drop one")
+        if args.delay_samples:
+            raise CliError(f"maglev {args.command}: --delay-samples {args.delay_samples} needs a sampled "
+                           "loop: a continuous loop has no computation delay")
+        return None
+    return args.control_rate or PLANT.default("control_rate_hz")
 
 
 def _max_s():

@@ -57,6 +57,7 @@ from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declar
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
 from maglev_controller.controller_params import COMPOSED, CONTROLLER, frame_node_name, table_for
 
+from .known_feedforward import RunFeedforward
 from .laws import ControlLaw, make_law
 
 
@@ -267,9 +268,8 @@ class ControllerIO:
         self.loads = None if shared_loads else LoadReader(self.io, self.rejects, self._ours,
                                                           self.n_cars if self.car else 1, self.known_events)
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
-        # the known events' feedforward (maglev_core.analysis.event.KnownFeedforward): advanced
-        # once per step of the run, whatever the frames; the step it was last advanced for
-        self._kf, self._kf_load, self._kf_ns, self._kf_u = None, None, None, None
+        # the known events' feedforward, advanced once per step of the run, whatever the frames
+        self._known = None
 
     @property
     def car_inputs(self) -> CarInputs:
@@ -315,22 +315,11 @@ class ControllerIO:
 
     def _known_feedforward(self, ns, inc):
         """The known events' voltage changes for the step stamped ``ns`` (``inc``: their load
-        increments of the sample applying then): advanced once per new step, the same again for
-        a step said again, from rest after the clock went back (a new run)."""
-        from maglev_core.analysis.event import KnownFeedforward
-        if self._kf is not None and self._kf_ns is not None and ns < self._kf_ns - 1_000_000_000:
-            self._kf = None                         # a new run
-        if self._kf is None or self._kf_load != self._load:
-            z = None if self._kf is None else self._kf.z
-            self._kf = KnownFeedforward(self.params, self._eq, 1.0 / self.loop_decl.declaration.control_rate_hz)
-            if z is not None:
-                self._kf.z = z                      # a new equilibrium: the same car-body motion
-            self._kf_load, self._kf_ns = self._load, None if z is None else self._kf_ns
-        if self._kf_ns is not None and ns <= self._kf_ns:
-            return self._kf_u                       # the step said again (or an old one): the same
-        self._kf_u = self._kf.voltages((inc.lift, inc.moment))
-        self._kf_ns = ns
-        return self._kf_u
+        increments of the sample applying then; :mod:`maglev_controller.known_feedforward`)."""
+        if self._known is None or self._known.params is not self.params:
+            self._known = RunFeedforward(self.params)
+        return self._known.voltages(ns, self._load, self._eq, inc,
+                                    1.0 / self.loop_decl.declaration.control_rate_hz)
 
     def _feedforward_load(self, loads):
         """The load the car's magnets carry at equilibrium: its aero load; of a car of a train,

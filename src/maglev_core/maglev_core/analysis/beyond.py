@@ -56,6 +56,11 @@ RATE_MATCH = 0.3
 MAX_S = 120.0
 #: oscillations slower than this are a drift (Hz; as analysis.observe)
 DRIFT_FREQUENCY_HZ = 0.5
+#: the continuous loop (no control rate) is integrated with RK4 steps of this length (s; the
+#: outcome and rates near v* agree with 1e-4 s steps to 4 digits) ...
+CONTINUOUS_STEP_S = 2.5e-4
+#: ... and every loop's gaps are judged at this period (s; every step at 1 kHz and slower)
+RECORD_PERIOD_S = 1.0e-3
 #: a gap beyond this many nominal gaps: the magnet has lost its hold (the force of Eq. 5 is a
 #: ninth of the nominal one), and the run ends
 DEPARTED_GAPS = 3.0
@@ -95,20 +100,22 @@ def _frequency(t, dev) -> float | None:
 
 
 def linear_mode(params: VehicleParams, speed_kmh, cl, cth, gains, control_rate_hz, delay_samples=0):
-    """(growth rate 1/s, frequency Hz) of the sampled loop's least stable eigenvalue there."""
+    """(growth rate 1/s, frequency Hz) of the loop's least stable eigenvalue there (the sampled
+    loop's; ``control_rate_hz`` None: the continuous loop's)."""
     from maglev_core.analysis.eigen import loop_eigenvalues
     eq = model.equilibrium(params, model.aero_load(params, speed_kmh * model.KMH, cl, cth))
     if eq.locked:
         j, k = eq.weakest_magnet
         raise MaglevError(f"magnet f{j}m{k} has no equilibrium force at {speed_kmh:g} km/h (Eq. 14): "
                           "magnet lock, no loop to disturb")
-    lam, _ = loop_eigenvalues(params, eq.k_i, eq.k_c, gains, 1.0 / control_rate_hz, delay_samples)
+    lam, _ = loop_eigenvalues(params, eq.k_i, eq.k_c, gains,
+                              None if control_rate_hz is None else 1.0 / control_rate_hz, delay_samples)
     lead = lam[int(np.argmax(lam.real))]
     return float(lead.real), float(abs(lead.imag) / (2 * math.pi))
 
 
 def outcome(params: VehicleParams, speed_kmh: float, cl: float, cth: float, gains,
-            control_rate_hz: float, disturbance_m: float = 1e-4, delay_samples: int = 0,
+            control_rate_hz: float | None, disturbance_m: float = 1e-4, delay_samples: int = 0,
             max_s: float = MAX_S) -> Outcome:
     """The settled outcome of the nonlinear loop at one point (module docstring)."""
     return outcomes(params, [OutcomePoint(speed_kmh, cl, cth, gains, disturbance_m)], control_rate_hz,
@@ -192,7 +199,7 @@ class _Judge:
                        amplitude_rate_per_s=self._measured_rate(), **self.base)
 
 
-def outcomes(params: VehicleParams, points, control_rate_hz: float, delay_samples: int = 0,
+def outcomes(params: VehicleParams, points, control_rate_hz: float | None, delay_samples: int = 0,
              max_s: float = MAX_S) -> list:
     """The settled outcome of the nonlinear loop at every :class:`OutcomePoint`, in order.
 
@@ -207,8 +214,12 @@ def outcomes(params: VehicleParams, points, control_rate_hz: float, delay_sample
     for pt in points:
         if not isinstance(pt.gains, Gains):
             raise MaglevError("the nonlinear loop takes the paper's uniform gains (kp, kd[, ki])")
-    T = 1.0 / control_rate_hz
-    per = max(1, int(round(CHUNK_S / T)))
+    continuous = control_rate_hz is None
+    if continuous and delay_samples:
+        raise MaglevError("a continuous loop has no computation delay: delay_samples must be 0")
+    T = CONTINUOUS_STEP_S if continuous else 1.0 / control_rate_hz
+    rec = max(1, int(round(RECORD_PERIOD_S / T)))      # steps per recorded sample
+    per = max(1, int(round(CHUNK_S / (T * rec))))
     judge_n = max(2, int(round(JUDGE_S / CHUNK_S)))
     judges = []
     for pt in points:
@@ -217,7 +228,7 @@ def outcomes(params: VehicleParams, points, control_rate_hz: float, delay_sample
         judges.append(_Judge(params, pt, sigma, f_lin, judge_n))
     loop = BatchLoop(params, [pt.speed_kmh for pt in points], [pt.cl for pt in points],
                      [pt.cth for pt in points], [(pt.gains.kp, pt.gains.kd, pt.gains.ki) for pt in points],
-                     T, delay_samples, [pt.disturbance_m for pt in points])
+                     T, delay_samples, [pt.disturbance_m for pt in points], continuous=continuous)
     d0 = params.delta0
     contact_gap = loop._pl.stop_gap + STOP_TOLERANCE_M
     out = [None] * len(points)
@@ -225,21 +236,27 @@ def outcomes(params: VehicleParams, points, control_rate_hz: float, delay_sample
     buf_t = np.empty(per)
     buf = np.empty((per, len(points), params.n_magnets))
     i = 0
-    for _ in range(int(round(max_s / T))):
+    for k in range(int(round(max_s / T))):
         g = loop.gaps()
-        buf_t[i] = loop.t
-        buf[i, :len(g)] = g - d0
+        now = k % rec == 0                  # a recorded sample (every step at 1 kHz and slower)
+        if now:
+            buf_t[i] = loop.t
+            buf[i, :len(g)] = g - d0
         ended = (g.min(axis=1) <= contact_gap) | (g.max(axis=1) >= DEPARTED_GAPS * d0)
         if ended.any():
+            n_tail = i + 1 if now else i
             for r in np.flatnonzero(ended):
                 j = judges[loop.rows[r]]
                 how = j.at_stop if g[r].min() <= contact_gap else j.departed
-                out[loop.rows[r]] = how(loop.t, g[r], chunks_t, buf_t[:i + 1].copy(), buf[:i + 1, r].copy())
+                out[loop.rows[r]] = how(loop.t, g[r], chunks_t, buf_t[:n_tail].copy(), buf[:n_tail, r].copy())
             keep = ~ended
             buf[:, :int(keep.sum())] = buf[:, :len(g)][:, keep]
             loop.keep(keep)
             if not len(loop.rows):
                 return out
+        if not now:
+            loop.step()
+            continue
         i += 1
         if i == per:
             i = 0
@@ -291,7 +308,7 @@ class BeyondResult:
     bifurcation and, below the critical speed, the largest disturbance that still decays."""
     critical_speed_kmh: float | None
     mode: str | None
-    control_rate_hz: float
+    control_rate_hz: float | None
     points: tuple
     bifurcation: str
     largest_decaying_disturbance_mm: dict
@@ -312,7 +329,8 @@ def bifurcation_kind(points, critical_speed_kmh, mode) -> str:
     the critical speed already reaches contact or a cycle, or the first speed past it ends in
     contact or a cycle larger than a quarter of the gap; ``supercritical`` when the cycles just
     past it grow from small like sqrt(v - v*) (their squared amplitudes linear in the speed
-    within 30 %); ``undetermined`` otherwise (too few points past the boundary)."""
+    within 30 %); ``undetermined`` otherwise (too few points past the boundary, or cycles that had
+    not settled: only a settled cycle's amplitude counts)."""
     from maglev_core.modes import STATIC
     if mode == STATIC:
         return "static"
@@ -329,7 +347,7 @@ def bifurcation_kind(points, critical_speed_kmh, mode) -> str:
     first = [p for p in past if p.disturbance_mm == smallest]
     if first[0].outcome == "contact":
         return "subcritical"
-    cycles = [p for p in first if p.outcome == "limit_cycle" and p.amplitude_mm]
+    cycles = [p for p in first if p.outcome == "limit_cycle" and p.settled and p.amplitude_mm]
     if cycles and cycles[0].amplitude_mm > 2.5:       # a quarter of TR08's gap at once
         return "subcritical"
     if len(cycles) >= 2:
@@ -342,7 +360,7 @@ def bifurcation_kind(points, critical_speed_kmh, mode) -> str:
     return "undetermined"
 
 
-def beyond(params: VehicleParams, cl: float, cth: float, gains, control_rate_hz: float,
+def beyond(params: VehicleParams, cl: float, cth: float, gains, control_rate_hz: float | None,
            speeds_kmh=None, around=None, disturbances_mm=(0.1,), delay_samples: int = 0,
            max_s: float = MAX_S) -> BeyondResult:
     """Outcomes at ``speeds_kmh`` (or at ``around`` x the loop's own critical speed) for each
@@ -361,7 +379,8 @@ def beyond(params: VehicleParams, cl: float, cth: float, gains, control_rate_hz:
     for v in sorted({p.speed_kmh for p in pts if v_star is None or p.speed_kmh < v_star}):
         ok = [p.disturbance_mm for p in pts if p.speed_kmh == v and p.outcome == "decays"]
         largest[f"{v:.1f}"] = max(ok) if ok else None
-    return BeyondResult(critical_speed_kmh=v_star, mode=crit.mode, control_rate_hz=float(control_rate_hz),
+    return BeyondResult(critical_speed_kmh=v_star, mode=crit.mode,
+                        control_rate_hz=None if control_rate_hz is None else float(control_rate_hz),
                         points=tuple(pts), bifurcation=bifurcation_kind(pts, v_star, crit.mode),
                         largest_decaying_disturbance_mm=largest)
 

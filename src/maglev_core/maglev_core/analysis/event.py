@@ -163,21 +163,20 @@ class EventResponse:
                            STOP_TOLERANCE_M if self.plant == "nonlinear" else 0.0)
 
     def summary(self) -> dict:
-        """The numbers ``maglev event --json`` prints."""
+        """The numbers ``maglev event --json`` prints (the smallest gap's by :func:`gap_transient`,
+        the verdict this response's)."""
+        tr = gap_transient(self.t, self.gap, self.names, self.min_allowed_gap,
+                           [h.to_dict() for h in self.limits])
+        del tr["worst_car"]                  # a lone car
         return {
             "speed_kmh": self.speed_kmh, "cl": self.cl, "cth": self.cth,
             "plant": self.plant, "control_rate_hz": self.control_rate_hz,
             "delay_samples": self.delay_samples,
             "events": [e.to_dict() for e in self.events],
-            "duration_s": float(self.t[-1]),
-            "min_gap_mm": 1e3 * self.min_gap_m, "max_gap_mm": 1e3 * self.max_gap_m,
+            "duration_s": float(self.t[-1]), **tr,
             "max_abs_current_change_a": self.max_abs_current_change_a,
             "max_abs_voltage_change_v": self.max_abs_voltage_change_v,
-            "worst_magnet": self.worst_magnet, "worst_magnet_name": self.names[self.worst_magnet - 1],
-            "t_min_gap_s": self.t_min_gap_s,
-            "min_allowed_gap_mm": 1e3 * self.min_allowed_gap,
             "verdict": self.verdict, "steady_loop_stable": self.stable,
-            "limits_reached": [h.to_dict() for h in self.limits],
         }
 
     def plot(self, magnets=None, axes=None, title=None):
@@ -254,16 +253,20 @@ class KnownFeedforward:
 
 
 def _checked(params, speed_kmh, cl, cth, events, plant, control_rate_hz):
-    if plant not in PLANTS:
-        raise EventError(f"plant {plant!r}: choose one of {', '.join(PLANTS)}")
+    """The events checked, and the steady point they disturb (its equilibrium)."""
     if not events:
         raise EventError("no event given")
     for e in events:
-        if e is None:
-            continue                 # (nonlinear_response: no event)
         if e.car != 1:
             raise EventError(f"event on car {e.car}: a lone car's response takes events on car 1 "
                              "(a train's events act per car over ROS)")
+    return _steady_point(params, speed_kmh, cl, cth, plant, control_rate_hz)
+
+
+def _steady_point(params, speed_kmh, cl, cth, plant, control_rate_hz):
+    """The equilibrium of the steady load at the speed, for a plant that can run there."""
+    if plant not in PLANTS:
+        raise EventError(f"plant {plant!r}: choose one of {', '.join(PLANTS)}")
     if plant == "nonlinear" and not control_rate_hz:
         raise EventError("the nonlinear plant runs the sampled loop the controllers close: give a "
                          "control rate")
@@ -503,7 +506,7 @@ def nonlinear_response(params: VehicleParams, speed_kmh: float, cl: float, cth: 
     what the ROS loop does at a constant speed without events (an :class:`EventResponse` with no
     events; its verdict is the smallest gap's)."""
     from maglev_core.analysis.eigen import check_delay, loop_eigenvalues
-    eq = _checked(params, speed_kmh, cl, cth, (None,), "nonlinear", control_rate_hz)
+    eq = _steady_point(params, speed_kmh, cl, cth, "nonlinear", control_rate_hz)
     if not duration_s > 0:
         raise EventError(f"duration ({duration_s} s) must be positive")
     gains = model.simplify_gains(gains)

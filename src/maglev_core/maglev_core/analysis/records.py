@@ -26,6 +26,7 @@ the same attributes), so it needs no file and no ROS.
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, field
 
@@ -86,6 +87,9 @@ class LogReport:
     #: gap (a dynamic instability by its amplitude), and its amplitude at the window's end (m)
     limit_cycle: bool = False
     cycle_amplitude_m: float | None = None
+    #: what the run did past its boundary, in the words of analysis.beyond (:func:`measured_outcome`);
+    #: None for a stable run
+    measured_outcome: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -120,6 +124,9 @@ class LogReport:
                     f"{self.transient['min_allowed_gap_mm']:g} mm)") + " |",
                  f"| magnets at the stop | {', '.join(self.locked_magnets) or 'none'}"
                  f"{'' if self.contact_time_s is None else ' (first contact t = %.3f s)' % self.contact_time_s} |"]
+        o = self.measured_outcome
+        if o:
+            lines.append(f"| past the boundary (measured) | {outcome_text(o)} |")
         m = self.monitor_first_failure
         if m:
             lines.append(f"| monitor: first failure | {m.get('mode', '').replace('_', ' ')} at "
@@ -129,6 +136,15 @@ class LogReport:
         if p:
             lines.append(f"| monitor: predicted critical speed | {f(p.get('predicted_critical_speed_kmh'), unit=' km/h')}"
                          f" ({(p.get('predicted_mode') or '').replace('_', ' ')}) |")
+            if p.get("past_boundary"):
+                pts = ", ".join(
+                    f"{q.get('outcome', '?').replace('_', ' ')}"
+                    + (f" of {q['amplitude_mm']:.1f} mm" if q.get("outcome") == "limit_cycle"
+                       and isinstance(q.get("amplitude_mm"), (int, float)) else "")
+                    + f" at {q.get('speed_ratio', '?')} v*" for q in p["past_boundary"] if isinstance(q, dict))
+                lines.append(f"| monitor: past the boundary (nonlinear model) | {pts}"
+                             + (f" ({p['past_boundary_bifurcation']})" if p.get("past_boundary_bifurcation") else "")
+                             + " |")
         if self.gains:
             g = next(iter(self.gains.values()))
             rate = (self.loop or g).get("control_rate_hz")
@@ -191,7 +207,7 @@ class TrainLogReport:
         return {"log": self.log, "n_cars": self.n_cars, "failure_mode": m.failure_mode,
                 "failure_car": self.failure_car, "onset_time_s": m.onset_time_s,
                 "onset_speed_kmh": m.onset_speed_kmh, "growth_rate_per_s": m.growth_rate_per_s,
-                "frequency_hz": m.frequency_hz,
+                "frequency_hz": m.frequency_hz, "measured_outcome": m.measured_outcome,
                 "cars": [{"car": i, **r.to_dict()} for i, r in self.cars]}
 
     def to_json(self) -> str:
@@ -222,6 +238,23 @@ def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(type(o))
+
+
+def _text(v):
+    """A diagnostics value that may be absent ("None", "") as a string or None."""
+    return None if v in (None, "", "None", "none") else str(v)
+
+
+def _json_list(v):
+    """A diagnostics value holding a JSON list (the monitor's past_boundary), or None; a value that
+    is no JSON list is left out (it is data, never code)."""
+    if v in (None, "", "None"):
+        return None
+    try:
+        out = json.loads(v)
+    except (TypeError, ValueError):
+        return None
+    return out if isinstance(out, list) else None
 
 
 def _num(v):
@@ -346,6 +379,44 @@ def ride_from_log(data, points: dict, skip_s: float = RIDE_SKIP_S, end_s: float 
     return out
 
 
+def measured_outcome(verdict, onset_time_s) -> dict | None:
+    """What a recorded run did past its boundary, in the words of :mod:`maglev_core.analysis.beyond`:
+    ``contact`` (a dynamic instability or a magnet lock that reached the stop) or ``drifts`` (the
+    static instability to the stop), with ``contact_time_s``, ``time_to_contact_s`` from the onset
+    and the first ``magnet`` at the stop; ``limit_cycle`` with ``amplitude_mm`` and ``frequency_hz``;
+    or ``growing``: the log ended while the instability still grew (its ``growth_rate_per_s``), before
+    it settled on either. None for a stable run. ``verdict``: :func:`analysis.observe.judge_record`'s."""
+    if verdict.verdict == STABLE:
+        return None
+    out = {"outcome": None, "frequency_hz": verdict.frequency_hz, "growth_rate_per_s": verdict.growth_rate_per_s,
+           "amplitude_mm": None, "contact_time_s": None, "time_to_contact_s": None, "magnet": None}
+    if verdict.contact_time_s is not None:
+        out["outcome"] = "drifts" if verdict.verdict == STATIC else "contact"
+        out["contact_time_s"] = float(verdict.contact_time_s)
+        if onset_time_s is not None:
+            out["time_to_contact_s"] = float(verdict.contact_time_s - onset_time_s)
+        out["magnet"] = verdict.locked_magnets[0] if verdict.locked_magnets else None
+    elif verdict.limit_cycle:
+        out["outcome"] = "limit_cycle"
+        out["amplitude_mm"] = None if verdict.amplitude_m is None else 1e3 * float(verdict.amplitude_m)
+    else:
+        out["outcome"] = "growing"
+    return out
+
+
+def outcome_text(o) -> str:
+    if o["outcome"] == "limit_cycle":
+        return (f"a limit cycle of {o['amplitude_mm']:.2f} mm"
+                + ("" if o["frequency_hz"] is None else f" at {o['frequency_hz']:.2f} Hz"))
+    if o["outcome"] in ("contact", "drifts"):
+        return (("drifts to the stop" if o["outcome"] == "drifts" else "contact")
+                + f" at t = {o['contact_time_s']:.3f} s"
+                + ("" if o["time_to_contact_s"] is None else f", {o['time_to_contact_s']:.2f} s after the onset")
+                + ("" if not o["magnet"] else f" ({o['magnet']})"))
+    return "still growing when the log ends" + (
+        "" if o["growth_rate_per_s"] is None else f" ({o['growth_rate_per_s']:+.3f} 1/s)")
+
+
 def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float | None = None,
             ride_points: dict | None = None, min_allowed_gap_m: float | None = None) -> LogReport:
     """The report of a log. ``window_s`` (default: the last 30 % of the record, at most
@@ -399,6 +470,8 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
                 "predicted_mode": vals.get("predicted_mode"),
                 "margin_kmh": _num(vals.get("margin_kmh")),
                 "largest_real_part_per_s": _num(vals.get("largest_real_part_per_s")),
+                "past_boundary_bifurcation": _text(vals.get("past_boundary_bifurcation")),
+                "past_boundary": _json_list(vals.get("past_boundary")),
                 "message": data.monitor[-1][2]}
     if first and first["mode"] != v.verdict:
         notes.append(f"the monitor reported {first['mode'].replace('_', ' ')} while the gaps show "
@@ -430,5 +503,6 @@ def analyze(data, nominal_gap_m: float, stop_gap_m: float = 0.0, window_s: float
         counts=dict(data.counts), truncated=bool(data.truncated), missing_samples=int(missing),
         bad_messages=int(getattr(data, "bad_messages", 0)), notes=notes,
         ride=ride, limit_cycle=v.limit_cycle, cycle_amplitude_m=v.amplitude_m if v.limit_cycle else None,
+        measured_outcome=measured_outcome(v, onset),
         transient=(None if min_allowed_gap_m is None else
                               gap_transient(t, g, data.names, min_allowed_gap_m)))

@@ -227,7 +227,7 @@ class NonlinearPlant:
             R, RD = gw.series(self._gw_X + v * (0.5 * h) * np.arange(2 * n + 1), v)
         y = self._y
         f = self._deriv
-        hit = np.zeros(len(V), dtype=bool)
+        hit = None if self.current_limit is None else np.zeros(len(V), dtype=bool)
         for i in range(n):
             r0, r1, r2 = R[2 * i], R[2 * i + 1], R[2 * i + 2]
             d0, d1, d2 = RD[2 * i], RD[2 * i + 1], RD[2 * i + 2]
@@ -243,7 +243,8 @@ class NonlinearPlant:
                 hit |= over
                 if over.any():
                     np.clip(y[20:], -self.current_limit, self.current_limit, out=y[20:])
-        self.current_limited = hit
+        if hit is not None:
+            self.current_limited = hit       # (no limit: stays the all-False array of __init__)
         self._y = y
         self.time += dt
         if gw is not None:

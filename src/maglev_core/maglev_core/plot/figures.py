@@ -167,7 +167,8 @@ def plot_beyond(result, ax=None, title=None):
     ax.set_ylabel("oscillation amplitude (mm)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(title or f"Past the boundary: {result.bifurcation} ({result.control_rate_hz:g} Hz)", fontsize=9)
+    rate = "continuous" if result.control_rate_hz is None else f"{result.control_rate_hz:g} Hz"
+    ax.set_title(title or f"Past the boundary: {result.bifurcation} ({rate})", fontsize=9)
     return ax
 
 

@@ -265,6 +265,7 @@ def plot_outcome_map(m, title=None):
                    loc="outside lower center", ncol=len(present), fontsize=8)
     fx = {k: v for k, v in m.spec.fixed_dict.items() if k not in names}
     parts = [f"{k} = {v:g}" for k, v in fx.items() if not (k == "ki" and v == 0)]
-    fig.suptitle(title or f"Outcome map: {', '.join(parts)}, {m.spec.control_rate_hz:g} Hz"
+    rate = "continuous" if m.spec.control_rate_hz is None else f"{m.spec.control_rate_hz:g} Hz"
+    fig.suptitle(title or f"Outcome map: {', '.join(parts)}, {rate}"
                  + (f", delay {m.spec.delay_samples} T" if m.spec.delay_samples else ""), fontsize=10)
     return fig

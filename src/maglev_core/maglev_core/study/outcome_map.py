@@ -49,7 +49,7 @@ class OutcomeMapSpec:
     axes : ((name, values), ...) one or two swept parameters of :data:`OUTCOME_AXES`
     disturbances_mm : the initial heaves of frame 1 (mm): the last dimension
     fixed : the other parameters (kp, kd, ki, cl, cth and one of speed_kmh / speed_ratio)
-    control_rate_hz, delay_samples : the loop's sampling (the nonlinear loop is sampled)
+    control_rate_hz, delay_samples : the loop's sampling (control_rate_hz None: the continuous loop)
     max_s : the longest run before a point is called unsettled (s of sim time)
     """
 
@@ -82,10 +82,12 @@ class OutcomeMapSpec:
                 raise ValueError(f"{n}: speeds must be positive, got {list(vals)}")
         if not self.disturbances_mm or not all(math.isfinite(d) and d >= 0 for d in self.disturbances_mm):
             raise ValueError(f"disturbances_mm: finite heaves >= 0 mm, got {list(self.disturbances_mm)}")
-        if not (self.control_rate_hz > 0 and math.isfinite(self.control_rate_hz)):
-            raise ValueError(f"control_rate_hz must be positive, got {self.control_rate_hz!r}")
+        if self.control_rate_hz is not None and not (self.control_rate_hz > 0 and math.isfinite(self.control_rate_hz)):
+            raise ValueError(f"control_rate_hz must be positive (None: continuous), got {self.control_rate_hz!r}")
         if self.delay_samples != int(self.delay_samples) or self.delay_samples < 0:
             raise ValueError(f"delay_samples: a whole number >= 0, got {self.delay_samples!r}")
+        if self.control_rate_hz is None and self.delay_samples:
+            raise ValueError("delay_samples > 0 needs a sampled loop (control_rate_hz)")
         if not (self.max_s > 0 and math.isfinite(self.max_s)):
             raise ValueError(f"max_s must be positive, got {self.max_s!r}")
 
@@ -315,7 +317,8 @@ class OutcomeMap:
             dv[name] = (dims, a[k], {"units": unit, "long_name": what})
         coords = {d: (d, v, {"units": AXIS_UNITS[d]}) for d, v in self.coords().items()}
         attrs = {"title": "maglev outcome map", "vehicle": self.params_source,
-                 "control_rate_hz": self.spec.control_rate_hz, "delay_samples": int(self.spec.delay_samples),
+                 "control_rate_hz": ("continuous" if self.spec.control_rate_hz is None
+                                     else self.spec.control_rate_hz), "delay_samples": int(self.spec.delay_samples),
                  "max_s": self.spec.max_s}
         for k, v in self.spec.fixed_dict.items():
             if k not in dict(self.spec.axes):
