@@ -55,13 +55,15 @@ build:
 	    $(VENV)/bin/colcon build $(COLCON_FLAGS) \
 	    --build-base build --install-base install
 
-# The tests that start no ROS node run on both cores; the ROS ones (marker `ros`) run one at a
-# time after them, so that their lock-step loops are not starved by the others. Both parts
-# always run; the target fails if either did.
+# The tests that start no ROS node run on both cores; the ROS ones (marker `ros`) after them,
+# two side by side, each in a ROS domain of its own (tests/conftest.py gives every xdist worker
+# its own share of the domains). Their lock-step loops wait on acknowledgements, never on the
+# clock, so a busy core slows them and changes no result. Both parts always run; the target
+# fails if either did.
 test: setup
 	@$(ACTIVATE) && cd $(ROOT) && rc=0 && \
 	{ pytest -q tests -m "not ros" -n 2 $(PYTEST_ARGS) || rc=$$?; } && \
-	{ pytest -q tests -m ros $(PYTEST_ARGS) || rc=$$?; } && exit $$rc
+	{ pytest -q tests -m ros -n 2 $(PYTEST_ARGS) || rc=$$?; } && exit $$rc
 
 DEMO_SCENARIO ?= config/scenarios/demo_ramp_dynamic.yaml
 DEMO_OUT ?= out/demo

@@ -16,6 +16,14 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 if not os.environ.get('ROS_DOMAIN_ID'):
     # 1..100: avoids the default domain 0 and stays well inside the valid range.
     os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
+# the session's domain, the start of its per-test domains (the same in every xdist worker when the
+# user set ROS_DOMAIN_ID; each worker then takes its own share of the range)
+os.environ.setdefault('_MAGLEV_SESSION_DOMAIN', os.environ['ROS_DOMAIN_ID'])
+_worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+if _worker.startswith('gw') and int(_worker[2:]):
+    # a module fixture's nodes run in the worker's own session domain (the next ones after the
+    # session's), never in another worker's
+    os.environ['ROS_DOMAIN_ID'] = str(1 + (int(os.environ['_MAGLEV_SESSION_DOMAIN']) - 1 + int(_worker[2:])) % 100)
 
 # Tests send SIGINT to the processes they start, as a user's Ctrl-C would. A test run started
 # in the background of a shell without job control inherits SIGINT ignored, and so would every
@@ -38,9 +46,23 @@ def _own_ros_domain(request, monkeypatch):
     if request.node.get_closest_marker("ros") is None:
         yield
         return
-    base = int(os.environ["ROS_DOMAIN_ID"])
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(101 + (base + next(_TEST_DOMAINS)) % 130))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(_next_domain()))
     yield
+
+
+def _next_domain() -> int:
+    """The next test domain of this process: 101..230, counted from the session's domain; under
+    pytest-xdist each of the W workers takes every W-th domain of the range (worker gwN those
+    with index N mod W), so tests running side by side never share one."""
+    base = int(os.environ["_MAGLEV_SESSION_DOMAIN"])
+    k = next(_TEST_DOMAINS)
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
+    if worker.startswith("gw") and count > 1:
+        n = int(worker[2:]) % count
+        per = 130 // count
+        return 101 + n + count * ((base + k) % per)
+    return 101 + (base + k) % 130
 
 
 @pytest.fixture(scope='session')

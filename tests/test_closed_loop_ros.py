@@ -304,7 +304,9 @@ def test_nodes_exit_on_signal(install_dir, exe, sig):
 
 
 def test_controller_gains_at_runtime(install_dir):
-    """kp set at runtime is taken and re-declared on /maglev/frame1/gains; NaN and text are refused."""
+    """kp set at runtime is taken and re-declared on /maglev/frame1/gains; NaN, a negative gain and
+    text are refused; an integer (``ros2 param set ... kp 1500``) and a number as text (``kp
+    1.5e3``, which the CLI's YAML 1.1 sends as a string) are the same double."""
     import rclpy
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
@@ -327,6 +329,8 @@ def test_controller_gains_at_runtime(install_dir):
             v = ParameterValue()
             if isinstance(value, str):
                 v.type, v.string_value = ParameterType.PARAMETER_STRING, value
+            elif isinstance(value, int):
+                v.type, v.integer_value = ParameterType.PARAMETER_INTEGER, value
             else:
                 v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
             fut = cli.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=v)]))
@@ -341,10 +345,15 @@ def test_controller_gains_at_runtime(install_dir):
         assert not negative.successful and "kp" in negative.reason
         text = set_param("kp", "fast")
         assert not text.successful
+        assert set_param("kd", 210).successful and set_param("kd", "2.0e2").successful
+        assert not set_param("kd", -5).successful              # an integer, still in the range
         t0 = time.time()
         while time.time() - t0 < 10 and not any(d.get("kp") == 1500.0 for d in declared):
             rclpy.spin_once(node, timeout_sec=0.1)
         assert any(d["kp"] == 1500.0 and d["kd"] == 200.0 and d["law"] == "pd" for d in declared)
+        while time.time() - t0 < 10 and not any(d.get("kd") == 210.0 for d in declared):
+            rclpy.spin_once(node, timeout_sec=0.1)
+        assert any(d["kd"] == 210.0 for d in declared)              # the integer, as a double
     finally:
         node.destroy_node()
         rclpy.shutdown()

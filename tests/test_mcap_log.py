@@ -445,3 +445,23 @@ def test_time_order_from_batched_file(tmp_path):
     assert file_order != sorted(file_order)
     merged = [t for _, t, _, _ in r.messages_in_time_order(window_ns=50_000_000)]
     assert merged == sorted(file_order) and r.reordered_late == 0
+
+
+def test_replay_renames_the_recorded_diagnostics():
+    """A replay puts "replayed: " before every recorded /diagnostics status name (the replay's
+    diagnostics_prefix), so a monitor judging the replay live is never confused with the one
+    recorded; the values, levels and stamp go out as recorded, and bytes that are no
+    DiagnosticArray go out as they are."""
+    from maglev_log.nodes.replay_node import _renamed_diagnostics
+    rec = cdr.encode_diagnostic_array(7_000_000_001, [
+        {"level": 2, "name": "maglev stability monitor", "message": "dynamic instability",
+         "hardware_id": "maglev_monitor", "values": {"failure_mode": "dynamic_instability"}},
+        {"level": 0, "name": "maglev plant", "message": "ok", "hardware_id": "maglev_plant", "values": {}}],
+        frame_id="run-1")
+    out = cdr.parse_diagnostic_array(_renamed_diagnostics(rec, "replayed: "))
+    assert [s["name"] for s in out["status"]] == ["replayed: maglev stability monitor", "replayed: maglev plant"]
+    assert out["stamp_ns"] == 7_000_000_001 and out["frame_id"] == "run-1"
+    assert out["status"][0]["values"] == {"failure_mode": "dynamic_instability"} and out["status"][0]["level"] == 2
+    again = cdr.parse_diagnostic_array(_renamed_diagnostics(_renamed_diagnostics(rec, "replayed: "), "replayed: "))
+    assert again["status"][0]["name"] == "replayed: maglev stability monitor"      # once only
+    assert _renamed_diagnostics(b"\x00\x01\x00\x00junk", "replayed: ") == b"\x00\x01\x00\x00junk"

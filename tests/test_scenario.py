@@ -1,4 +1,6 @@
 """Scenario files: every error names the file and the key."""
+from pathlib import Path
+
 import pytest
 import yaml
 
@@ -93,3 +95,24 @@ def test_file_errors(tmp_path):
     f.write_text(yaml.safe_dump({**BASE, "aero": {"cl": "high"}}))
     with pytest.raises(ScenarioError, match=f"{f}: aero.cl: expected a number"):
         load_scenario(f)
+
+
+def test_a_scenario_is_found_as_given_else_among_the_shipped_ones(tmp_path, monkeypatch):
+    """``maglev run config/scenarios/quick_const.yaml`` and ``ros2 launch ... scenario:=`` the
+    same from any directory: a path that exists is taken as given (relative to the current
+    directory); else it is read against the shipped config's folder, and a bare name in the
+    shipped scenarios; a name found nowhere is an error that names it."""
+    from maglev_bringup.scenario import load_scenario, resolve_scenario_path
+    from maglev_core.model.params import default_config_dir
+    shipped = default_config_dir() / "scenarios" / "quick_const.yaml"
+    assert shipped.is_file()
+    monkeypatch.chdir(tmp_path)
+    assert resolve_scenario_path("config/scenarios/quick_const.yaml").resolve() == shipped.resolve()
+    assert resolve_scenario_path("quick_const").resolve() == shipped.resolve()
+    assert resolve_scenario_path("quick_const.yaml").resolve() == shipped.resolve()
+    mine = tmp_path / "config" / "scenarios" / "quick_const.yaml"
+    mine.parent.mkdir(parents=True)
+    mine.write_text(shipped.read_text())
+    assert resolve_scenario_path("config/scenarios/quick_const.yaml") == Path("config/scenarios/quick_const.yaml")
+    with pytest.raises(ScenarioError, match="no_such_scenario.yaml"):
+        load_scenario("no_such_scenario.yaml")

@@ -50,8 +50,9 @@ def _scenario_nodes(context, path, ns, sim_time):
     from dataclasses import replace
     from pathlib import Path
 
-    from maglev_bringup.scenario import load_scenario
+    from maglev_bringup.scenario import load_scenario, resolve_scenario_path
     from maglev_bringup.system import node_parameters, resolve_vehicle_file
+    path = resolve_scenario_path(path)       # as given, else the installed share's
     sc = load_scenario(path)
     controller = LaunchConfiguration("controller").perform(context) or sc.controller_type
     if controller not in ("pd", "pid", "none", "external"):

@@ -180,28 +180,15 @@ def _max_s():
 def cmd_outcome_map(args):
     from maglev_core.errors import MaglevError
     from maglev_core.study.engine import MissingExtra
-    from maglev_core.study.maps import partial_dir_for
     from maglev_core.study.outcome_map import compute_outcome_map
-    from maglev_bringup.cli_study import _engine
+    from maglev_bringup.cli_study import _engine, _study_output
     spec = _outcome_spec(args)
-    if args.out and not (args.out.endswith(".nc") or args.out.endswith(".zarr")):
-        raise CliError(f"--out {args.out}: expected a .nc (netCDF) or .zarr file name")
     if args.table and not (args.table.endswith(".csv") or args.table.endswith(".json")):
         raise CliError(f"--table {args.table}: expected a .csv or .json file name")
     if args.plot and not args.plot.endswith(".png"):
         raise CliError(f"--plot {args.plot}: expected a .png file name")
-    if args.out:
-        try:
-            import xarray  # noqa: F401
-        except ImportError:
-            raise CliError("maglev outcome-map: --out needs xarray: pip install 'maglev_core[study]'") from None
+    partial = _study_output(args)
     params = vehicle_params(args)
-    partial = None
-    if args.out:
-        partial = partial_dir_for(args.out)
-        if args.no_resume and partial.exists():
-            import shutil
-            shutil.rmtree(partial)
     with _engine(args) as eng:
         try:
             m = compute_outcome_map(params, spec, engine=eng, chunk_size=args.chunk_size,

@@ -80,6 +80,25 @@ def _add_engine(p):
     g.add_argument("--no-progress", dest="progress", action="store_false")
 
 
+def _study_output(args):
+    """Check ``--out`` (.nc or .zarr, xarray installed) and return its partial-results folder
+    (None without --out), emptied first with ``--no-resume``."""
+    from maglev_core.study.maps import partial_dir_for
+    if not args.out:
+        return None
+    if not (args.out.endswith(".nc") or args.out.endswith(".zarr")):
+        raise CliError(f"--out {args.out}: expected a .nc (netCDF) or .zarr file name")
+    try:
+        import xarray  # noqa: F401
+    except ImportError:
+        raise CliError(f"maglev {args.command}: --out needs xarray: pip install 'maglev_core[study]'") from None
+    partial = partial_dir_for(args.out)
+    if args.no_resume and partial.exists():
+        import shutil
+        shutil.rmtree(partial)           # our own folder of finished chunks (FILE.partial)
+    return partial
+
+
 def _engine(args):
     from maglev_core.study.engine import MissingExtra, make_engine
     try:
@@ -215,12 +234,10 @@ def _map_spec(args, params=None):
 
 def cmd_map(args):
     from maglev_core.study.engine import MissingExtra
-    from maglev_core.study.maps import compute_map, partial_dir_for
+    from maglev_core.study.maps import compute_map
     _check_train_flags(args)
     params = vehicle_params(args) if args.cars is not None else None
     spec = _map_spec(args, params)
-    if args.out and not (args.out.endswith(".nc") or args.out.endswith(".zarr")):
-        raise CliError(f"--out {args.out}: expected a .nc (netCDF) or .zarr file name")
     if args.table and not (args.table.endswith(".csv") or args.table.endswith(".json")):
         raise CliError(f"--table {args.table}: expected a .csv or .json file name")
     for flag in ("plot", "cut_plot"):
@@ -229,19 +246,9 @@ def cmd_map(args):
             raise CliError(f"--{flag.replace('_', '-')} {path}: expected a .png file name")
     if args.cut_plot and not args.cut:
         raise CliError("--cut-plot needs --cut DIM=VALUE")
-    if args.out:
-        try:
-            import xarray  # noqa: F401
-        except ImportError:
-            raise CliError("maglev map: --out needs xarray: pip install 'maglev_core[study]'") from None
+    partial = _study_output(args)
     if params is None:
         params = vehicle_params(args)
-    partial = None
-    if args.out:
-        partial = partial_dir_for(args.out)
-        if args.no_resume and partial.exists():
-            import shutil
-            shutil.rmtree(partial)
     with _engine(args) as eng:
         try:
             m = compute_map(params, spec, engine=eng, chunk_size=args.chunk_size, partial_dir=partial,

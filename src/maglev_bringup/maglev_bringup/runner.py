@@ -25,7 +25,7 @@ from maglev_core.files import output_folder
 from maglev_core import jsonio
 from maglev_core.analysis.observe import judge_record
 from maglev_core.model.params import load_vehicle_params
-from maglev_bringup.scenario import Scenario, load_scenario
+from maglev_bringup.scenario import Scenario, load_scenario, resolve_scenario_path
 from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_sim.history import HistoryError, read_history, recover as recover_history
 from maglev_interfaces import contract
@@ -323,6 +323,7 @@ def write_summary(path: Path, text: str):
 
 
 def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=False) -> dict:
+    scenario_path = resolve_scenario_path(scenario_path)     # as given, else the shipped one
     sc = load_scenario(scenario_path)
     out = Path(out_dir)
     prepare_output(out, sc.record, overwrite)

@@ -397,8 +397,30 @@ def _coef(c, key, src, i):
     return v
 
 
+def resolve_scenario_path(path) -> Path:
+    """The scenario file a user names (``maglev run FILE``, ``ros2 launch ... scenario:=FILE``):
+    the path as given when it exists (relative to the current directory); else a shipped one: a
+    relative path against the folder that holds the shipped ``config/`` (the installed share of
+    maglev_bringup: ``config/scenarios/quick_const.yaml`` from any directory), or a bare name
+    (``quick_const`` or ``quick_const.yaml``) in the shipped ``config/scenarios/``. A name found
+    nowhere is left as given, for the reader to name."""
+    from maglev_core.model.params import default_config_dir
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    config = default_config_dir()
+    cands = [config.parent / p]
+    if len(p.parts) == 1:
+        name = p.name if p.suffix in (".yaml", ".yml") else p.name + ".yaml"
+        cands.append(config / "scenarios" / name)
+    for c in cands:
+        if c.is_file():
+            return c
+    return p
+
+
 def load_scenario(path) -> Scenario:
-    path = Path(path)
+    path = resolve_scenario_path(path)
     text = read_text(path, "scenario file", ScenarioError)
     from maglev_core.files import load_yaml
     data = load_yaml(text, path, "scenario file", ScenarioError)

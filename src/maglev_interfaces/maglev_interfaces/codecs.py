@@ -190,5 +190,10 @@ class ClockCodec:
 
     @staticmethod
     def decode(b):
+        """The stamp (ns) of a serialized Clock; :class:`maglev_interfaces.cdr.CdrError` when the
+        bytes are no little-endian CDR Clock."""
+        from maglev_interfaces.cdr import CDR_LE, CdrError
+        if len(b) < 12 or bytes(b[0:2]) != CDR_LE:
+            raise CdrError(f"not a serialized Clock ({len(b)} bytes)")
         sec, nsec = _struct.unpack_from("<iI", b, 4)
         return sec * 1_000_000_000 + nsec

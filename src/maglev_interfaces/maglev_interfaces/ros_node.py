@@ -191,7 +191,34 @@ def declare_table(node, table: ParameterTable, skip=()) -> dict:
     if ignored:
         node.get_logger().warning(f"ignored parameters (not parameters of this node): {', '.join(ignored)}"
                                   " (docs/parameters.md lists each node's)")
+    kinds = {p.name: p.type for p in table if p.name not in skip}
+    node.add_pre_set_parameters_callback(lambda params: [coerce_parameter(q, kinds.get(q.name)) for q in params])
     return values
+
+
+def coerce_parameter(param, kind):
+    """``param`` in the declared ``kind`` where it holds the same number in another type: what
+    ``ros2 param set`` sends for ``kp 1500`` (an integer for a double), ``kp 1.5e3`` (a string:
+    YAML 1.1 reads no float without a dot and a signed exponent) or ``frame "2"``. Anything else
+    is left as it came, for the type check to refuse with its own reason."""
+    from rclpy.parameter import Parameter
+    t = param.type_
+    if kind == "double":
+        if t == Parameter.Type.INTEGER:
+            return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+        if t == Parameter.Type.STRING:
+            try:
+                v = float(param.value.strip())
+            except ValueError:
+                return param
+            if math.isfinite(v):
+                return Parameter(param.name, Parameter.Type.DOUBLE, v)
+    elif kind == "integer" and t == Parameter.Type.STRING:
+        try:
+            return Parameter(param.name, Parameter.Type.INTEGER, int(param.value.strip()))
+        except ValueError:
+            return param
+    return param
 
 
 def check_parameter_changes(table: ParameterTable, params):

@@ -543,6 +543,9 @@ def resolve_log_path(path) -> Path:
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END, _OP_FOOTER = (
     0x03, 0x04, 0x05, 0x06, 0x0C, 0x0F, 0x02)
 _REC = struct.Struct("<BQ")
+#: the largest chunk a reader decompresses (rosbag2 writes chunks of about 768 KiB, BagWriter of
+#: 4 MiB): a chunk record that says more is damaged, and reading it would take unbounded memory
+MAX_CHUNK_BYTES = 256 << 20
 _MSG = struct.Struct("<HIQQ")
 
 
@@ -587,7 +590,7 @@ def _decompress(kind, data, size):
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
     if kind == "lz4":
         import lz4.frame
-        return lz4.frame.decompress(data)
+        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size)
     raise LogError(f"unsupported chunk compression {kind!r}")
 
 
@@ -707,6 +710,10 @@ class LogReader:
         _, _, usize, crc = struct.unpack_from("<QQQI", body, 0)
         kind, p = _read_str(body, 28)
         (clen,) = struct.unpack_from("<Q", body, p)
+        if usize > MAX_CHUNK_BYTES:
+            self._damage(f"chunk at byte {at} says it holds {usize} bytes (more than "
+                         f"{MAX_CHUNK_BYTES >> 20} MiB: no writer's chunk); skipped")
+            return None
         try:
             chunk = _decompress(kind, bytes(body[p + 8:p + 8 + clen]), usize)
         except LogError:
@@ -720,6 +727,19 @@ class LogReader:
         return memoryview(chunk)
 
     def _note(self, op, body):
+        """Take a schema, channel or metadata record; a malformed one is skipped, counted in
+        ``bad_records`` and named in ``damaged`` (the messages of the other channels read on).
+        Returns whether it was taken."""
+        try:
+            self._take_record(op, body)
+        except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
+            self.bad_records += 1
+            kind = {_OP_SCHEMA: "schema", _OP_CHANNEL: "channel", _OP_METADATA: "metadata"}.get(op, f"{op:#x}")
+            self._damage(f"a malformed {kind} record ({exc}); skipped")
+            return False
+        return True
+
+    def _take_record(self, op, body):
         if op == _OP_SCHEMA:
             sid, name, enc, text = _parse_schema(body)
             self.schemas[sid] = (name, enc, text)
@@ -753,6 +773,9 @@ class LogReader:
         try:
             for op, body in self._records(progress):
                 if op == _OP_MESSAGE:
+                    if len(body) < _MSG.size:
+                        self.bad_records += 1            # a message record too short to be one
+                        continue
                     cid, _, log_t, pub_t = unpack(body, 0)
                     per_id[cid] = per_id.get(cid, 0) + 1
                     ch = wanted.get(cid)
@@ -761,10 +784,8 @@ class LogReader:
                         ch = wanted[cid] = c if c is not None and (pick is None or pick(c)) else False
                     if ch:
                         yield ch, log_t, pub_t, body[22:]
-                else:
-                    self._note(op, body)
-                    if op == _OP_CHANNEL:
-                        wanted.pop(struct.unpack_from("<H", body, 0)[0], None)
+                elif self._note(op, body) and op == _OP_CHANNEL:
+                    wanted.pop(struct.unpack_from("<H", body, 0)[0], None)
         finally:
             self.counts = {}
             for cid, n in per_id.items():

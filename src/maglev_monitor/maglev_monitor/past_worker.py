@@ -10,8 +10,9 @@ from __future__ import annotations
 import multiprocessing as mp
 
 #: at exit, wait at most this long (s, wall) for a table being computed, so the result file
-#: holds the table of the loop that ran
-EXIT_WAIT_S = 30.0
+#: holds the table of the loop that ran; below the 5 s ``ros2 launch`` gives a node between its
+#: SIGINT and its SIGTERM
+EXIT_WAIT_S = 4.0
 
 
 def _worker_init():

@@ -22,8 +22,7 @@ import numpy as np
 from maglev_core import model
 from maglev_core.errors import EventError
 from maglev_core.model.params import VehicleParams
-from maglev_core.model.plant import CONTACT_SUBSTEPS, CONTACT_ZONE, FORCE_GAP_FLOOR, NonlinearPlant, \
-    STOP_DAMPING, STOP_STIFFNESS
+from maglev_core.model.plant import CONTACT_SUBSTEPS, CONTACT_ZONE, NonlinearPlant, magnet_forces
 
 
 class BatchLoop:
@@ -164,14 +163,8 @@ class BatchLoop:
                 V = V + ki * Y[:, 36:52]
             if self.params.voltage_limit is not None:
                 V = np.clip(V, -self.params.voltage_limit, self.params.voltage_limit)
-        geff = np.maximum(gap - pl.stop_gap, FORCE_GAP_FLOOR)
         current = Y[:, 20:36]
-        ratio = current / geff
-        force = pl._Cf * ratio * ratio
-        if gap.min() < pl.stop_gap:
-            pen = pl.stop_gap - gap
-            contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * rate, 0.0)
-            force = force - np.maximum(contact, 0.0)
+        force, geff, ratio = magnet_forces(pl._Cf, current, gap, rate, pl.stop_gap)
         dY = np.empty_like(Y)
         dY[:, :10] = Y[:, 10:20]
         dY[:, 10:20] = ext + Y[:, :20] @ self._BqT + force @ self._BfT

@@ -61,6 +61,21 @@ def static_car_body_offset(params: VehicleParams, load: AeroLoad):
     return z_c, th_c
 
 
+def magnet_forces(force_constant: float, current, gap, rate, stop_gap: float):
+    """The magnets' forces (N, attracting), with the stop's reaction where a gap is below it:
+    ``(force, effective gap, current / effective gap)`` of arrays of any shape (the effective gap
+    is the gap above the stop, at least :data:`FORCE_GAP_FLOOR`). One rule for the plant and
+    :class:`maglev_core.analysis.batch_loop.BatchLoop`."""
+    geff = np.maximum(gap - stop_gap, FORCE_GAP_FLOOR)
+    ratio = current / geff
+    force = force_constant * ratio * ratio
+    if gap.min() < stop_gap:
+        pen = stop_gap - gap
+        contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * rate, 0.0)
+        force = force - np.maximum(contact, 0.0)
+    return force, geff, ratio
+
+
 class NonlinearPlant:
     """Nonlinear 10-DOF vehicle with 16 coils (see module docstring).
 
@@ -191,14 +206,8 @@ class NonlinearPlant:
         if r is not None:
             gap = gap - r
             rate = rate - rd
-        geff = np.maximum(gap - self.stop_gap, FORCE_GAP_FLOOR)
         I = y[20:]
-        ratio = I / geff
-        force = self._Cf * ratio * ratio
-        if gap.min() < self.stop_gap:
-            pen = self.stop_gap - gap
-            contact = np.where(pen > 0.0, STOP_STIFFNESS * pen - STOP_DAMPING * rate, 0.0)
-            force = force - np.maximum(contact, 0.0)
+        force, geff, ratio = magnet_forces(self._Cf, I, gap, rate, self.stop_gap)
         dy = np.empty(36)
         dy[:10] = y[10:20]
         dy[10:20] = self._ext_acc + self._Bq @ y[:20] + self._Bf @ force

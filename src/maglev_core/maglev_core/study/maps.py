@@ -322,17 +322,7 @@ class StabilityMap:
 
     def save(self, path):
         """Write ``.nc`` (netCDF3 through scipy) or ``.zarr`` (needs zarr)."""
-        path = str(path)
-        ds = self.to_xarray()
-        if path.endswith(".nc"):
-            ds.to_netcdf(path, engine="scipy")
-        elif path.endswith(".zarr"):
-            from maglev_core.study.engine import require
-            require("zarr", "study")
-            ds.to_zarr(path, mode="w")
-        else:
-            raise ValueError(f"{path}: expected a .nc or .zarr file name")
-        return path
+        return save_dataset(self.to_xarray(), path)
 
     def to_rows(self) -> list:
         """One dict per point (the table form)."""
@@ -541,6 +531,21 @@ class _PartialStore:
             self.folder.rmdir()
         except OSError:
             pass
+
+
+def save_dataset(ds, path) -> str:
+    """Write a study's ``xarray.Dataset`` to ``.nc`` (netCDF3 through scipy) or ``.zarr`` (needs
+    zarr); another name is a ValueError that names it."""
+    path = str(path)
+    if path.endswith(".nc"):
+        ds.to_netcdf(path, engine="scipy")
+    elif path.endswith(".zarr"):
+        from maglev_core.study.engine import require
+        require("zarr", "study")
+        ds.to_zarr(path, mode="w")
+    else:
+        raise ValueError(f"{path}: expected a .nc or .zarr file name")
+    return path
 
 
 def partial_dir_for(out_path) -> Path:

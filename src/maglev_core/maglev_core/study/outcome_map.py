@@ -327,17 +327,8 @@ class OutcomeMap:
 
     def save(self, path):
         """Write ``.nc`` (netCDF3 through scipy) or ``.zarr`` (needs zarr)."""
-        path = str(path)
-        ds = self.to_xarray()
-        if path.endswith(".nc"):
-            ds.to_netcdf(path, engine="scipy")
-        elif path.endswith(".zarr"):
-            from maglev_core.study.engine import require
-            require("zarr", "study")
-            ds.to_zarr(path, mode="w")
-        else:
-            raise ValueError(f"{path}: expected a .nc or .zarr file name")
-        return path
+        from maglev_core.study.maps import save_dataset
+        return save_dataset(self.to_xarray(), path)
 
     def plot(self, title=None):
         """One panel per disturbance: the outcome regions over the swept parameters, with the

@@ -16,7 +16,9 @@ default: everything), start_delay_s (1.0: time for subscribers to match
 before the first message; then until the matched subscriptions stop changing),
 wait_for_subscribers (topics that must have a subscriber before the replay
 starts; up to start_timeout_s, 30), clock_rate_hz (100; 0: never synthesise /clock),
-progress_period_s (2.0 wall: a progress line and /diagnostics).
+progress_period_s (2.0 wall: a progress line and /diagnostics), diagnostics_prefix ("replayed: ",
+put before the name of every recorded /diagnostics status, so that the recorded monitor's status
+is never taken for that of a monitor judging the replay live).
 """
 from __future__ import annotations
 
@@ -37,6 +39,20 @@ from maglev_log import mcap_log
 from maglev_log.nodes.replay_params import REPLAY
 
 STATUS_NAME = "maglev replay"
+
+
+def _renamed_diagnostics(data, prefix: str) -> bytes:
+    """A recorded DiagnosticArray with ``prefix`` before each status name (as recorded when the
+    bytes do not parse as one: they go out as they are)."""
+    from maglev_interfaces import cdr
+    try:
+        d = cdr.parse_diagnostic_array(data)
+    except cdr.CdrError:
+        return bytes(data)
+    for st in d["status"]:
+        if not st["name"].startswith(prefix):
+            st["name"] = prefix + st["name"]
+    return cdr.encode_diagnostic_array(d["stamp_ns"], d["status"], d["frame_id"])
 
 
 class ReplayError(MaglevError, ValueError):
@@ -67,6 +83,7 @@ class ReplayNode(Node):
         self.start_timeout = P["start_timeout_s"]
         self.clock_rate = P["clock_rate_hz"]
         self.progress_period = P["progress_period_s"]
+        self.diag_prefix = P["diagnostics_prefix"]
         try:
             self.reader = mcap_log.LogReader(path)
         except mcap_log.LogError as exc:
@@ -196,6 +213,8 @@ class ReplayNode(Node):
                 time.sleep(min(max(wake - now, 1e-4), 0.05))
                 if not self.context.ok():
                     raise SystemExit(0)
+            if self.diag_prefix and ch.topic == contract.DIAGNOSTICS:
+                data = _renamed_diagnostics(data, self.diag_prefix)
             pub.publish(bytes(data))
             self.sent += 1
             self.counts[ch.topic] = self.counts.get(ch.topic, 0) + 1

@@ -16,4 +16,7 @@ REPLAY = ParameterTable("maglev_replay", [
           range=(0.0, 1e6)),
     Param("progress_period_s", "double", 2.0, "period of the progress log line", unit="s (wall)",
           range=(0.0, 1e6), exclusive_low=True),
+    Param("diagnostics_prefix", "string", "replayed: ", "put before the name of every recorded "
+          "/diagnostics status replayed, so the recorded monitor's is never taken for a live one's "
+          "(\"\" = the recorded names)"),
 ], summary="republishes a recorded log on its topics, with /clock")
