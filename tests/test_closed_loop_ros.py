@@ -261,16 +261,20 @@ def test_ctrl_c_stops_everything(maglev_exe, tmp_path):
 @pytest.mark.parametrize("exe", [("maglev_controller", "pd"), ("maglev_controller", "pid"),
                                  ("maglev_controller", "controllers"),
                                  ("maglev_sim", "aero"), ("maglev_sim", "plant"),
-                                 ("maglev_bringup", "loop")])
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+                                 ("maglev_bringup", "loop"), ("maglev_monitor", "monitor")])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, "SIGINT burst"])
 def test_nodes_exit_on_signal(install_dir, exe, sig):
     """Each node ends promptly on SIGINT/SIGTERM (no busy loop left behind), once it is up
-    (its node is in the graph and its parameter service answers)."""
+    (its node is in the graph and its parameter service answers). "SIGINT burst": SIGINT again
+    and again, 5 ms apart, until the process has ended, as a terminal's Ctrl-C (to the whole
+    process group) followed by ``ros2 launch``'s own SIGINT does: the node still shuts down
+    cleanly (status 0, no traceback), however often it is interrupted."""
     import rclpy
     from rclpy.parameter_client import AsyncParameterClient
     pkg, name = exe
     node_name = {"pd": "maglev_pd", "pid": "maglev_pid", "controllers": "maglev_pd_frame4",
-                 "aero": "maglev_aero", "plant": "maglev_plant", "loop": "maglev_pd_frame3"}[name]
+                 "aero": "maglev_aero", "plant": "maglev_plant", "loop": "maglev_pd_frame3",
+                 "monitor": "maglev_monitor"}[name]
     path = install_dir / pkg / "lib" / pkg / name
     p = subprocess.Popen([str(path), "--ros-args", "-p", "startup_timeout_s:=100.0"],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -289,7 +293,16 @@ def test_nodes_exit_on_signal(install_dir, exe, sig):
         # (the node's stderr is read only once it has ended: reading a live one blocks)
         assert p.poll() is None, p.communicate()[1]
         assert fut.done(), f"{node_name} did not answer list_parameters in 3 tries"
-        p.send_signal(sig)
+        if sig == "SIGINT burst":
+            for _ in range(1000):                 # at most 5 s of it
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=0.005)
+                    break
+                except subprocess.TimeoutExpired:
+                    pass
+        else:
+            p.send_signal(sig)
         p.wait(timeout=5)
     finally:
         probe.destroy_node()
@@ -376,3 +389,39 @@ def test_a_diverged_state_is_an_error_with_valid_json(maglev_exe, tmp_path):
     s = json.loads((out / "summary.json").read_text(), parse_constant=no_nan)
     assert s["plant_exit_code"] == 4 and s["plant_status"] == "stopped: state diverged", s
     assert 0 < s["steps"] < 5000
+
+
+def test_a_topic_remap_applies_to_every_topic_of_a_node(install_dir, tmp_path):
+    """``--ros-args -r /maglev/gaps:=/sensors/gaps`` remaps a controller's subscription of the
+    gaps as well as its publishers (the subscriptions live on its ``_io`` companion, which takes
+    the process's topic remaps but not its name remap); and the plant's start-up timeout names
+    the topics as remapped."""
+    import rclpy
+    path = install_dir / "maglev_controller" / "lib" / "maglev_controller" / "pd"
+    p = subprocess.Popen([str(path), "--ros-args", "-r", "__node:=maglev_pd_frame1", "-p", "frame:=1",
+                          "-r", "/maglev/gaps:=/sensors/gaps"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    probe = rclpy.create_node("remap_probe")
+    try:
+        subs = []
+        for _ in range(200):                      # until discovery shows it (at most 20 s)
+            subs = [i.node_name for i in probe.get_subscriptions_info_by_topic("/sensors/gaps")]
+            if (subs and "_NODE_NAME_UNKNOWN_" not in subs) or p.poll() is not None:
+                break                             # (a name comes a little after its endpoint)
+            rclpy.spin_once(probe, timeout_sec=0.1)
+        assert subs == ["maglev_pd_frame1_io"], (subs, p.poll())
+        assert not probe.get_subscriptions_info_by_topic("/maglev/gaps")
+        names = probe.get_node_names()
+        assert names.count("maglev_pd_frame1") == 1 and names.count("maglev_pd_frame1_io") == 1
+    finally:
+        probe.destroy_node()
+        rclpy.try_shutdown()
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=10)
+    plant = install_dir / "maglev_sim" / "lib" / "maglev_sim" / "plant"
+    r = subprocess.run([str(plant), "--ros-args", "-p", "startup_timeout_s:=1.0",
+                        "-r", "/maglev/frame2/voltage:=/x/frame2/voltage"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "/x/frame2/voltage," in r.stderr, r.stderr
+    assert "/maglev/frame1/voltage," in r.stderr and "/maglev/frame2/voltage," not in r.stderr

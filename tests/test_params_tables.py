@@ -101,3 +101,15 @@ def test_the_law_names_have_one_home():
     assert CONTROLLER_TYPES == tuple(laws.LAWS) + ("external",)
     for name, cls in laws.LAWS.items():
         assert {"kp", "kd", "ki"} & set(table_for(name).names) == set(cls.gain_names)
+
+
+def test_a_companion_node_takes_the_topic_remaps_of_its_node():
+    """The ``_io`` companion of a node gets the topic remaps of the process's ROS arguments (for
+    all nodes, and those ``NODE:FROM:=TO`` for its node), never the name or namespace remaps
+    (it keeps its own name), nor what follows ``--`` (not ROS arguments)."""
+    from maglev_interfaces.ros_node import topic_remaps
+    argv = ["pd", "--ros-args", "-r", "__node:=a", "-r", "/maglev/gaps:=/s/g", "--remap", "b:/maglev/x:=/y",
+            "-r", "a:/maglev/z:=/w", "-p", "k:=1", "-r", "__ns:=/n", "-r", "a:__node:=c", "--", "-r", "/q:=/r"]
+    assert topic_remaps(argv, "a") == ["/maglev/gaps:=/s/g", "/maglev/z:=/w"]
+    assert topic_remaps(argv, "b") == ["/maglev/gaps:=/s/g", "/maglev/x:=/y"]
+    assert topic_remaps(["pd"], "a") == [] and topic_remaps(None, "a") == []

@@ -574,7 +574,7 @@ class StepServer:
                     continue
             remaining = deadline - now
             if remaining <= 0:
-                missing = [self.v_topics[j] for j in self.frames if j not in self.got]
+                missing = [self.sub_v[j].topic_name for j in self.frames if j not in self.got]
                 raise StepTimeout(f"no voltage for step {k} (t = {t_ns * 1e-9:.3f} s) within "
                                   f"{self.voltage_timeout:g} s on {', '.join(missing)}")
             ready = self.loop.wait(min(remaining, max(stall - now, 0.001)))
@@ -636,9 +636,10 @@ class StepServer:
         out = []
         missing = [j for j in self.frames if self.sub_v[j].get_publisher_count() < 1]
         if missing:
-            out.append("no voltage publisher on " + ", ".join(self.v_topics[j] for j in missing))
+            # the topics as resolved (namespace, remaps), as ros2 topic list shows them
+            out.append("no voltage publisher on " + ", ".join(self.sub_v[j].topic_name for j in missing))
         if not self.ack_from:
-            out += [f"no subscriber of {t}" for t in self.gaps_topics
+            out += [f"no subscriber of {step_publishers[t].topic_name}" for t in self.gaps_topics
                     if step_publishers[t].get_subscription_count() < 1]
             return out
         acking = self._graph_names(self.io.get_publishers_info_by_topic, contract.PROGRESS)

@@ -43,6 +43,7 @@ def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=N
     import rclpy
     from rclpy.exceptions import InvalidParameterTypeException, ParameterException
     prepare_process()
+    _ROS_ARGV[:] = [list(args) if args is not None else list(sys.argv)]
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -68,20 +69,38 @@ def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=N
         print(f"{name}: parameter: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, SystemExit):
+        _shutting_down()
         if node is not None and on_interrupt is not None:
             on_interrupt(node)
     except Exception:  # noqa: BLE001 - a publish racing SIGINT/SIGTERM is a normal exit
         if rclpy.ok():
             raise
+        _shutting_down()
         if node is not None and on_interrupt is not None:
             on_interrupt(node)
     finally:
+        _shutting_down()
         if services is not None:
             services.stop()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _shutting_down():
+    """The node is ending: a further SIGINT or SIGTERM (a terminal's Ctrl-C reaches the whole
+    process group, then ``ros2 launch`` sends its own) must not break off the shutdown work (the
+    results written, the nodes destroyed) with a traceback: ignore them from here on. SIGKILL
+    still ends a shutdown that hangs (``ros2 launch`` sends it when its timeouts pass)."""
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                signal.signal(sig, signal.SIG_IGN)
+            except (OSError, ValueError):
+                pass
 
 
 class ServiceThread:
@@ -140,9 +159,42 @@ def io_node(node, suffix: str = "_io"):
     import rclpy
     if suffix not in COMPANION_SUFFIXES:
         raise ValueError(f"companion suffix must be one of {COMPANION_SUFFIXES}, got {suffix!r}")
+    remaps = topic_remaps(_ROS_ARGV[0] if _ROS_ARGV else sys.argv, node.get_name())
     return rclpy.create_node(f"{node.get_name()}{suffix}", namespace=node.get_namespace(),
                              context=node.context, use_global_arguments=False,
+                             cli_args=["--ros-args", *[a for r in remaps for a in ("-r", r)]] if remaps else None,
                              start_parameter_services=False, enable_rosout=False)
+
+
+#: the command line run_node gave rclpy (None: sys.argv)
+_ROS_ARGV = []
+
+
+def topic_remaps(argv, node_name: str) -> list:
+    """The topic remap rules of the ROS arguments in ``argv`` (``--ros-args -r FROM:=TO``, also
+    ``--remap``) that apply to the node ``node_name``: every rule for all nodes and the rules
+    ``node_name:FROM:=TO`` for it (as ``FROM:=TO``), but no rule of the node's name or namespace
+    (``__node``, ``__name``, ``__ns``): a companion node takes the topic remaps of its node."""
+    out = []
+    ros = False
+    it = iter(argv or [])
+    for a in it:
+        if a == "--ros-args":
+            ros = True
+        elif a == "--":
+            ros = False
+        elif ros and a in ("-r", "--remap"):
+            rule = next(it, "")
+            lhs, sep, rhs = rule.partition(":=")
+            if not sep:
+                continue
+            target, _, name = lhs.rpartition(":") if ":" in lhs else ("", "", lhs)
+            if target and target != node_name:
+                continue
+            if name in ("__node", "__name", "__ns"):
+                continue
+            out.append(f"{name}:={rhs}")
+    return out
 
 
 def declare_table(node, table: ParameterTable, skip=()) -> dict:
