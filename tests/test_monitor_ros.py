@@ -50,6 +50,7 @@ def test_monitor_flags_failure_on_ramp(maglev_exe, tmp_path, case, cl, cth, kp, 
         assert s["observed"]["verdict"] == "magnet_lock"
         assert s["observed"]["onset_speed_kmh"] > v_pred
         assert s["plant_status"] == "stopped: magnet lock"
+        assert s["plant_exit_code"] == 6      # the plant says so in its status; maglev run exits 0
 
 
 def test_runtime_gain_change_moves_prediction(install_dir):

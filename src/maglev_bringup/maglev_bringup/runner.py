@@ -26,6 +26,9 @@ from maglev_core import jsonio
 from maglev_core.analysis.observe import judge_record
 from maglev_core.model.params import load_vehicle_params
 from maglev_bringup.scenario import Scenario, load_scenario, resolve_scenario_path
+
+#: the plant's exit status when it stopped on a magnet lock (maglev_sim.plant_node.EXIT_LOCKED)
+PLANT_EXIT_LOCKED = 6
 from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_sim.history import HistoryError, read_history, recover as recover_history
 from maglev_interfaces import contract
@@ -410,7 +413,8 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
         summary["error"] = f"{summary.get('error') or ''}; {exc}".lstrip("; ")
     if run_error is not None:
         raise run_error
-    if plant_code not in (0, None) and not interrupted:
+    # a stop on magnet lock (the plant's exit 6) is the run's outcome, in the summary: not an error
+    if plant_code not in (0, None, PLANT_EXIT_LOCKED) and not interrupted:
         err = summary.get("error") or f"plant exited with status {plant_code}"
         raise RunError(f"{err}; see {out / 'plant.log'}")
     return summary

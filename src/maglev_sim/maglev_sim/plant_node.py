@@ -60,6 +60,9 @@ EXIT_TIMEOUT = 3
 EXIT_DIVERGED = 4
 #: the history could not be written on (a full disk): the run stopped there
 EXIT_DISK = 5
+#: the run stopped on a magnet lock (``stop_on_lock_s``): the vehicle failed; its history and
+#: summary hold the run up to there (``maglev run`` reports it as the run's outcome, exit 0)
+EXIT_LOCKED = 6
 #: a gap this far from nominal (m) is a diverged state, whatever the model (100 times the gap)
 DIVERGED_GAP_M = 1.0
 
@@ -558,6 +561,10 @@ class PlantNode(Node):
         if self.status == "stopped: state diverged":
             self.get_logger().error(self.error)
             return EXIT_DIVERGED
+        if self.status == "stopped: magnet lock" and code == EXIT_OK:
+            self.get_logger().error(f"stopped: magnet lock of {', '.join(self.locked_magnets)} at "
+                                    f"t = {self.lock_since:.3f} s (exit {EXIT_LOCKED})")
+            return EXIT_LOCKED
         return code
 
     def _track_limits(self):
