@@ -163,3 +163,22 @@ def test_gains_reject_non_finite():
         Gains(float("nan"), 200)
     with pytest.raises(ValueError, match="kd"):
         Gains(1800, "200")
+
+
+def test_the_feedforward_numbers_docs_interfaces_gives_a_third_party_controller():
+    """docs/interfaces.md, "Writing your own controller": F_m0 31 237.5 N, I0 19.498 A and R I0
+    11.894 V at rest; I0 18.418 A and 11.235 V at 400 km/h with C_L 0.6 (F_Az 53 809 N), for the
+    shipped vehicle (to the digits printed there)."""
+    from maglev_core import model
+    from maglev_core.model import load_vehicle_params
+    p = load_vehicle_params()
+    rest = model.equilibrium(p, model.AeroLoad(0.0, 0.0))
+    assert float(rest.force[0, 0]) == pytest.approx(31237.5, abs=0.05)
+    assert float(rest.current[0, 0]) == pytest.approx(19.498, abs=5e-4)
+    assert p.R * float(rest.current[0, 0]) == pytest.approx(11.894, abs=5e-4)
+    load = model.aero_load(p, 400 * model.KMH, 0.6, 0.0)
+    assert load.lift == pytest.approx(53809, abs=0.5)
+    eq = model.equilibrium(p, load)
+    assert float(eq.current.max()) == pytest.approx(18.418, abs=5e-4)
+    assert float(eq.current.min()) == pytest.approx(18.418, abs=5e-4)
+    assert p.R * float(eq.current[0, 0]) == pytest.approx(11.235, abs=5e-4)
