@@ -11,6 +11,7 @@ from maglev_core.ride import guideway as gw
 from maglev_core import model
 from maglev_core.ride import indices
 from maglev_core.ride import quality as ride
+from maglev_core.ride.time_response import time_response
 from maglev_core.model.params import load_vehicle_params
 
 P = load_vehicle_params(None)
@@ -78,7 +79,7 @@ def test_frf_agrees_with_time_response(rate, delay, gains):
     f = 2.0
     lam = kmh / 3.6 / f
     prof = gw.sine(lam, 1e-3)
-    tr = ride.time_response(P, kmh, 0.2, 0.1, gains, prof, 30.0, control_rate_hz=rate, delay_samples=delay,
+    tr = time_response(P, kmh, 0.2, 0.1, gains, prof, 30.0, control_rate_hz=rate, delay_samples=delay,
                             substeps=5)
     fr = ride.frequency_response(P, kmh, 0.2, 0.1, gains, [2 * math.pi / lam], rate, delay)
     assert fr.stable
@@ -106,7 +107,7 @@ def test_realisation_response_is_the_frf_superposition():
     kmh = 250.0
     v = kmh / 3.6
     prof = gw.realise(sp, band, 300, seed=11)
-    tr = ride.time_response(P, kmh, 0.0, 0.0, G, prof, 45.0, dt=2e-3)
+    tr = time_response(P, kmh, 0.0, 0.0, G, prof, 45.0, dt=2e-3)
     fr = ride.frequency_response(P, kmh, 0.0, 0.0, G, prof.omega)
     model_ride = ride.ride_at_speed(P, kmh, 0.0, 0.0, G, sp, band, lines=300)
     sel = tr.t >= 25.0
@@ -175,7 +176,7 @@ def test_analyze_log_with_guideway(tmp_path):
     rep, files = analyze_log_file(info["path"], tmp_path / "out", plots=False)
     assert rep.ride is not None and rep.ride["window_s"][0] == pytest.approx(2.0)
     # the same run computed directly: the log carries it faithfully
-    tr = ride.time_response(P, 250.0, 0.0, 0.0, G, prof, 12.0, control_rate_hz=1000.0, substeps=4)
+    tr = time_response(P, 250.0, 0.0, 0.0, G, prof, 12.0, control_rate_hz=1000.0, substeps=4)
     k = slice(0, None, 4)
     t = tr.t[k]
     sel = t >= 2.0 - 1e-9

@@ -178,10 +178,8 @@ def _max_s():
 
 
 def cmd_outcome_map(args):
-    from maglev_core.errors import MaglevError
-    from maglev_core.study.engine import MissingExtra
     from maglev_core.study.outcome_map import compute_outcome_map
-    from maglev_bringup.cli_study import _engine, _study_output
+    from maglev_bringup.cli_study import _compute, _study_output, _write_study
     spec = _outcome_spec(args)
     if args.table and not (args.table.endswith(".csv") or args.table.endswith(".json")):
         raise CliError(f"--table {args.table}: expected a .csv or .json file name")
@@ -189,20 +187,9 @@ def cmd_outcome_map(args):
         raise CliError(f"--plot {args.plot}: expected a .png file name")
     partial = _study_output(args)
     params = vehicle_params(args)
-    with _engine(args) as eng:
-        try:
-            m = compute_outcome_map(params, spec, engine=eng, chunk_size=args.chunk_size,
-                                    partial_dir=partial, progress=args.progress)
-        except MissingExtra as exc:
-            raise CliError(f"maglev outcome-map: {exc}") from None
-        except (ValueError, MaglevError) as exc:
-            raise CliError(f"maglev outcome-map: {exc}") from None
-    if args.out:
-        m.save(args.out)
-    if args.table:
-        write_rows(args.table, m.to_rows())
-    if args.plot:
-        save_plot(m.plot(), args.plot)
+    m = _compute(args, compute_outcome_map, params, spec, chunk_size=args.chunk_size,
+                 partial_dir=partial, progress=args.progress)
+    _write_study(args, m)
     summary = {"dims": list(spec.dims), "shape": list(spec.shape), "points": spec.size,
                "engine": m.info["engine"], "chunks": m.info["chunks"],
                "resumed_chunks": m.info["resumed_chunks"], "worker_cpu_s": m.info["worker_cpu_s"],

@@ -99,6 +99,28 @@ def _study_output(args):
     return partial
 
 
+def _compute(args, compute, *a, **kw):
+    """``compute(*a, engine=..., **kw)`` on the engine of the arguments; a missing extra, a bad
+    value or a named error of the study is a CliError of the command."""
+    from maglev_core.errors import MaglevError
+    from maglev_core.study.engine import MissingExtra
+    with _engine(args) as eng:
+        try:
+            return compute(*a, engine=eng, **kw)
+        except (MissingExtra, ValueError, MaglevError) as exc:
+            raise CliError(f"maglev {args.command}: {exc}") from None
+
+
+def _write_study(args, m):
+    """A study's --out (.nc/.zarr), --table (.csv/.json) and --plot."""
+    if args.out:
+        m.save(args.out)
+    if args.table:
+        write_rows(args.table, m.to_rows())
+    if args.plot:
+        save_plot(m.plot(), args.plot)
+
+
 def _engine(args):
     from maglev_core.study.engine import MissingExtra, make_engine
     try:
@@ -233,7 +255,6 @@ def _map_spec(args, params=None):
 
 
 def cmd_map(args):
-    from maglev_core.study.engine import MissingExtra
     from maglev_core.study.maps import compute_map
     _check_train_flags(args)
     params = vehicle_params(args) if args.cars is not None else None
@@ -249,20 +270,9 @@ def cmd_map(args):
     partial = _study_output(args)
     if params is None:
         params = vehicle_params(args)
-    with _engine(args) as eng:
-        try:
-            m = compute_map(params, spec, engine=eng, chunk_size=args.chunk_size, partial_dir=partial,
-                            progress=args.progress, fast=not args.reference)
-        except MissingExtra as exc:
-            raise CliError(f"maglev map: {exc}") from None
-        except ValueError as exc:
-            raise CliError(f"maglev map: {exc}") from None
-    if args.out:
-        m.save(args.out)
-    if args.table:
-        write_rows(args.table, m.to_rows())
-    if args.plot:
-        save_plot(m.plot(), args.plot)
+    m = _compute(args, compute_map, params, spec, chunk_size=args.chunk_size, partial_dir=partial,
+                 progress=args.progress, fast=not args.reference)
+    _write_study(args, m)
     if args.cut_plot:
         try:
             c = m.cut(**dict(args.cut))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -21,26 +20,21 @@ from pathlib import Path
 
 import numpy as np
 
-from maglev_core.files import output_folder
 from maglev_core import jsonio
 from maglev_core.analysis.observe import judge_record
 from maglev_core.model.params import load_vehicle_params
 from maglev_bringup.scenario import Scenario, load_scenario, resolve_scenario_path
-
-#: the plant's exit status when it stopped on a magnet lock (maglev_sim.plant_node.EXIT_LOCKED)
-PLANT_EXIT_LOCKED = 6
-from maglev_core.analysis.search import CriticalSpeedSolver
+from maglev_sim.exit_status import EXIT_LOCKED as PLANT_EXIT_LOCKED
 from maglev_sim.history import HistoryError, read_history, recover as recover_history
 from maglev_interfaces import contract
 
-from maglev_core.errors import MaglevError
 from maglev_bringup.system import (EXECUTABLES, MODULES, RECORDER_STATS, RECORDING_DIR,  # noqa: F401
                                    composed_controllers, composed_loop, node_parameters, recording_paths,
                                    resolve_vehicle_file)
-
-
-class RunError(MaglevError, RuntimeError):
-    pass
+# the model's predictions of the run, and its output folder (importable from here as before)
+from maglev_bringup.prediction import predict, predict_transient  # noqa: F401
+from maglev_bringup.run_output import (RUN_FILES, RUN_MARK, SUMMARY_RESERVE_BYTES, RunError,  # noqa: F401
+                                       prepare_output, reserve_summary, write_summary)
 
 
 def _installed_executable(pkg: str, exe: str):
@@ -193,136 +187,6 @@ def _signal(p, sig):
             p.send_signal(sig)
         except ProcessLookupError:
             pass
-
-
-def predict(sc: Scenario, params) -> dict:
-    """Critical speeds of the scenario's loop (per-frame gains, computation delay) from the
-    model core."""
-    g = sc.gains
-    if sc.n_cars > 1:
-        return _predict_train(sc, params, g)
-    s = CriticalSpeedSolver(params)
-    sampled = s.critical_speed(sc.cl, sc.cth, g, sc.control_rate_hz, sc.delay_samples)
-    cont = s.critical_speed(sc.cl, sc.cth, g, None)
-    out = {}
-    if sc.events:
-        out["predicted_transient"] = predict_transient(sc, params)
-    return {**out, "predicted_critical_speed_kmh": sampled.critical_speed_kmh,
-            "predicted_mode": sampled.mode,
-            "predicted_criterion": sampled.criterion,
-            "predicted_eigenvalue": None if sampled.eigenvalue is None else sampled.eigenvalue.to_dict(),
-            "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
-            "predicted_continuous_mode": cont.mode}
-
-
-def predict_transient(sc: Scenario, params) -> dict:
-    """The core's response to the scenario's events (maglev_core.analysis.event): the loop that
-    runs (its plant model, control rate, delay, substeps, the initial disturbance) at the
-    scenario's constant speed; for another speed profile, why there is none."""
-    from maglev_core.analysis.event import event_response
-    from maglev_core.model import Gains
-    if sc.speed.profile != "constant":
-        return {"note": "the core predicts an event at one speed: a constant speed profile only"}
-    if not isinstance(sc.gains, Gains):
-        return {"note": "the core's nonlinear event response takes uniform gains"}
-    try:
-        r = event_response(params, sc.speed.kmh, sc.cl, sc.cth, sc.gains, sc.events,
-                           control_rate_hz=sc.control_rate_hz, delay_samples=sc.delay_samples,
-                           plant=sc.plant_model, duration_s=sc.duration_s, substeps=sc.substeps,
-                           initial={f"z_b{sc.disturbance_frame}": sc.disturbance_dz_m}
-                           if sc.disturbance_dz_m else None, load_rate_hz=sc.aero_rate_hz)
-    except (ValueError, MaglevError) as exc:
-        return {"note": f"no prediction: {exc}"}
-    keep = ("min_gap_mm", "max_gap_mm", "worst_magnet", "worst_magnet_name", "t_min_gap_s",
-            "max_abs_current_change_a", "max_abs_voltage_change_v", "verdict", "limits_reached")
-    return {k: v for k, v in r.summary().items() if k in keep}
-
-
-def _predict_train(sc: Scenario, params, gains) -> dict:
-    """The train's critical speeds (maglev_core.analysis.train): the loop that runs (every car's
-    frames with the scenario's gains, its control rate and delay) and the continuous one, with
-    the car and frame of the crossing."""
-    from maglev_core.analysis.train import train_critical_speed
-    from maglev_core.model.train import train_from
-    train = train_from(params, sc.cars)
-    sampled = train_critical_speed(params, train, gains, sc.control_rate_hz, sc.delay_samples)
-    cont = train_critical_speed(params, train, gains, None)
-    return {"predicted_critical_speed_kmh": sampled.critical_speed_kmh,
-            "predicted_mode": sampled.mode, "predicted_car": sampled.car, "predicted_frame": sampled.frame,
-            "predicted_frequency_hz": sampled.frequency_hz,
-            "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
-            "predicted_continuous_mode": cont.mode, "predicted_continuous_car": cont.car}
-
-
-#: written in an output folder by maglev run: it says the folder's run files are maglev run's
-RUN_MARK = ".maglev_run"
-#: the files maglev run writes in its output folder (besides the recording and <node>.log)
-RUN_FILES = ("plant_history.npz", "plant_history.npz.part", "monitor_result.json", "summary.json",
-             RECORDER_STATS, "commands.json")
-#: what a recording folder of maglev run holds
-_BAG_FILE = re.compile(r"(recording_\d+\.mcap|metadata\.yaml)")
-
-
-def prepare_output(out: Path, record: bool, overwrite: bool = False) -> list:
-    """Make ``out`` ready for a run without deleting anything the run did not write: the files
-    of an earlier maglev run there (the folder carries RUN_MARK) are replaced; files of those
-    names that something else wrote are replaced only with ``overwrite``; a recording folder is
-    emptied of its bag files only (never removed: it may be a mount point), and one that holds
-    anything else is refused. Returns the files removed. :class:`RunError` names what is in
-    the way; nothing is deleted then."""
-    out = output_folder(out, RunError)
-    ours = (out / RUN_MARK).is_file()
-    old = [out / n for n in RUN_FILES if (out / n).exists()]
-    bag_dir = recording_paths(out)[0]
-    bag = []
-    if record and bag_dir.exists():
-        if not bag_dir.is_dir():
-            raise RunError(f"{bag_dir}: exists and is not a folder; nothing was deleted")
-        entries = sorted(bag_dir.iterdir())
-        foreign = [p.name for p in entries if not (p.is_file() and _BAG_FILE.fullmatch(p.name))]
-        if foreign:
-            raise RunError(f"{bag_dir} holds files a maglev run does not write ({', '.join(foreign[:5])}"
-                           f"{' ...' if len(foreign) > 5 else ''}); choose another --out (nothing was deleted)")
-        bag = entries
-    if (old or bag) and not (ours or overwrite):
-        names = [p.name for p in old] + [f"{RECORDING_DIR}/{p.name}" for p in bag]
-        raise RunError(f"--out {out} holds {', '.join(names[:6])}{' ...' if len(names) > 6 else ''}, not "
-                       "written by maglev run; choose another --out or pass --overwrite (nothing was deleted)")
-    for p in old + bag:
-        p.unlink()
-    (out / RUN_MARK).write_text(jsonio.dumps({"written_by": "maglev run", "files": list(RUN_FILES),
-                                              "recording": RECORDING_DIR}) + "\n")
-    reserve_summary(out / "summary.json")
-    return old + bag
-
-
-#: the room kept for summary.json from the start of a run (bytes): the run's end writes into it,
-#: so a disk that fills during the run still gets the summary of what was kept
-SUMMARY_RESERVE_BYTES = 256 * 1024
-
-
-def reserve_summary(path: Path):
-    """A placeholder summary (valid JSON: the run has not ended), padded to SUMMARY_RESERVE_BYTES."""
-    head = jsonio.dumps({"status": "running", "note": "maglev run writes its summary here at the end"})
-    with open(path, "w") as f:
-        f.write(head + " " * max(0, SUMMARY_RESERVE_BYTES - len(head) - 1) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
-
-
-def write_summary(path: Path, text: str):
-    """Write the summary into the room reserved for it (no new disk space needed while it fits);
-    :class:`RunError` names the file when it cannot be written."""
-    data = (text + "\n").encode()
-    try:
-        if path.exists() and len(data) <= path.stat().st_size:
-            with open(path, "r+b") as f:
-                f.write(data)
-                f.truncate(len(data))
-        else:
-            path.write_bytes(data)
-    except OSError as exc:
-        raise RunError(f"{path}: the summary cannot be written: {exc}") from exc
 
 
 def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=False) -> dict:

@@ -29,16 +29,13 @@ delay, vehicle file, model) are the plant's: it declares them, latched, on ``/ma
 """
 from __future__ import annotations
 
-import json
-import math
 import time
-from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from maglev_core.errors import MaglevError
 from maglev_interfaces import contract, identity
-from maglev_interfaces.codecs import JointStateCodec, set_stamp, stamp_to_ns
+from maglev_interfaces.codecs import JointStateCodec, stamp_to_ns
 from maglev_interfaces.qos import can_match, qos_for
 from maglev_interfaces.ros_node import COMPANION_SUFFIXES
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
@@ -59,216 +56,16 @@ class StepTimeout(MaglevError, RuntimeError):
     """A participant did not answer or acknowledge in time (the message names it)."""
 
 
+# the loop declaration and the participants' side, importable from here as before
+from maglev_interfaces.loop_declaration import LoopDeclaration, LoopListener, loop_publisher, publish_loop  # noqa: E402,F401
+from maglev_interfaces.participants import Acknowledger, AnswerStamps, Lead  # noqa: E402,F401
+
+
 class Interrupted(Exception):
     """SIGINT or SIGTERM arrived (:attr:`StepServer.stop` says so): the run ends between two
     steps, never in the middle of one."""
 
 
-# --------------------------------------------------------------------------
-# the loop declaration (the plant's run-wide facts)
-# --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class LoopDeclaration:
-    """What the plant declares, latched, on ``/maglev/loop`` (std_msgs/String, JSON)."""
-
-    control_rate_hz: float
-    delay_samples: int
-    vehicle_file: str
-    model: str
-    node: str = ""
-    #: the run identity (maglev_interfaces.identity): "" for a log from before identities
-    run: str = ""
-    #: cars of the train (1: the lone car and its one-car topics)
-    n_cars: int = contract.ONE_CAR
-    #: the plant adds the aero node's event increments (/maglev/aero_event) to the load; an aero
-    #: node with events publishes nothing to a plant that would not take them
-    aero_events: bool = False
-
-    def to_json(self) -> str:
-        return json.dumps(asdict(self), sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> "LoopDeclaration":
-        """Parse a declaration; ValueError names what is wrong."""
-        try:
-            d = json.loads(text)
-            rate, delay = float(d["control_rate_hz"]), d["delay_samples"]
-        except (ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"malformed loop declaration: {type(exc).__name__}: {exc}") from None
-        if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"loop declaration: control_rate_hz must be > 0, got {rate!r}")
-        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
-            raise ValueError(f"loop declaration: delay_samples must be a whole number >= 0, got {delay!r}")
-        run = str(d.get("run", ""))
-        identity.check_run_id(run, "loop declaration: run")
-        n_cars = d.get("n_cars", contract.ONE_CAR)
-        if isinstance(n_cars, bool) or not isinstance(n_cars, int) or not 1 <= n_cars <= contract.MAX_CARS:
-            raise ValueError(f"loop declaration: n_cars must be a whole number 1..{contract.MAX_CARS}, "
-                             f"got {n_cars!r}")
-        events = d.get("aero_events", False)
-        if not isinstance(events, bool):
-            raise ValueError(f"loop declaration: aero_events must be true or false, got {events!r}")
-        return cls(rate, delay, str(d.get("vehicle_file", "")), str(d.get("model", "")),
-                   str(d.get("node", "")), run, n_cars, events)
-
-
-def loop_publisher(node):
-    """The plant's latched publisher of its :class:`LoopDeclaration`."""
-    from std_msgs.msg import String
-    return node.create_publisher(String, contract.local(contract.LOOP), qos_for(contract.LOOP, "publisher"))
-
-
-def publish_loop(publisher, decl: LoopDeclaration):
-    from std_msgs.msg import String
-    publisher.publish(String(data=decl.to_json()))
-
-
-class LoopListener:
-    """A participant's subscription of ``/maglev/loop`` (on its data-path node): the latest valid
-    declaration, malformed ones rejected and counted.
-
-    ``run_id`` (the node's parameter): follow only that run's declarations (another run's are
-    ignored and counted); "" follows the latest declaration, whatever its run. :attr:`run` is the
-    run followed: its messages are the node's (None before any declaration, when it follows the
-    latest: a log from before declarations is taken whole)."""
-
-    def __init__(self, io, rejects, run_id: str = ""):
-        from std_msgs.msg import String
-        self._String = String
-        self.sub = io.create_subscription(String, contract.local(contract.LOOP), lambda m: None,
-                                          qos_for(contract.LOOP, "reader"))
-        self.rejects = rejects
-        self.fixed_run = identity.check_run_id(run_id)
-        self.declaration = None
-
-    @property
-    def run(self):
-        if self.fixed_run:
-            return self.fixed_run
-        return None if self.declaration is None else self.declaration.run
-
-    def ours(self, frame_id: str) -> bool:
-        """Whether a message with this identity belongs to the run followed."""
-        run = self.run
-        return run is None or frame_id == run
-
-    def poll(self) -> bool:
-        """Take what waits; True when the declaration changed."""
-        changed = False
-        for m in take_all(self.sub, self._String):
-            try:
-                d = LoopDeclaration.from_json(m.data)
-            except ValueError as exc:
-                self.rejects.reject(contract.LOOP, "malformed declaration", str(exc))
-                continue
-            if self.fixed_run and d.run != self.fixed_run:
-                self.rejects.ignore(contract.LOOP, "another run", f"run {d.run!r} of {d.node or '?'}")
-                continue
-            if d != self.declaration:
-                self.declaration, changed = d, True
-        return changed
-
-
-# --------------------------------------------------------------------------
-# participants
-# --------------------------------------------------------------------------
-class AnswerStamps:
-    """An answering participant's view of the gaps stamps: each stamp is answered once, a stamp
-    said again is answered again with the same answer, a stamp older than the last answered is
-    stale (a jump back by more than ``restart_ns`` is a new run)."""
-
-    NEW, AGAIN, STALE, RESTART = "new", "again", "stale", "restart"
-
-    def __init__(self, restart_ns: int = 10**9):
-        self.last_ns = None
-        self.restart_ns = restart_ns
-
-    def classify(self, ns: int) -> str:
-        last = self.last_ns
-        if last is None or ns > last:
-            return self.NEW
-        if ns == last:
-            return self.AGAIN
-        return self.RESTART if last - ns >= self.restart_ns else self.STALE
-
-    def dt(self, ns: int) -> float:
-        """Seconds since the last answered stamp (0 for the first), and take ``ns`` as answered."""
-        d = 0.0 if self.last_ns is None else (ns - self.last_ns) * 1e-9
-        self.last_ns = ns
-        return d
-
-    def reset(self):
-        self.last_ns = None
-
-
-class Acknowledger:
-    """An acknowledging participant: says on ``/maglev/progress`` the last sim time whose
-    messages it has fully taken (``frame_id`` = its node name), every ``period_steps`` takes
-    (or at most once per ``period_s`` of wall time), and on :meth:`flush`."""
-
-    def __init__(self, node, period_steps: int = 1, period_s: float = 0.0, run: str = ""):
-        from std_msgs.msg import Header
-        self.pub = node.create_publisher(Header, contract.local(contract.PROGRESS),
-                                         qos_for(contract.PROGRESS, "publisher"))
-        self._name = node.get_name()
-        self.msg = Header(frame_id=identity.ack_frame(self._name, run))
-        self._context = node.context
-        self.period_steps = max(1, int(period_steps))
-        self.period_s = float(period_s)
-        self.acked_ns = -1
-        self.taken_ns = -1
-        self._since = 0
-        self._last_wall = -math.inf
-
-    def set_run(self, run: str):
-        """The run whose steps this participant acknowledges (frame_id ``<name>@<run>``)."""
-        self.msg.frame_id = identity.ack_frame(self._name, run or "")
-
-    def took(self, ns: int):
-        """One more message of the step stamped ``ns`` fully taken."""
-        if ns > self.taken_ns:
-            self.taken_ns = ns
-        self._since += 1
-        if self._since >= self.period_steps:
-            self.flush(force=False)
-
-    def flush(self, ns: int | None = None, force: bool = True):
-        """Acknowledge ``ns`` (default: everything taken) if it is new (and, unless ``force``,
-        the wall-time period has passed)."""
-        ns = self.taken_ns if ns is None else ns
-        now = time.monotonic()
-        if ns > self.acked_ns and (force or now - self._last_wall >= self.period_s):
-            set_stamp(self.msg.stamp, ns)
-            if self._context.ok():
-                self.pub.publish(self.msg)
-            self.acked_ns = ns
-            self._since = 0
-            self._last_wall = now
-
-
-class Lead:
-    """The leading participant's schedule: samples stamped t_m = m P published up to ``lead``
-    periods beyond the latest ``/clock`` (and t_0 .. t_lead before any clock); a clock that
-    jumps back by more than a second is a new run."""
-
-    def __init__(self, period_ns: int, lead: int = AERO_LEAD_PERIODS):
-        self.period_ns = int(period_ns)
-        self.lead = int(lead)
-        self.next_m = 0
-
-    def due(self, clock_ns: int) -> range:
-        """The sample indices m to publish now that the clock reads ``clock_ns``."""
-        if clock_ns < (self.next_m - self.lead - 1) * self.period_ns - 10**9:
-            self.next_m = 0
-        last_m = clock_ns // self.period_ns + self.lead
-        out = range(self.next_m, max(self.next_m, last_m + 1))
-        self.next_m = out.stop
-        return out
-
-
-# --------------------------------------------------------------------------
-# the server (the plant)
-# --------------------------------------------------------------------------
 def owner_name(node_name: str) -> str:
     """The participant a graph endpoint belongs to (a data-path companion node carries its
     main node's name plus a suffix)."""

@@ -12,7 +12,7 @@ Log times run at real time from ``start_wall_ns``.
 
 With ``guideway`` (a :mod:`maglev_core.ride.guideway` profile) the loop starts at
 rest and is driven by the guideway instead
-(:func:`maglev_core.ride.quality.time_response`, sampled at the control rate): the log
+(:func:`maglev_core.ride.time_response.time_response`, sampled at the control rate): the log
 then also carries ``/maglev/guideway`` (r_n, dr_n/dt) and ``/maglev/car_body``
 (heave and pitch with their accelerations), as the plant publishes them, and
 the gaps are delta_0 + s - r.
@@ -87,7 +87,7 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
     if guideway is not None:
         if ramp_kmh_per_s:
             raise ValueError("a synthetic guideway run is at constant speed (ramp_kmh_per_s = 0)")
-        from maglev_core.ride.quality import time_response
+        from maglev_core.ride.time_response import time_response
         m = 4
         tr = time_response(params, speed_kmh, cl, cth, gains, guideway, duration_s,
                            control_rate_hz=control_rate_hz, substeps=m, start_m=guideway_start_m)

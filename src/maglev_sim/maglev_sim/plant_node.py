@@ -53,16 +53,8 @@ from maglev_interfaces.wait import take_all
 from maglev_sim.history import HistoryError, open_history
 from maglev_sim.plant_params import PLANT
 
-EXIT_OK = 0
-EXIT_CONFIG = 2
-EXIT_TIMEOUT = 3
-#: the state became non-finite: no result of the run can be trusted
-EXIT_DIVERGED = 4
-#: the history could not be written on (a full disk): the run stopped there
-EXIT_DISK = 5
-#: the run stopped on a magnet lock (``stop_on_lock_s``): the vehicle failed; its history and
-#: summary hold the run up to there (``maglev run`` reports it as the run's outcome, exit 0)
-EXIT_LOCKED = 6
+from maglev_sim.exit_status import (EXIT_CONFIG, EXIT_DISK, EXIT_DIVERGED, EXIT_LOCKED,  # noqa: F401,E402
+                                   EXIT_OK, EXIT_TIMEOUT)
 #: a gap this far from nominal (m) is a diverged state, whatever the model (100 times the gap)
 DIVERGED_GAP_M = 1.0
 

@@ -43,6 +43,23 @@ AXIS_UNITS = {"kp": "V/m", "kd": "V s/m", "ki": "V/(m s)", "control_rate": "Hz",
 
 
 
+def check_axes(axes, allowed, what: str) -> list:
+    """The names of a study's swept ``axes`` ((name, values), ...): one or two, each of
+    ``allowed``, none twice, none without values; else a ValueError that says which."""
+    names = [a for a, _ in axes]
+    if not 1 <= len(names) <= 2:
+        raise ValueError(f"{what} sweeps one or two parameters, got {len(names)}")
+    for n in names:
+        if n not in allowed:
+            raise ValueError(f"cannot sweep {n!r}; choose from {', '.join(allowed)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"parameter {names[0]!r} swept twice")
+    for n, vals in axes:
+        if len(vals) == 0:
+            raise ValueError(f"{n}: no values")
+    return names
+
+
 @dataclass(frozen=True)
 class MapSpec:
     """What to compute.
@@ -69,17 +86,7 @@ class MapSpec:
     train: object = None
 
     def __post_init__(self):
-        names = [a for a, _ in self.axes]
-        if not 1 <= len(names) <= 2:
-            raise ValueError(f"a map sweeps one or two parameters, got {len(names)}")
-        for n in names:
-            if n not in MAP_AXES:
-                raise ValueError(f"cannot sweep {n!r}; choose from {', '.join(MAP_AXES)}")
-        if len(set(names)) != len(names):
-            raise ValueError(f"parameter {names[0]!r} swept twice")
-        for n, vals in self.axes:
-            if len(vals) == 0:
-                raise ValueError(f"{n}: no values")
+        names = check_axes(self.axes, MAP_AXES, "a map")
         if self.frame_gains is not None and set(names) & {"kp", "kd", "ki"}:
             raise ValueError("with per-frame gains (the fixed part) kp, kd and ki cannot be swept; "
                              "sweep cl, cth, control_rate or delay_samples")
@@ -447,7 +454,7 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
     fast : False sends every point through the per-point solver (the reference); a train of
         several cars is always solved point by point (``train_critical_speed``)
     """
-    from maglev_core.study.engine import LocalEngine, progress_bar
+    from maglev_core.study.engine import LocalEngine
     own = engine is None
     engine = engine or LocalEngine()
     try:
@@ -455,20 +462,11 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
         n = len(pts)
         cs = int(chunk_size or default_chunk_size(n, engine.workers))
         starts = list(range(0, n, cs))
-        done = {}
         store = _PartialStore(partial_dir, spec.key(params), len(starts)) if partial_dir else None
-        if store:
-            done.update(store.load())
-        todo = [(k, (params, pts[s:s + cs], spec.frame_gains, spec.max_speed_kmh, fast, spec.train))
-                for k, s in enumerate(starts) if k not in done]
-        bar = progress_bar(n, "map", progress)
-        bar.update(sum(len(pts[starts[k]:starts[k] + cs]) for k in done))
-        for k, res in engine.run(_map_chunk, todo):
-            done[k] = res
-            if store:
-                store.save(k, res)
-            bar.update(len(res["mode"]))
-        bar.close()
+        done, resumed = run_chunked(engine, _map_chunk,
+                                    [(params, pts[s:s + cs], spec.frame_gains, spec.max_speed_kmh, fast,
+                                      spec.train) for s in starts],
+                                    [len(pts[s:s + cs]) for s in starts], store, "map", progress)
         cpu = float(sum(float(d.get("cpu_s", 0.0)) for d in done.values()))
         flat = BatchResult.empty(n)
         for k, s in enumerate(starts):
@@ -483,7 +481,7 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
         out = StabilityMap(spec, flat.critical_speed_kmh.reshape(shape), flat.mode.reshape(shape),
                            flat.frequency_hz.reshape(shape), flat.magnet_lock_speed_kmh.reshape(shape),
                            params.source, {"engine": engine.describe(), "chunks": len(starts),
-                                           "chunk_size": cs, "resumed_chunks": len(starts) - len(todo),
+                                           "chunk_size": cs, "resumed_chunks": resumed,
                                            "worker_cpu_s": cpu}, car, frame)
         if store:
             store.finish()
@@ -491,6 +489,24 @@ def compute_map(params: VehicleParams, spec: MapSpec, engine=None, chunk_size=No
     finally:
         if own:
             engine.close()
+
+
+def run_chunked(engine, func, chunk_args, sizes, store, desc: str, progress) -> tuple:
+    """Run ``func(*chunk_args[k])`` on ``engine`` for every chunk k the partial ``store`` (None:
+    none) does not hold yet, saving each as it finishes, with a progress bar over the points
+    (``sizes[k]`` in chunk k). Returns ``({k: result} of every chunk, the number resumed)``."""
+    from maglev_core.study.engine import progress_bar
+    done = store.load() if store else {}
+    todo = [(k, a) for k, a in enumerate(chunk_args) if k not in done]
+    bar = progress_bar(sum(sizes), desc, progress)
+    bar.update(sum(sizes[k] for k in done))
+    for k, res in engine.run(func, todo):
+        done[k] = res
+        if store:
+            store.save(k, res)
+        bar.update(sizes[k])
+    bar.close()
+    return done, len(chunk_args) - len(todo)
 
 
 class _PartialStore:

@@ -61,17 +61,8 @@ class OutcomeMapSpec:
     max_s: float = MAX_S
 
     def __post_init__(self):
-        names = [a for a, _ in self.axes]
-        if not 1 <= len(names) <= 2:
-            raise ValueError(f"an outcome map sweeps one or two parameters, got {len(names)}")
-        for n in names:
-            if n not in OUTCOME_AXES:
-                raise ValueError(f"cannot sweep {n!r}; choose from {', '.join(OUTCOME_AXES)}")
-        if len(set(names)) != len(names):
-            raise ValueError(f"parameter {names[0]!r} swept twice")
-        for n, vals in self.axes:
-            if len(vals) == 0:
-                raise ValueError(f"{n}: no values")
+        from maglev_core.study.maps import check_axes
+        names = check_axes(self.axes, OUTCOME_AXES, "an outcome map")
         speed = [n for n in ("speed_kmh", "speed_ratio") if n in names or n in dict(self.fixed)]
         if len(speed) != 1:
             raise ValueError("give the speed once: speed_kmh (absolute) or speed_ratio (a fraction of "
@@ -203,8 +194,8 @@ def compute_outcome_map(params: VehicleParams, spec: OutcomeMapSpec, engine=None
         recomputed, so an interrupted map resumes
     progress : None (a bar when stderr is a terminal), True or False
     """
-    from maglev_core.study.engine import LocalEngine, progress_bar
-    from maglev_core.study.maps import _PartialStore
+    from maglev_core.study.engine import LocalEngine
+    from maglev_core.study.maps import _PartialStore, run_chunked
     own = engine is None
     engine = engine or LocalEngine()
     try:
@@ -213,21 +204,14 @@ def compute_outcome_map(params: VehicleParams, spec: OutcomeMapSpec, engine=None
         cs = int(chunk_size or default_chunk_size(n, engine.workers))
         starts = list(range(0, n, cs))
         store = _PartialStore(partial_dir, spec.key(params), len(starts)) if partial_dir else None
-        done = store.load() if store else {}
-        todo = [(k, (params, pts[s:s + cs], spec.control_rate_hz, int(spec.delay_samples), spec.max_s))
-                for k, s in enumerate(starts) if k not in done]
-        bar = progress_bar(n, "outcome map", progress)
-        bar.update(sum(len(pts[starts[k]:starts[k] + cs]) for k in done))
-        for k, res in engine.run(_outcome_chunk, todo):
-            done[k] = res
-            if store:
-                store.save(k, res)
-            bar.update(len(res["outcome"]))
-        bar.close()
+        done, resumed = run_chunked(engine, _outcome_chunk,
+                                    [(params, pts[s:s + cs], spec.control_rate_hz, int(spec.delay_samples),
+                                      spec.max_s) for s in starts],
+                                    [len(pts[s:s + cs]) for s in starts], store, "outcome map", progress)
         flat = {f: np.concatenate([np.asarray(done[k][f]) for k in range(len(starts))]) for f in _FIELDS}
         arrays = {f: a.reshape(spec.shape) for f, a in flat.items()}
         info = {"engine": engine.describe(), "chunks": len(starts), "chunk_size": cs,
-                "resumed_chunks": len(starts) - len(todo),
+                "resumed_chunks": resumed,
                 "worker_cpu_s": float(sum(float(d.get("cpu_s", 0.0)) for d in done.values()))}
         if store:
             store.finish()

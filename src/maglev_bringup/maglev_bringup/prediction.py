@@ -1,0 +1,67 @@
+"""What the model core predicts of a scenario's run (``maglev run``'s summary): the critical
+speeds of the loop that runs (per-frame gains, computation delay; a train's, with the car and
+frame of the crossing) and the continuous one, and the response to the scenario's events."""
+from __future__ import annotations
+
+from maglev_core.analysis.search import CriticalSpeedSolver
+from maglev_core.errors import MaglevError
+from maglev_bringup.scenario import Scenario
+
+
+def predict(sc: Scenario, params) -> dict:
+    """Critical speeds of the scenario's loop (per-frame gains, computation delay) from the
+    model core."""
+    g = sc.gains
+    if sc.n_cars > 1:
+        return _predict_train(sc, params, g)
+    s = CriticalSpeedSolver(params)
+    sampled = s.critical_speed(sc.cl, sc.cth, g, sc.control_rate_hz, sc.delay_samples)
+    cont = s.critical_speed(sc.cl, sc.cth, g, None)
+    out = {}
+    if sc.events:
+        out["predicted_transient"] = predict_transient(sc, params)
+    return {**out, "predicted_critical_speed_kmh": sampled.critical_speed_kmh,
+            "predicted_mode": sampled.mode,
+            "predicted_criterion": sampled.criterion,
+            "predicted_eigenvalue": None if sampled.eigenvalue is None else sampled.eigenvalue.to_dict(),
+            "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
+            "predicted_continuous_mode": cont.mode}
+
+
+def predict_transient(sc: Scenario, params) -> dict:
+    """The core's response to the scenario's events (maglev_core.analysis.event): the loop that
+    runs (its plant model, control rate, delay, substeps, the initial disturbance) at the
+    scenario's constant speed; for another speed profile, why there is none."""
+    from maglev_core.analysis.event import event_response
+    from maglev_core.model import Gains
+    if sc.speed.profile != "constant":
+        return {"note": "the core predicts an event at one speed: a constant speed profile only"}
+    if not isinstance(sc.gains, Gains):
+        return {"note": "the core's nonlinear event response takes uniform gains"}
+    try:
+        r = event_response(params, sc.speed.kmh, sc.cl, sc.cth, sc.gains, sc.events,
+                           control_rate_hz=sc.control_rate_hz, delay_samples=sc.delay_samples,
+                           plant=sc.plant_model, duration_s=sc.duration_s, substeps=sc.substeps,
+                           initial={f"z_b{sc.disturbance_frame}": sc.disturbance_dz_m}
+                           if sc.disturbance_dz_m else None, load_rate_hz=sc.aero_rate_hz)
+    except (ValueError, MaglevError) as exc:
+        return {"note": f"no prediction: {exc}"}
+    keep = ("min_gap_mm", "max_gap_mm", "worst_magnet", "worst_magnet_name", "t_min_gap_s",
+            "max_abs_current_change_a", "max_abs_voltage_change_v", "verdict", "limits_reached")
+    return {k: v for k, v in r.summary().items() if k in keep}
+
+
+def _predict_train(sc: Scenario, params, gains) -> dict:
+    """The train's critical speeds (maglev_core.analysis.train): the loop that runs (every car's
+    frames with the scenario's gains, its control rate and delay) and the continuous one, with
+    the car and frame of the crossing."""
+    from maglev_core.analysis.train import train_critical_speed
+    from maglev_core.model.train import train_from
+    train = train_from(params, sc.cars)
+    sampled = train_critical_speed(params, train, gains, sc.control_rate_hz, sc.delay_samples)
+    cont = train_critical_speed(params, train, gains, None)
+    return {"predicted_critical_speed_kmh": sampled.critical_speed_kmh,
+            "predicted_mode": sampled.mode, "predicted_car": sampled.car, "predicted_frame": sampled.frame,
+            "predicted_frequency_hz": sampled.frequency_hz,
+            "predicted_continuous_critical_speed_kmh": cont.critical_speed_kmh,
+            "predicted_continuous_mode": cont.mode, "predicted_continuous_car": cont.car}
