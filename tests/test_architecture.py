@@ -36,6 +36,7 @@ ROS_FREE_MODULES = {"maglev_interfaces/contract.py", "maglev_interfaces/cdr.py",
 TABLE_MODULES = ["maglev_sim/maglev_sim/plant_params.py", "maglev_sim/maglev_sim/aero_params.py",
                  "maglev_controller/maglev_controller/controller_params.py",
                  "maglev_monitor/maglev_monitor/monitor_params.py",
+                 "maglev_monitor/maglev_monitor/live_view_params.py",
                  "maglev_log/maglev_log/nodes/recorder_params.py",
                  "maglev_log/maglev_log/nodes/replay_params.py"]
 

@@ -65,7 +65,8 @@ IN_BASE_IMAGE = {'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'launch', 'lau
 #: (a pip numpy under Ubuntu's scipy breaks scipy).
 APT_PYTHON_DISTS = {'numpy', 'scipy', 'pyyaml', 'matplotlib', 'pytest', 'setuptools'}
 #: import name -> PyPI distribution, where they differ
-IMPORT_TO_DIST = {'yaml': 'pyyaml', 'distributed': 'dask'}   # dask[distributed] provides it
+IMPORT_TO_DIST = {'yaml': 'pyyaml', 'distributed': 'dask',   # dask[distributed] provides it
+                  'foxglove': 'foxglove-sdk'}
 #: gone from Python 3.12 (noble's python3) though present in the venv's 3.11
 REMOVED_IN_PY312 = {'distutils', 'imp', 'asynchat', 'asyncore', 'smtpd'}
 

@@ -312,7 +312,7 @@ def test_foxglove_decodes_a_recorded_run(install_dir, tmp_path):
     fx = foxglove_decode(s["mcap"], [contract.GAPS])
     assert {t: v["count"] for t, v in fx["topics"].items()} == s["recorded"]
     for t in (contract.CLOCK, contract.GAPS, contract.CURRENTS, contract.AERO, contract.SPEED,
-              contract.DIAGNOSTICS, contract.MONITOR_EIGENVALUES, *map(contract.voltage_topic, range(1, 5))):
+              contract.DIAGNOSTICS, contract.MONITOR_EIGENVALUES, contract.MONITOR_STATE, *map(contract.voltage_topic, range(1, 5))):
         assert fx["topics"][t]["count"] > 0, t
     assert all(v["schema_encoding"] == "ros2msg" for v in fx["topics"].values())
     hist = np.load(tmp_path / "out" / "plant_history.npz")
@@ -322,6 +322,16 @@ def test_foxglove_decodes_a_recorded_run(install_dir, tmp_path):
     t = np.round(hist["t"] * 1e9).astype(np.int64)
     np.testing.assert_array_equal(np.array([gaps[k] for k in t]), hist["gaps"])
     assert json.loads(fx["topics"][contract.gains_topic(3)]["first"]["data"])["kp"] == 1800.0
+    # the shipped layout's plots read numbers off the log (the car body: runs with a guideway)
+    from test_foxglove_layout import evaluate, layout_paths, load_layout, parse_path
+    for pid, _, path in layout_paths(load_layout()):
+        topic = parse_path(path)[0]
+        if topic == contract.CAR_BODY:
+            continue
+        v = evaluate(path, fx["topics"][topic]["last"])
+        assert v is None or isinstance(v, (int, float)), (pid, path, v)
+        if topic != contract.MONITOR_STATE:
+            assert isinstance(v, (int, float)), (pid, path, v)
 
 
 @pytest.mark.ros

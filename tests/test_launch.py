@@ -141,7 +141,21 @@ def test_without_scenario_uses_params_files(launch_module):
     assert nodes[0]["on_exit"] == [("shutdown", "the maglev plant ended")]
 
 
-@pytest.mark.parametrize("arg,value", [("controller", "lqr"), ("record", "maybe")])
+def test_live_brings_up_the_live_view(launch_module, repo_root):
+    """``live:=PORT``: the live view with that port, in a scenario's launch (the parameters
+    ``maglev run --live`` gives it) and without a scenario; none by default."""
+    sc = repo_root / "config" / "scenarios" / "demo_ramp_dynamic.yaml"
+    assert "maglev_live_view" not in {n["name"] for n in _nodes(launch_module, scenario=str(sc))}
+    for kw in ({"scenario": str(sc)}, {}):
+        by_name = {n["name"]: n for n in _nodes(launch_module, live="9876", **kw)}
+        lv = by_name["maglev_live_view"]
+        assert (lv["package"], lv["executable"]) == ("maglev_monitor", "live_view")
+        assert lv["executable"] in _entry_points(repo_root)["maglev_monitor"]
+        assert lv["parameters"][0]["port"] == 9876 and lv["parameters"][0]["use_sim_time"] is True
+
+
+@pytest.mark.parametrize("arg,value", [("controller", "lqr"), ("record", "maybe"), ("live", "http"),
+                                       ("live", "70000")])
 def test_bad_argument_is_named(launch_module, arg, value):
     with pytest.raises(RuntimeError, match=f"{arg}:="):
         _nodes(launch_module, **{arg: value})

@@ -102,6 +102,7 @@ def test_qos_is_defined_once():
 TABLE_FILES = {"maglev_sim/maglev_sim/plant_params.py", "maglev_sim/maglev_sim/aero_params.py",
                "maglev_controller/maglev_controller/controller_params.py",
                "maglev_monitor/maglev_monitor/monitor_params.py",
+               "maglev_monitor/maglev_monitor/live_view_params.py",
                "maglev_log/maglev_log/nodes/recorder_params.py",
                "maglev_log/maglev_log/nodes/replay_params.py"}
 
@@ -113,12 +114,13 @@ VALUES_NOT_DEFAULTS = {"maglev_bringup/maglev_bringup/param_docs.py"}
 def _tables():
     from maglev_bringup.scenario import RUNNER
     from maglev_controller.controller_params import COMPOSED, CONTROLLER
+    from maglev_monitor.live_view_params import LIVE_VIEW
     from maglev_monitor.monitor_params import MONITOR
     from maglev_log.nodes.recorder_params import RECORDER
     from maglev_log.nodes.replay_params import REPLAY
     from maglev_sim.aero_params import AERO
     from maglev_sim.plant_params import PLANT
-    return [PLANT, AERO, CONTROLLER, COMPOSED, MONITOR, RECORDER, REPLAY, RUNNER]
+    return [PLANT, AERO, CONTROLLER, COMPOSED, MONITOR, LIVE_VIEW, RECORDER, REPLAY, RUNNER]
 
 
 def _number(node) -> bool:
@@ -133,6 +135,7 @@ def _names_by_package() -> dict:
     """Which parameter names a package must not write numbers for: its own nodes' tables, and
     the plant's run-wide facts (owner) everywhere; the bringup maps every table."""
     from maglev_controller.controller_params import COMPOSED, CONTROLLER
+    from maglev_monitor.live_view_params import LIVE_VIEW
     from maglev_monitor.monitor_params import MONITOR
     from maglev_log.nodes.recorder_params import RECORDER
     from maglev_log.nodes.replay_params import REPLAY
@@ -140,7 +143,7 @@ def _names_by_package() -> dict:
     from maglev_sim.plant_params import PLANT
     owner = {p.name for p in PLANT if p.owner}
     own = {"maglev_sim": [PLANT, AERO], "maglev_controller": [CONTROLLER, COMPOSED],
-           "maglev_monitor": [MONITOR, RECORDER, REPLAY], "maglev_interfaces": [],
+           "maglev_monitor": [MONITOR, LIVE_VIEW, RECORDER, REPLAY], "maglev_interfaces": [],
            "maglev_bringup": _tables()}
     return {pkg: owner | {p.name for t in ts for p in t} for pkg, ts in own.items()}
 

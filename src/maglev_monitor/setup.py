@@ -20,6 +20,7 @@ setup(
     entry_points={
         'console_scripts': [
             'monitor = maglev_monitor.monitor_node:main',
+            'live_view = maglev_monitor.live_view_node:main',
             # the log's nodes live beside its format (maglev_log.nodes); installed here too under
             # the names users know (ros2 run maglev_monitor recorder|replay)
             'recorder = maglev_log.nodes.recorder_node:main',

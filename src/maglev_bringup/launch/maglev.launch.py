@@ -19,6 +19,9 @@ Arguments:
   controller_params_file  controller gains without a scenario
                           (default: share/maglev_bringup/config/controller_pd.yaml)
   use_sim_time            nodes other than the plant follow /clock (default true)
+  live                    PORT: serve the system to Foxglove on ws://127.0.0.1:PORT (the live
+                          view, maglev_monitor live_view; open config/foxglove/maglev_layout.json);
+                          "" (default): the scenario's ``live``, else none
 
 With a scenario the nodes get exactly the parameters ``maglev run`` gives them
 (:func:`maglev_bringup.runner.node_parameters`). The launch shuts down when the plant
@@ -46,6 +49,16 @@ def _flag(context, name, default):
     raise RuntimeError(f"{name}:={v!r}: expected true or false")
 
 
+def _live(context):
+    """``live:=PORT``: the live view's parameters, or None."""
+    v = LaunchConfiguration("live").perform(context).strip()
+    if v == "":
+        return None
+    if not v.isdigit() or not 0 <= int(v) <= 65535:
+        raise RuntimeError(f"live:={v!r}: expected a TCP port 0..65535")
+    return {"port": int(v)}
+
+
 def _scenario_nodes(context, path, ns, sim_time):
     from dataclasses import replace
     from pathlib import Path
@@ -60,6 +73,9 @@ def _scenario_nodes(context, path, ns, sim_time):
     sc = replace(sc, controller_type="external" if controller in ("none", "external") else controller,
                  record=_flag(context, "record", sc.record),
                  monitor_enabled=_flag(context, "monitor", sc.monitor_enabled))
+    live = _live(context)
+    if live is not None:
+        sc = replace(sc, live={**(sc.live or {}), **live})
     out = LaunchConfiguration("out_dir").perform(context)
     bag = LaunchConfiguration("bag").perform(context) or None
     if out:
@@ -113,6 +129,10 @@ def _nodes(context):
         bag = LaunchConfiguration("bag").perform(context)
         nodes.append(Node(package="maglev_log", executable="recorder", name="maglev_recorder",
                           namespace=ns, parameters=[{"output": bag}] if bag else [], output="screen"))
+    live = _live(context)
+    if live is not None:
+        nodes.append(Node(package="maglev_monitor", executable="live_view", name="maglev_live_view",
+                          namespace=ns, parameters=[{**live, "use_sim_time": sim_time}], output="screen"))
     return nodes
 
 
@@ -131,5 +151,6 @@ def generate_launch_description():
         DeclareLaunchArgument("controller_params_file",
                               default_value=os.path.join(share, "config", "controller_pd.yaml")),
         DeclareLaunchArgument("use_sim_time", default_value="true"),
+        DeclareLaunchArgument("live", default_value="", description="PORT: the Foxglove live view"),
         OpaqueFunction(function=_nodes),
     ])

@@ -101,6 +101,9 @@ def _build_parser():
                    help="ROS domain of the nodes (default: ROS_DOMAIN_ID, 0 when unset)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace run files in --out that an earlier maglev run did not mark as its own")
+    p.add_argument("--live", type=int, metavar="PORT", default=None,
+                   help="serve the run to Foxglove on ws://127.0.0.1:PORT while it runs (0: a free "
+                        "port, said on stdout and in summary.json); open config/foxglove/maglev_layout.json")
 
     p = sub.add_parser("analyze", help="report and plots of a recorded MCAP log")
     p.add_argument("log", help="the .mcap file or its bag directory")
@@ -330,12 +333,19 @@ def cmd_response(args):
     return 0
 
 
+def _port(v: int) -> int:
+    if not 0 <= v <= 65535:
+        raise CliError(f"maglev run: --live {v}: expected a TCP port 0..65535")
+    return v
+
+
 def cmd_run(args):
     from maglev_core.errors import ScenarioError
     from maglev_bringup.runner import RunError, format_summary, run_scenario
     try:
         summary = run_scenario(args.scenario, args.out, quiet=args.json,
-                               domain_id=getattr(args, "domain_id", None), overwrite=args.overwrite)
+                               domain_id=getattr(args, "domain_id", None), overwrite=args.overwrite,
+                               live=None if args.live is None else {"port": _port(args.live)})
     except (ScenarioError, RunError) as exc:
         raise CliError(f"maglev run: {exc}") from None
     print(jsonio.dumps(summary, indent=1) if args.json else format_summary(summary))

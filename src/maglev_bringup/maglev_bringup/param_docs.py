@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from maglev_controller.controller_params import COMPOSED, CONTROLLER
+from maglev_monitor.live_view_params import LIVE_VIEW
 from maglev_monitor.monitor_params import MONITOR
 from maglev_log.nodes.recorder_params import RECORDER
 from maglev_log.nodes.replay_params import REPLAY
@@ -21,7 +22,7 @@ from maglev_sim.plant_params import PLANT
 from maglev_bringup.scenario import RUNNER, SCENARIO_PARAMETERS
 
 #: every node's table, in the order of the reference
-TABLES = (PLANT, AERO, CONTROLLER, COMPOSED, MONITOR, RECORDER, REPLAY, RUNNER)
+TABLES = (PLANT, AERO, CONTROLLER, COMPOSED, MONITOR, LIVE_VIEW, RECORDER, REPLAY, RUNNER)
 
 #: what ``ros2 launch maglev_bringup maglev.launch.py`` without a scenario runs: the launch
 #: file's demo, a ramp through the 1 kHz critical speed of C_L = 0.6 (values, not defaults:

@@ -189,9 +189,15 @@ def _signal(p, sig):
             pass
 
 
-def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=False) -> dict:
+def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=False,
+                 live=None) -> dict:
+    """Run a scenario over ROS; ``live``: the live view's parameters (``{"port": 8765}``,
+    overriding the scenario's ``live`` section; None: the scenario's)."""
     scenario_path = resolve_scenario_path(scenario_path)     # as given, else the shipped one
     sc = load_scenario(scenario_path)
+    if live is not None:
+        from dataclasses import replace
+        sc = replace(sc, live={**(sc.live or {}), **live})
     out = Path(out_dir)
     prepare_output(out, sc.record, overwrite)
     vehicle_file = resolve_vehicle_file(sc, scenario_path)
@@ -230,6 +236,12 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
                 if name == "recorder" and rt > 1:
                     prio = rt - 1      # below the loop: it runs in the loop's idle time
                 group.start(name, argv, prio)
+        if sc.live is not None:
+            from maglev_monitor.live_view_params import LIVE_VIEW
+            host = sc.live.get("host", LIVE_VIEW["host"].default)
+            port = sc.live.get("port", LIVE_VIEW["port"].default)
+            say(f"maglev run: live view for Foxglove at ws://{host}:{port}"
+                + (" (a free port: see live_view.log)" if not port else ""))
         if "recorder" in cmds:
             # controllers in the plant's process: they start with it, and the plant waits for the
             # recorder's match of their voltage publishers itself (readiness by participant name)
@@ -301,6 +313,8 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                "interrupted": interrupted, "plant_exit_code": plant_code}
     if sc.record:
         summary.update(_recording_summary(out))
+    if getattr(sc, "live", None) is not None:
+        summary["live_view"] = _live_view_summary(out)
     if not hist.exists():
         # a killed plant leaves its stream (plant_history.npz.part): the .npz up to its last flush
         # (on a full disk the .npz cannot be made: the stream is read as it is)
@@ -334,6 +348,7 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    plant_status=meta["status"], rejected_messages=meta["rejected"],
                    run_id=meta.get("run_id"), ignored_messages=meta.get("ignored", {}),
                    neighbours=meta.get("neighbours", {}),
+                   frame_drivers=meta.get("frame_drivers", {}), handovers=meta.get("handovers", []),
                    republished_steps=meta.get("republished_steps"),
                    published=meta.get("published"),
                    real_time_factor_target=meta.get("real_time_factor_target"),
@@ -393,6 +408,16 @@ def _recording_summary(out: Path) -> dict:
         res["recording_error"] = st.get("write_error")
         res["recording_not_written"] = st.get("not_written", 0)
     return res
+
+
+def _live_view_summary(out: Path) -> dict | None:
+    """What the live view served (its stats file): url, messages per topic, viewers seen and
+    each viewer's overflows (messages dropped for it), missed and ignored counts."""
+    from maglev_bringup.system import LIVE_VIEW_STATS
+    try:
+        return json.loads((out / LIVE_VIEW_STATS).read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):

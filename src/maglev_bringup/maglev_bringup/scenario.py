@@ -15,6 +15,7 @@ Example (all keys; see config/scenarios/ and the README)::
     disturbance: {frame: 1, dz_m: 1.0e-4}
     guideway: {spectrum: german_low, band_m: [1, 200], seed: 1}   # optional (docs/guideway.md)
     record: false
+    live: {port: 8765}        # optional: serve the run to Foxglove (maglev_monitor live_view)
     train: {cars: [{cl: 0.6, cth: 1.0}, {cl: 0.1, cth: 0.035}, {cl: 0.35, cth: 0.78}],
             disturbance_car: 1}   # optional: a train (or {file: train_tr08_3car.yaml}); docs/train.md
 
@@ -31,6 +32,7 @@ from maglev_core.errors import ScenarioError  # noqa: F401 (raised here; importa
 from maglev_core.speed import SPEED_PROFILES, SpeedProfile, speed_profile
 from maglev_interfaces.parameters import Param, ParameterTable
 from maglev_controller.controller_params import CONTROLLER, LAWS, table_for
+from maglev_monitor.live_view_params import LIVE_VIEW
 from maglev_monitor.monitor_params import MONITOR
 from maglev_sim.aero_params import AERO
 from maglev_sim.plant_params import PLANT
@@ -70,6 +72,8 @@ SCENARIO_PARAMETERS = {
     "controller.process": (RUNNER, "controller_process"),
     "monitor.update_rate_hz": (MONITOR, "update_rate_hz"),
     "monitor.warn_margin_kmh": (MONITOR, "warn_margin_kmh"), "monitor.window_s": (MONITOR, "window_s"),
+    "live.port": (LIVE_VIEW, "port"), "live.host": (LIVE_VIEW, "host"),
+    "live.viewer_backlog": (LIVE_VIEW, "viewer_backlog"),
 }
 _REQUIRED = object()
 
@@ -116,6 +120,8 @@ class Scenario:
     disturbance_car: int = 1
     #: ``aero.events``: unsteady aerodynamic events (maglev_core.model.events.AeroEvent)
     events: tuple = ()
+    #: ``live``: the live view's parameters (port, host, viewer_backlog); None: no live view
+    live: dict | None = field(default=None, compare=False)
 
     @property
     def n_cars(self) -> int:
@@ -183,7 +189,7 @@ def _choice(d, key, choices, src, path, default):
 
 
 TOP_KEYS = {"duration_s", "control_rate_hz", "vehicle", "plant", "speed", "aero", "controller",
-            "disturbance", "record", "monitor", "name", "description", "guideway", "train"}
+            "disturbance", "record", "monitor", "name", "description", "guideway", "train", "live"}
 
 
 def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
@@ -292,6 +298,11 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
         raise _err(src, "monitor.enabled", f"expected true or false, got {mon_enabled!r}")
     mon_params = {k: _param(monitor, k, src, "monitor.")
                   for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
+    live = None
+    if "live" in data:
+        sec = _section(data, "live", src)
+        _check_keys(sec, {"port", "host", "viewer_backlog"}, src, "live.")
+        live = {k: _param(sec, k, src, "live.") for k in ("port", "host", "viewer_backlog") if k in sec}
     cars, dist_car = _train(data, src, aero, plant, guideway_spec)
     n_cars = 1 if cars is None else len(cars)
     if events:       # as the aero node takes them (its events_json), with the run's cars
@@ -311,7 +322,8 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     monitor_params=mon_params, source=src, frame_gains=frame_gains,
                     delay_samples=delay, controller_process=cprocess,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)},
-                    guideway=guideway_spec, cars=cars, disturbance_car=dist_car, events=events)
+                    guideway=guideway_spec, cars=cars, disturbance_car=dist_car, events=events,
+                    live=live)
 
 
 def _events(aero, src) -> tuple:

@@ -20,6 +20,7 @@ EXECUTABLES = {
     "loop": ("maglev_bringup", "loop"),
     "monitor": ("maglev_monitor", "monitor"),
     "recorder": ("maglev_log", "recorder"),
+    "live_view": ("maglev_monitor", "live_view"),
 }
 #: Fallback module entry points when no install space is found (development trees).
 MODULES = {
@@ -31,12 +32,15 @@ MODULES = {
     "loop": ("maglev_bringup.loop_node", "main"),
     "monitor": ("maglev_monitor.monitor_node", "main"),
     "recorder": ("maglev_log.nodes.recorder_node", "main"),
+    "live_view": ("maglev_monitor.live_view_node", "main"),
 }
 
 
 #: where ``maglev run`` puts the log of a scenario with ``record: true`` (a bag directory)
 RECORDING_DIR = "recording"
 RECORDER_STATS = "recorder_stats.json"
+#: what the live view served (its stats_file), in a run's output folder
+LIVE_VIEW_STATS = "live_view_stats.json"
 
 
 def recording_paths(out: Path) -> tuple:
@@ -138,6 +142,11 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
         if sc.n_cars > 1:
             mon["n_cars"] = sc.n_cars
         nodes["monitor"] = ("monitor", "maglev_monitor", mon)
+    if getattr(sc, "live", None) is not None:
+        live = {**sc.live, "stats_file": files(LIVE_VIEW_STATS)}
+        if sc.n_cars > 1:
+            live["n_cars"] = sc.n_cars
+        nodes["live_view"] = ("live_view", "maglev_live_view", {k: v for k, v in live.items() if v != ""})
     nodes["plant"] = ("plant", "maglev_plant", plant)
     if run_id:
         for _, _, params in nodes.values():

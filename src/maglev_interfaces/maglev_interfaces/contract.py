@@ -95,6 +95,14 @@ PROGRESS = "/maglev/progress"
 DIAGNOSTICS = "/diagnostics"
 #: the stability monitor's eigenvalue track (std_msgs/Float64MultiArray, re/im interleaved)
 MONITOR_EIGENVALUES = "/maglev/monitor/eigenvalues"
+#: the stability monitor's verdict as numbers a plot can take (sensor_msgs/JointState, stamped
+#: with sim time, frame_id the run; the names below, in this order, each value in ``position``)
+MONITOR_STATE = "/maglev/monitor/state"
+#: ``level``: 0 OK, 1 WARN, 2 ERROR (diagnostic_msgs' levels); ``re_1..re_4``: the real parts of the
+#: four rightmost eigenvalues of the loop that runs (1/s, conjugate pairs once, largest first; NaN
+#: where there are fewer); speeds in km/h; NaN where the monitor has no value yet
+MONITOR_STATE_NAMES = ("speed_kmh", "predicted_critical_speed_kmh", "margin_kmh",
+                       "largest_real_part_per_s", "level", "re_1", "re_2", "re_3", "re_4")
 
 #: type names as ROS spells them (package/msg/Type)
 TYPES = {
@@ -110,6 +118,7 @@ TYPES = {
     PROGRESS: "std_msgs/msg/Header",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     MONITOR_EIGENVALUES: "std_msgs/msg/Float64MultiArray",
+    MONITOR_STATE: "sensor_msgs/msg/JointState",
     LOOP: "std_msgs/msg/String",
 }
 
@@ -159,6 +168,7 @@ QOS_CLASS = {
     "/diagnostics": "reliable",
     "/maglev/progress": "reliable",
     "/maglev/monitor/eigenvalues": "state",
+    "/maglev/monitor/state": "state",
     "/maglev/loop": "latched",
 }
 

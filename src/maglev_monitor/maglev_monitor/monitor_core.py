@@ -27,6 +27,8 @@ from maglev_core.analysis.search import CriticalSpeedSolver
 from maglev_monitor.monitor_params import MONITOR
 
 OK, WARN, ERROR = "OK", "WARN", "ERROR"
+#: diagnostic_msgs' numbers of the levels
+_LEVEL_NUMBER = {OK: 0, WARN: 1, ERROR: 2}
 #: the speed counts as steady over a window when it varies less than this (m/s)
 SPEED_STEADY_MPS = 0.05 / 3.6
 
@@ -418,6 +420,20 @@ class StabilityMonitor:
             if s.level == OK:
                 s.level = WARN
         s.message = "; ".join(parts)
+
+    def plot_values(self) -> list:
+        """The verdict as numbers (``/maglev/monitor/state``, in the order of
+        :data:`maglev_interfaces.contract.MONITOR_STATE_NAMES`; NaN where there is none yet)."""
+        s = self.state
+        nan = float("nan")
+
+        def num(v):
+            return nan if v is None else float(v)
+        lam = np.asarray(s.eigenvalues)
+        re = sorted((float(z.real) for z in lam if z.imag >= 0), reverse=True)
+        re = (re + [nan] * 4)[:4]
+        return [num(self.speed_mps * 3.6), num(s.predicted_critical_speed_kmh), num(s.margin_kmh),
+                num(s.largest_real_part), float(_LEVEL_NUMBER[s.level]), *re]
 
     def values(self) -> dict:
         s = self.state

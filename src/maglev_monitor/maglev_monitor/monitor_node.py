@@ -113,6 +113,8 @@ class MonitorNode(Node):
         # latched history: a recorder or plot tool joining late still gets the track
         self.pub_eig = self.create_publisher(Float64MultiArray, contract.local(EIGENVALUES_TOPIC),
                                              qos_for(EIGENVALUES_TOPIC, "publisher"))
+        self.pub_state = self.create_publisher(JointState, contract.local(contract.MONITOR_STATE),
+                                               qos_for(contract.MONITOR_STATE, "publisher"))
         self.loop = WaitLoop(self.io, [*self.subs_gaps, *self.subs_aero, self.sub_speed, self.sub_diag,
                                        self.loop_decl.sub, *self.sub_gains.values()])
         self._gaps_ptrs = {s.handle.pointer for s in self.subs_gaps}
@@ -357,6 +359,16 @@ class MonitorNode(Node):
                           MultiArrayDimension(label="re,im", size=2, stride=2)]
         msg.data = [x for z in lam for x in (float(z.real), float(z.imag))]
         self.pub_eig.publish(msg)
+        self._publish_state()
+
+    def _publish_state(self):
+        """The verdict as numbers a plot takes (contract.MONITOR_STATE), at sim time."""
+        msg = JointState()
+        msg.header.frame_id = self.loop_decl.run or ""
+        set_stamp(msg.header.stamp, int(round(self.sim_t * 1e9)))
+        msg.name = list(contract.MONITOR_STATE_NAMES)
+        msg.position = self.core.plot_values()
+        self.pub_state.publish(msg)
 
     def _diagnostics(self, force=False):
         now = time.monotonic()
