@@ -30,7 +30,7 @@ ROS_MODULES = {"rclpy", "rosidl_runtime_py", "std_msgs", "sensor_msgs", "geometr
                "builtin_interfaces", "rosbag2_py"}
 #: modules of maglev_interfaces that import rclpy (the transport); the rest is pure
 ROS_FREE_MODULES = {"maglev_interfaces/contract.py", "maglev_interfaces/cdr.py",
-                    "maglev_interfaces/parameters.py"}
+                    "maglev_interfaces/parameters.py", "maglev_interfaces/handover.py"}
 #: the nodes' parameter tables: plain Python (the scenario, the docs and the CLI read them
 #: without a ROS environment)
 TABLE_MODULES = ["maglev_sim/maglev_sim/plant_params.py", "maglev_sim/maglev_sim/aero_params.py",

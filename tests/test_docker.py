@@ -45,7 +45,7 @@ PACKAGES = ('maglev_core', 'maglev_interfaces', 'maglev_log', 'maglev_sim', 'mag
 #: import name is the package name.
 ROS_PACKAGE_KEYS = {
     'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'sensor_msgs', 'geometry_msgs',
-    'diagnostic_msgs', 'rosgraph_msgs', 'launch', 'launch_ros', 'ament_index_python',
+    'diagnostic_msgs', 'rosgraph_msgs', 'launch', 'launch_ros', 'ament_index_python', 'lifecycle_msgs',
 }
 #: system keys of rosdistro's rosdep/python.yaml (Ubuntu noble apt packages) -> import name
 SYSTEM_KEY_IMPORTS = {

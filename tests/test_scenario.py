@@ -39,6 +39,11 @@ def test_shipped_scenarios_load():
     ({"control_rate_hz": float("inf")}, "control_rate_hz: expected a finite number"),
     ({"record": "yes"}, "record: expected true or false"),
     ({"speeed": 1}, "speeed: unknown key"),
+    ({"controller": {"type": "pd", "external_frames": [5]}}, "controller.external_frames: expected a list of distinct"),
+    ({"controller": {"type": "pd", "external_frames": [1, 2, 3, 4]}}, "controller.external_frames: all four"),
+    ({"controller": {"type": "external", "external_frames": [2]}}, "controller.external_frames: type external"),
+    ({"live": {"port": 70000}}, "live.port: expected a value in [0, 65535]"),
+    ({"live": {"colour": 1}}, "live.colour: unknown key"),
     ({"speed": {"profile": "table", "points": [[0, 1], [0, 2]]}}, "speed.points[1]: times must increase"),
 ])
 def test_bad_scenarios_name_the_key(patch, needle):
@@ -47,6 +52,21 @@ def test_bad_scenarios_name_the_key(patch, needle):
         scenario_from_dict(data, source="scn.yaml")
     assert str(e.value).startswith("scn.yaml: ")
     assert needle in str(e.value)
+
+
+def test_external_frames_leave_those_frames_to_you(tmp_path):
+    """controller.external_frames [2]: no node of the law for frame 2; the composed process
+    hosts frames 1, 3 and 4 (its ``frames``); the live section becomes the live view's node."""
+    from maglev_bringup.system import composed_controllers, composed_loop, node_parameters
+    sc = scenario_from_dict({**BASE, "controller": {"type": "pd", "external_frames": [2]},
+                             "live": {"port": 9000}})
+    assert sc.external_frames == (2,)
+    nodes = node_parameters(sc, "", tmp_path)
+    assert sorted(n for n in nodes if n.startswith("controller")) == ["controller1", "controller3", "controller4"]
+    assert nodes["live_view"][1:] == ("maglev_live_view", {"port": 9000, "stats_file": str(tmp_path / "live_view_stats.json")})
+    _, _, sections = composed_loop(composed_controllers(nodes))["plant"]
+    assert sections["maglev_controllers"]["frames"] == [1, 3, 4]
+    assert "maglev_pd_frame2" not in sections
 
 
 def test_controller_process_and_the_process_table(tmp_path):

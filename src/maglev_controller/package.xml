@@ -10,6 +10,7 @@
   <exec_depend>maglev_core</exec_depend>
   <exec_depend>maglev_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -6,6 +6,8 @@ Arguments:
                           (default): the parameter files below, a run until stopped
   controller              pd | pid | none (none: bring your own controller nodes); ""
                           (default): the scenario's type, else pd
+  external_frames         frames left to your own controller, e.g. "2" or "2,3" (the others
+                          get the law's nodes); "" (default): the scenario's, else none
   record                  true | false: start the MCAP recorder; "" (default): the
                           scenario's ``record``, else false
   bag                     the recorder's output (bag directory; default maglev_<date-time>
@@ -24,8 +26,14 @@ Arguments:
                           "" (default): the scenario's ``live``, else none
 
 With a scenario the nodes get exactly the parameters ``maglev run`` gives them
-(:func:`maglev_bringup.runner.node_parameters`). The launch shuts down when the plant
-process ends (its scenario finished, or it failed), like ``maglev run``.
+(:func:`maglev_bringup.system.node_parameters`) in the same processes: the four frame
+controllers composed into the plant's process (``maglev_bringup loop``, each node with its own
+section of a params file written to ``out_dir``, or a temporary folder without one) unless the
+scenario says ``controller: {process: own}``; and with ``out_dir`` the same ``summary.json`` is
+written when the plant ends (:func:`maglev_bringup.runner.finish_summary`). The launch shuts
+down when the plant process ends (its scenario finished, or it failed), like ``maglev run``.
+Every node but the plant gets ``use_sim_time`` (default true): whatever it schedules on ROS time
+follows the plant's ``/clock``.
 """
 import os
 
@@ -59,6 +67,21 @@ def _live(context):
     return {"port": int(v)}
 
 
+def _external_frames(context):
+    """``external_frames:=2,3``: the frames left to the user's controller, or None (not given)."""
+    v = LaunchConfiguration("external_frames").perform(context).strip()
+    if v == "":
+        return None
+    try:
+        frames = tuple(sorted({int(x) for x in v.replace(" ", "").split(",")}))
+    except ValueError:
+        frames = ()
+    if not frames or any(not 1 <= j <= 4 for j in frames) or len(frames) == 4:
+        raise RuntimeError(f"external_frames:={v!r}: expected frame numbers 1..4 (not all four: "
+                           "controller:=none), e.g. 2 or 2,3")
+    return frames
+
+
 def _scenario_nodes(context, path, ns, sim_time):
     from dataclasses import replace
     from pathlib import Path
@@ -76,27 +99,86 @@ def _scenario_nodes(context, path, ns, sim_time):
     live = _live(context)
     if live is not None:
         sc = replace(sc, live={**(sc.live or {}), **live})
+    ext = _external_frames(context)
+    if ext is not None:
+        sc = replace(sc, external_frames=ext)
     out = LaunchConfiguration("out_dir").perform(context)
     bag = LaunchConfiguration("bag").perform(context) or None
+    summary = None
     if out:
-        Path(out).mkdir(parents=True, exist_ok=True)
+        from maglev_bringup.run_output import prepare_output
+        prepare_output(Path(out), sc.record)      # refuses, naming it, what another program wrote
+        summary = _summary_writer(sc, path, Path(out))
+    from maglev_bringup.system import composed_controllers, composed_loop
     nodes = []
     from maglev_interfaces.identity import new_run_id
     run_id = new_run_id()        # this launch's run: every node follows its messages only
-    for _, (key, node_name, params) in node_parameters(sc, resolve_vehicle_file(sc, path),
-                                                       Path(out) if out else None, bag, run_id).items():
+    table = node_parameters(sc, resolve_vehicle_file(sc, path), Path(out) if out else None, bag, run_id)
+    # the processes maglev run starts: the frame nodes in one process, by default the plant's
+    table = composed_controllers(table)
+    if sc.controller_process == "with_plant":
+        table = composed_loop(table)
+    files = Path(out) if out else None
+    for name, (key, node_name, params) in table.items():
         pkg, exe = _EXE[key]
+        if node_name is None:
+            # several nodes in one process: a params file with a section each (by full name)
+            sections = {n: {**p, **({} if n == "maglev_plant" else {"use_sim_time": sim_time})}
+                        for n, p in params.items()}
+            if files is None:
+                import tempfile
+                files = Path(tempfile.mkdtemp(prefix="maglev_launch_"))
+            f = files / f"{name}.params.yaml"
+            _write_params(f, sections, ns)
+            nodes.append(Node(package=pkg, executable=exe, namespace=ns, parameters=[str(f)],
+                              output="screen", **_on_exit(name, summary)))
+            continue
         extra = {} if key == "plant" else {"use_sim_time": sim_time}
         nodes.append(Node(package=pkg, executable=exe, name=node_name, namespace=ns,
-                          parameters=[{**params, **extra}], output="screen", **_on_exit(key)))
+                          parameters=[{**params, **extra}], output="screen", **_on_exit(name, summary)))
     return nodes
 
 
-def _on_exit(key):
-    """The plant ending (scenario done, or an error) ends the launch."""
-    if key != "plant":
+def _write_params(f, sections: dict, ns: str):
+    """A ROS params file: one section per node, keyed by its fully qualified name."""
+    import yaml
+    prefix = "/" + ns.strip("/") if ns.strip("/") else ""
+    f.write_text(yaml.safe_dump({f"{prefix}/{n}": {"ros__parameters": p} for n, p in sections.items()},
+                                sort_keys=False))
+
+
+def _summary_writer(sc, path, out):
+    """What the plant's exit does with ``out_dir``: the run's summary.json, as maglev run writes
+    it (the prediction made now, before the run)."""
+    import time
+
+    from maglev_bringup import runner
+    from maglev_core.model.params import load_vehicle_params
+    from maglev_bringup.system import resolve_vehicle_file
+    params = load_vehicle_params(resolve_vehicle_file(sc, path) or None)
+    prediction = runner.run_prediction(sc, params)
+    t0 = time.monotonic()
+
+    def write(returncode):
+        summary, err = runner.finish_summary(sc, params, out, prediction, time.monotonic() - t0,
+                                             False, returncode, dict(os.environ))
+        print(f"maglev launch: {out / 'summary.json'}" + (f" ({err})" if err else ""), flush=True)
+        return summary
+    return write
+
+
+def _on_exit(name, summary=None):
+    """The plant ending (scenario done, or an error) ends the launch, after writing summary.json
+    when there is an ``out_dir``."""
+    if name != "plant":
         return {}
-    return {"on_exit": [Shutdown(reason="the maglev plant ended")]}
+    if summary is None:
+        return {"on_exit": [Shutdown(reason="the maglev plant ended")]}
+
+    def on_exit(event, context):
+        summary(event.returncode)
+        return [Shutdown(reason="the maglev plant ended")]
+    return {"on_exit": on_exit}
 
 
 def _nodes(context):
@@ -116,8 +198,9 @@ def _nodes(context):
         Node(package="maglev_sim", executable="aero", name="maglev_aero", namespace=ns,
              parameters=[params, {"use_sim_time": sim_time}], output="screen"),
     ]
+    ext = _external_frames(context) or ()
     if controller != "none":
-        for j in range(1, 5):
+        for j in (j for j in range(1, 5) if j not in ext):
             nodes.append(Node(package="maglev_controller", executable=controller,
                               name=f"maglev_{controller}_frame{j}", namespace=ns,
                               parameters=[ctl_params, {"frame": j, "use_sim_time": sim_time}],
@@ -128,7 +211,8 @@ def _nodes(context):
     if _flag(context, "record", False):
         bag = LaunchConfiguration("bag").perform(context)
         nodes.append(Node(package="maglev_log", executable="recorder", name="maglev_recorder",
-                          namespace=ns, parameters=[{"output": bag}] if bag else [], output="screen"))
+                          namespace=ns, parameters=[{"output": bag, "use_sim_time": sim_time} if bag
+                                                    else {"use_sim_time": sim_time}], output="screen"))
     live = _live(context)
     if live is not None:
         nodes.append(Node(package="maglev_monitor", executable="live_view", name="maglev_live_view",
@@ -152,5 +236,7 @@ def generate_launch_description():
                               default_value=os.path.join(share, "config", "controller_pd.yaml")),
         DeclareLaunchArgument("use_sim_time", default_value="true"),
         DeclareLaunchArgument("live", default_value="", description="PORT: the Foxglove live view"),
+        DeclareLaunchArgument("external_frames", default_value="",
+                              description="frames left to your own controller, e.g. 2 or 2,3"),
         OpaqueFunction(function=_nodes),
     ])

@@ -202,9 +202,7 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
     prepare_output(out, sc.record, overwrite)
     vehicle_file = resolve_vehicle_file(sc, scenario_path)
     params = load_vehicle_params(vehicle_file or None)
-    prediction = predict(sc, params) if sc.controller_type != "external" else {
-        "predicted_critical_speed_kmh": None, "predicted_mode": None,
-        "predicted_continuous_critical_speed_kmh": None, "predicted_continuous_mode": None}
+    prediction = run_prediction(sc, params)
     env = ros_env(domain_id=domain_id)
     group = ProcessGroup(env, out)
     from maglev_interfaces.identity import new_run_id
@@ -248,7 +246,8 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
             if sc.controller_type == "external":
                 ctl = []
             elif "controllers" in cmds:
-                ctl = [(i, j) for i in contract.cars_of(sc.n_cars) for j in range(1, 5)]
+                ctl = [(i, j) for i in contract.cars_of(sc.n_cars) for j in range(1, 5)
+                       if j not in sc.external_frames]
             else:
                 ctl = None
             _wait_for_recorder(out, ctl, group, sc)
@@ -276,7 +275,35 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
     finally:
         group.stop(last=("recorder",))
     wall_total = time.monotonic() - t_start
+    summary, write_error = finish_summary(sc, params, out, prediction, wall_total, interrupted,
+                                          plant_code, env, rt, run_error)
+    run_error = run_error or write_error
+    if run_error is not None:
+        raise run_error
+    # a stop on magnet lock (the plant's exit 6) is the run's outcome, in the summary: not an error
+    if plant_code not in (0, None, PLANT_EXIT_LOCKED) and not interrupted:
+        err = summary.get("error") or f"plant exited with status {plant_code}"
+        raise RunError(f"{err}; see {out / 'plant.log'}")
+    return summary
+
+
+def run_prediction(sc, params) -> dict:
+    """The model's prediction of the loop the scenario runs; None values when a frame is driven
+    by a controller of your own (its law is not known here: the monitor predicts from its
+    declaration once it is in)."""
+    if sc.controller_type != "external" and not sc.external_frames:
+        return predict(sc, params)
+    return {"predicted_critical_speed_kmh": None, "predicted_mode": None,
+            "predicted_continuous_critical_speed_kmh": None, "predicted_continuous_mode": None}
+
+
+def finish_summary(sc, params, out: Path, prediction, wall_total, interrupted, plant_code, env,
+                   rt: int = 0, run_error=None):
+    """``summary.json`` of a run in ``out`` (:func:`summarize`, the environment it ran in, its
+    error), written; ``(summary, RunError or None)``. Shared by ``maglev run`` and the launch
+    file (its plant's exit)."""
     summary = summarize(sc, params, out, prediction, wall_total, interrupted, plant_code)
+    domain = env.get("ROS_DOMAIN_ID") or "0"
     summary["realtime_priority"] = rt
     summary["ros_domain_id"] = int(domain) if str(domain).isdigit() else domain
     summary["ros_automatic_discovery_range"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
@@ -285,15 +312,9 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
     try:
         write_summary(out / "summary.json", jsonio.dumps(summary, indent=1))
     except RunError as exc:
-        run_error = run_error or exc
         summary["error"] = f"{summary.get('error') or ''}; {exc}".lstrip("; ")
-    if run_error is not None:
-        raise run_error
-    # a stop on magnet lock (the plant's exit 6) is the run's outcome, in the summary: not an error
-    if plant_code not in (0, None, PLANT_EXIT_LOCKED) and not interrupted:
-        err = summary.get("error") or f"plant exited with status {plant_code}"
-        raise RunError(f"{err}; see {out / 'plant.log'}")
-    return summary
+        return summary, exc
+    return summary, None
 
 
 def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) -> dict:

@@ -10,6 +10,7 @@ Example (all keys; see config/scenarios/ and the README)::
     aero: {cl: 0.6, cth: 0.0, publish_rate_hz: 100,
            events: [{preset: passing_train, t0: 1.0}]}   # optional: unsteady events (docs/events.md)
     controller: {type: pd, kp: 1800, kd: 200, ki: 0, delay_samples: 0,
+                 external_frames: [],         # optional: frames left to your own controller
                  frames: [{kp: 1800, kd: 200}, {kp: 1800, kd: 200}, {kp: 1400, kd: 160},
                           {kp: 1400, kd: 160}]}       # optional: per-frame gains
     disturbance: {frame: 1, dz_m: 1.0e-4}
@@ -120,6 +121,8 @@ class Scenario:
     disturbance_car: int = 1
     #: ``aero.events``: unsteady aerodynamic events (maglev_core.model.events.AeroEvent)
     events: tuple = ()
+    #: ``controller.external_frames``: frames left to a controller of your own (no node started)
+    external_frames: tuple = ()
     #: ``live``: the live view's parameters (port, host, viewer_backlog); None: no live view
     live: dict | None = field(default=None, compare=False)
 
@@ -237,7 +240,8 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     events = _events(aero, src)
 
     ctl = _section(data, "controller", src)
-    _check_keys(ctl, {"type", "kp", "kd", "ki", "delay_samples", "frames", "process"}, src, "controller.")
+    _check_keys(ctl, {"type", "kp", "kd", "ki", "delay_samples", "frames", "process", "external_frames"},
+                src, "controller.")
     ctype = _choice(ctl, "type", CONTROLLER_TYPES, src, "controller.", "pd")
     cprocess = _choice(ctl, "process", CONTROLLER_PROCESSES, src, "controller.",
                        RUNNER.default("controller_process"))
@@ -271,6 +275,10 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                 raise _err(src, f"{path}ki", f"a {ctype} controller has no integral gain; use type: pid")
             fg.append((g["kp"], g["kd"], g["ki"]))
         frame_gains = tuple(fg)
+
+    external_frames = _external_frames(ctl, src)
+    if external_frames and ctype == "external":
+        raise _err(src, "controller.external_frames", "type external leaves every frame to you already")
 
     dist = _section(data, "disturbance", src)
     _check_keys(dist, {"frame", "dz_m"}, src, "disturbance.")
@@ -323,7 +331,20 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     delay_samples=delay, controller_process=cprocess,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)},
                     guideway=guideway_spec, cars=cars, disturbance_car=dist_car, events=events,
-                    live=live)
+                    live=live, external_frames=external_frames)
+
+
+def _external_frames(ctl, src) -> tuple:
+    """``controller.external_frames``: the frames (1..4) left to a controller of your own: no
+    node of the scenario's law is started for them (every car's, of a train)."""
+    v = ctl.get("external_frames", [])
+    if not isinstance(v, list) or any(isinstance(j, bool) or not isinstance(j, int)
+                                      or not 1 <= j <= 4 for j in v) or len(set(v)) != len(v):
+        raise _err(src, "controller.external_frames",
+                   f"expected a list of distinct frame numbers 1..4, got {v!r}")
+    if len(v) == 4:
+        raise _err(src, "controller.external_frames", "all four frames: use type: external")
+    return tuple(sorted(v))
 
 
 def _events(aero, src) -> tuple:

@@ -100,8 +100,11 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     if sc.controller_type != "external":
         # the lone car: controller1..4 (maglev_{law}_frame{j}); a train: controller{i}_{j}
         # (maglev_{law}_car{i}_frame{j}), the same gains on every car
+        external = getattr(sc, "external_frames", ())
         for i in ([0] if n_cars == 1 else range(1, n_cars + 1)):
             for j in range(1, 5):
+                if j in external:
+                    continue            # left to the user's own controller
                 kp, kd, ki = (sc.kp, sc.kd, sc.ki) if not frame_gains else tuple(frame_gains[j - 1])[:3]
                 p = {"frame": j, "kp": float(kp), "kd": float(kd)}
                 if i:
@@ -168,7 +171,9 @@ def composed_controllers(nodes: dict) -> dict:
         if name in ctl:
             if "controllers" not in out:
                 n_cars = max(p.get("car", 0) for _, _, p in ctl.values()) or 1
-                sections = {"maglev_controllers": {"law": law, **({"n_cars": n_cars} if n_cars > 1 else {})}}
+                frames = sorted({p["frame"] for _, _, p in ctl.values()})
+                sections = {"maglev_controllers": {"law": law, **({"n_cars": n_cars} if n_cars > 1 else {}),
+                                                   **({"frames": frames} if frames != [1, 2, 3, 4] else {})}}
                 sections.update({node_name: params for _, node_name, params in ctl.values()})
                 out["controllers"] = ("controllers", None, sections)
             continue

@@ -30,6 +30,15 @@ kp, kd, ki, node, run) so a monitor can follow them.
 Malformed gaps messages (wrong length, unknown names, NaN/inf, stale stamp) are
 rejected, counted and logged (rate-limited); the node keeps running and reports the
 counts on ``/diagnostics``.
+
+A managed node (``rclpy.lifecycle``): ``ros2 lifecycle set NODE configure|activate|deactivate|
+cleanup``. It answers only while ACTIVE, and only the gaps stamped inside its window
+[``active_from_s``, ``active_until_s``) of sim time; the declaration says its state and window
+(:mod:`maglev_interfaces.handover`), and the plant takes a frame's voltages at step k only from
+the one controller whose declared window covers t_k. With ``autostart`` (the default) it
+configures and activates itself at start-up, as every node of ``maglev run`` does. A handover of
+frame j at sim time T: ``ros2 param set`` the outgoing node's ``active_until_s`` to T and start
+the incoming one with ``active_from_s`` T (docs/interfaces.md, "Handing a frame over").
 """
 from __future__ import annotations
 
@@ -40,7 +49,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -48,7 +57,7 @@ from maglev_core import model as core_model
 from maglev_core.errors import MaglevError
 from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
-from maglev_interfaces import contract, lockstep
+from maglev_interfaces import contract, handover, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
@@ -61,14 +70,15 @@ from .known_feedforward import RunFeedforward
 from .laws import ControlLaw, make_law
 
 
-class ControllerNode(Node):
-    """One frame's controller: parameters, gain declaration, diagnostics and the law. The
-    data path (gaps in, voltages out) is driven by :class:`ControllerIO`."""
+class ControllerNode(LifecycleNode):
+    """One frame's controller: parameters, gain declaration, lifecycle, diagnostics and the law.
+    The data path (gaps in, voltages out) is driven by :class:`ControllerIO`."""
 
     def __init__(self, law_kind: str, node_name: str | None = None,
                  frame: int = CONTROLLER.default("frame"), car: int = CONTROLLER.default("car"),
                  n_cars: int = CONTROLLER.default("n_cars")):
         super().__init__(node_name or f"maglev_{law_kind}")
+        self._guard_change_state()
         self.table = table_for(law_kind)
         # a composed process gives each node its frame (and car) as the default (a params file
         # may still set it)
@@ -110,8 +120,70 @@ class ControllerNode(Node):
         self.load_stamp = None
         self.waiting_for_load = 0
         self.n_answered = 0
+        self.active = False               # the lifecycle state is ACTIVE
+        self.window_ns = (handover.seconds_to_ns(P["active_from_s"]),
+                          handover.seconds_to_ns(P["active_until_s"]) if P["active_until_s"] else None)
+        self.seen_ns = None               # the latest gaps stamp offered (answered or not)
         self.create_timer(1.0, self._diagnostics)
         self._publish_gains()
+        if P["autostart"]:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    # ---- lifecycle ------------------------------------------------------
+    def _guard_change_state(self):
+        """A transition the current state does not have (``ros2 lifecycle set NODE configure``
+        while ACTIVE) is answered ``success: false``, as rclcpp answers it: rclpy 7.1's
+        change_state raises instead, which would end the node's service thread."""
+        from rclpy._rclpy_pybind11 import RCLError
+        srv = self._service_change_state
+        inner = srv.callback
+
+        def guarded(req, resp):
+            try:
+                return inner(req, resp)
+            except RCLError as exc:
+                self.get_logger().warning(f"lifecycle transition {req.transition.id} "
+                                          f"{req.transition.label!r} refused: {exc}".strip())
+                resp.success = False
+                return resp
+        srv.callback = guarded
+
+    def on_configure(self, state):
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        self.active = True
+        self.stamps.reset()             # the PID's first step after a pause integrates nothing
+        self._last_v = None
+        self._publish_gains()
+        self.get_logger().info(f"active: answers frame {self.frame} from {self.window_ns[0] * 1e-9:g} s"
+                               + ("" if self.window_ns[1] is None else f" until {self.window_ns[1] * 1e-9:g} s"))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state):
+        self.active = False
+        self._publish_gains()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state):
+        self.active = False
+        if self.law is not None:
+            self.law.reset()
+        self.stamps.reset()
+        self._last_v = None
+        self._publish_gains()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        self.active = False
+        self._publish_gains()
+        return TransitionCallbackReturn.SUCCESS
+
+    def covers(self, ns: int) -> bool:
+        """Whether this node answers the gaps stamped ``ns`` (ACTIVE, inside its window)."""
+        t0, t1 = self.window_ns
+        return self.active and ns >= t0 and (t1 is None or ns < t1)
 
     def _with_defaults(self, defaults):
         """The table with ``defaults`` (frame, car) as this node's (a composed process)."""
@@ -148,11 +220,32 @@ class ControllerNode(Node):
         if not result.successful:
             return result
         g = {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki}
+        window = list(self.window_ns)
         for p in params:
             if p.name in ("kp", "kd", "ki"):
                 g[p.name] = float(p.value)
             elif p.name in ("frame", "car", "n_cars"):
                 return SetParametersResult(successful=False, reason=f"{p.name} cannot change at runtime")
+            elif p.name in ("active_from_s", "active_until_s"):
+                ns = handover.seconds_to_ns(p.value)
+                if p.name == "active_until_s" and ns == 0:
+                    window[1] = None
+                    continue
+                if self.seen_ns is not None and ns <= self.seen_ns:
+                    # a window edge the frame has passed: the run could not say when it acted
+                    return SetParametersResult(successful=False, reason=(
+                        f"{p.name} {float(p.value):g} s is not ahead of the run: frame {self.frame} "
+                        f"is at t = {self.seen_ns * 1e-9:.6f} s (a handover takes effect at a sim time "
+                        "still to come)"))
+                window[0 if p.name == "active_from_s" else 1] = ns
+        if window[1] is not None and window[1] <= window[0]:
+            return SetParametersResult(successful=False, reason=(
+                f"active_until_s {window[1] * 1e-9:g} s must be after active_from_s {window[0] * 1e-9:g} s"))
+        changed_window = tuple(window) != self.window_ns
+        self.window_ns = tuple(window)
+        if changed_window and all(p.name not in ("kp", "kd", "ki") for p in params):
+            self._publish_gains(g)
+            return result
         self.gains = Gains(**g)
         if self.law is not None:
             self.law.set_gains(self.gains)
@@ -162,8 +255,10 @@ class ControllerNode(Node):
 
     def declaration(self, g=None) -> dict:
         g = g or {"kp": self.gains.kp, "kd": self.gains.kd, "ki": self.gains.ki}
+        t0, t1 = self.window_ns
         d = {"frame": self.frame, "law": self.law_kind, **g, "node": self.get_fully_qualified_name(),
-             "run": self.run or ""}
+             "run": self.run or "",
+             **handover.window_fields(t0 * 1e-9, None if t1 is None else t1 * 1e-9, self.active)}
         if self.car:
             d["car"] = self.car
         return d
@@ -178,6 +273,10 @@ class ControllerNode(Node):
         """Answer the gaps stamped ``ns`` with the load stamped ``load_stamp`` (<= ns); ``eq``: the
         equilibrium of that load, computed once for every frame of the process; ``known_ff``: the
         16 voltage changes of the known events' feedforward for this step (None: no known events)."""
+        if self.seen_ns is None or ns > self.seen_ns:
+            self.seen_ns = ns
+        if not self.covers(ns):
+            return                  # not ACTIVE, or the step is outside the declared window
         kind = self.stamps.classify(ns)
         if kind == lockstep.AnswerStamps.AGAIN:
             # the plant said step k again (its first sample may not have got through): answer
@@ -219,7 +318,12 @@ class ControllerNode(Node):
                 "gaps_held_waiting_for_load": self.waiting_for_load, "known_events": self.known_events,
                 "kp": self.gains.kp,
                 "kd": self.gains.kd, "ki": self.gains.ki, "answered": self.n_answered,
-                "have_loop_declaration": self.params is not None, **self.rejects.diagnostic_values()}
+                "have_loop_declaration": self.params is not None,
+                "lifecycle_active": self.active, "active_from_s": self.window_ns[0] * 1e-9,
+                "active_until_s": None if self.window_ns[1] is None else self.window_ns[1] * 1e-9,
+                **self.rejects.diagnostic_values()}
+        if not self.active:
+            msg += " (not active: answers nothing)"
         arr = DiagnosticArray()
         arr.header.frame_id = self.run or ""
         if self.last_ns is not None:
@@ -516,12 +620,14 @@ def composed():
         P = declare_table(probe, COMPOSED)
     finally:
         probe.destroy_node()
-    law, n = P["law"], P["n_cars"]
+    law, n, frames = P["law"], P["n_cars"], list(P["frames"])
+    if not frames or any(not 1 <= j <= contract.N_FRAMES for j in frames) or len(set(frames)) != len(frames):
+        raise MaglevError(f"parameter frames: expected distinct frame numbers 1..{contract.N_FRAMES}, got {frames}")
     if n == 1:
-        nodes = [ControllerNode(law, frame_node_name(law, j), frame=j) for j in range(1, 5)]
+        nodes = [ControllerNode(law, frame_node_name(law, j), frame=j) for j in frames]
         return ControllerIO(nodes, io_suffix="_group_io")
     return CarGroups(ControllerIO([ControllerNode(law, frame_node_name(law, j, i), frame=j, car=i, n_cars=n)
-                                   for j in range(1, 5)], io_suffix="_group_io", shared_loads=True)
+                                   for j in frames], io_suffix="_group_io", shared_loads=True)
                      for i in range(1, n + 1))
 
 

@@ -26,8 +26,18 @@ CONTROLLER = ParameterTable("maglev_{law}_frame{j}", [
           read_only=False),
     Param("known_events", "bool", False, "feed forward the known unsteady events too (their increments "
           "on /maglev/aero_known, docs/events.md); the lone car only"),
+    Param("autostart", "bool", True, "configure and activate at start-up (false: the node waits "
+          "unconfigured for `ros2 lifecycle set NODE configure`, then `activate`; it answers only "
+          "while ACTIVE)"),
+    Param("active_from_s", "double", 0.0, "answer the gaps stamped from this sim time on (a handover: "
+          "the outgoing controller's active_until_s; docs/interfaces.md)", unit="s (sim)",
+          range=(0.0, 1e9), read_only=False),
+    Param("active_until_s", "double", 0.0, "answer the gaps stamped before this sim time only "
+          "(0: no end); a time the frame has passed is refused", unit="s (sim)", range=(0.0, 1e9),
+          read_only=False),
     run_id_param(),
-], summary="computes one frame's four coil voltages from its gaps (PD or PID, Eq. 11)")
+], summary="computes one frame's four coil voltages from its gaps (PD or PID, Eq. 11); a managed "
+   "(lifecycle) node that answers only while ACTIVE and within its declared window")
 
 def table_for(law: str) -> ParameterTable:
     """The parameters of a frame node running ``law``: the frame and the gains the law has."""
@@ -42,6 +52,8 @@ COMPOSED = ParameterTable("maglev_controllers", [
     Param("law", "string", "pd", "control law of the four frame nodes", choices=LAWS),
     Param("n_cars", "integer", 1, "cars of the train: 1 hosts maglev_{law}_frame1..4 (the lone "
           "car), N > 1 the 4 N nodes maglev_{law}_car{i}_frame{j}", range=(1, contract.MAX_CARS)),
+    Param("frames", "integer_array", [1, 2, 3, 4], "the frames hosted (of every car); the others are "
+          "left to controllers of your own"),
 ], summary="hosts the four frame nodes maglev_{law}_frame1..4 (of a train, every car's) in one process")
 
 

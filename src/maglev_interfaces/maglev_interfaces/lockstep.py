@@ -170,6 +170,10 @@ class StepServer:
                       for j in self.frames}
         self.sub_progress = io.create_subscription(Header, contract.local(contract.PROGRESS), lambda m: None,
                                                    qos_for(contract.PROGRESS, "lockstep"))
+        # who drives each frame: the controllers' declared windows (maglev_interfaces.handover)
+        from maglev_interfaces.frame_roster import FrameRoster
+        self.roster = FrameRoster(io, {s: contract.car_topic(contract.gains_topic(frame_of(s)), car_of(s))
+                                       for s in self.frames}, run, rejects, node.get_logger())
         self.run = run
         self.c_volt = {j: JointStateCodec(self.frame_names[j], fields=("effort",), frame_id=run)
                        for j in self.frames}
@@ -196,7 +200,8 @@ class StepServer:
         self.stop = lambda: False  # whether the run is to end (ros_node.stop_requested)
 
     def _subscriptions(self, cohosted=()):
-        return list(self.sub_v.values()) + [self.sub_progress] + self._extra + list(cohosted)
+        return (list(self.sub_v.values()) + [self.sub_progress] + self.roster.subscriptions
+                + self._extra + list(cohosted))
 
     def cohost(self, subscriptions, poll, voltage_publishers=None):
         """Serve other nodes' data path from this loop, in this thread (ROS 2 composition):
@@ -355,7 +360,13 @@ class StepServer:
         deadline = now + (self.voltage_timeout if k > 0 else max(self.voltage_timeout, self.startup_timeout))
         stall = now + self.stall_s
         n = len(self.frames)
-        while len(self.got) < n:
+        problems = []
+        while True:
+            if len(self.got) >= n:
+                # every frame answered: from the one controller each declares for t_k?
+                problems = self.roster.problems(t_ns)
+                if not problems:
+                    break
             if self.stop():
                 raise Interrupted
             now = time.monotonic()
@@ -372,8 +383,12 @@ class StepServer:
             remaining = deadline - now
             if remaining <= 0:
                 missing = [self.sub_v[j].topic_name for j in self.frames if j not in self.got]
+                if not missing and problems:
+                    raise StepTimeout(f"no single controller for step {k} (t = {t_ns * 1e-9:.3f} s) "
+                                      f"within {self.voltage_timeout:g} s: " + "; ".join(problems))
                 raise StepTimeout(f"no voltage for step {k} (t = {t_ns * 1e-9:.3f} s) within "
-                                  f"{self.voltage_timeout:g} s on {', '.join(missing)}")
+                                  f"{self.voltage_timeout:g} s on {', '.join(missing)}"
+                                  + ("; " + "; ".join(problems) if problems else ""))
             ready = self.loop.wait(min(remaining, max(stall - now, 0.001)))
             if not ready:
                 continue

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from maglev_core.errors import MaglevError
 
 #: parameter types as ROS names them (rcl_interfaces/ParameterType)
-TYPES = ("double", "integer", "string", "bool", "string_array", "double_array")
+TYPES = ("double", "integer", "string", "bool", "string_array", "double_array", "integer_array")
 
 
 class ParameterValueError(MaglevError, ValueError):
@@ -78,7 +78,8 @@ class Param:
             right = ")" if self.exclusive_high else "]"
             return f"{left}{_fmt(lo)}, {_fmt(hi)}{right}"
         return {"double": "finite number", "integer": "integer", "string": "text", "bool": "true | false",
-                "string_array": "list of text", "double_array": "list of numbers"}[self.type]
+                "string_array": "list of text", "double_array": "list of numbers",
+                "integer_array": "list of whole numbers"}[self.type]
 
     def check(self, value, where: str = ""):
         """``value`` as the parameter's type, or :class:`ParameterValueError` naming it."""
@@ -115,6 +116,12 @@ class Param:
             if isinstance(value, str) or not all(isinstance(x, str) for x in value):
                 return bad("a list of text")
             v = [str(x) for x in value]
+        elif t == "integer_array":
+            if isinstance(value, str) or not all(
+                    not isinstance(x, bool) and (isinstance(x, int) or (isinstance(x, float) and x.is_integer()))
+                    for x in value):
+                return bad("a list of whole numbers")
+            v = [int(x) for x in value]
         else:
             try:
                 v = [float(x) for x in value]

@@ -207,7 +207,8 @@ def declare_table(node, table: ParameterTable, skip=()) -> dict:
     types = {"double": ParameterType.PARAMETER_DOUBLE, "integer": ParameterType.PARAMETER_INTEGER,
              "string": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL,
              "string_array": ParameterType.PARAMETER_STRING_ARRAY,
-             "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY}
+             "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+             "integer_array": ParameterType.PARAMETER_INTEGER_ARRAY}
     values = {}
     for p in table:
         if p.name in skip:

@@ -50,7 +50,7 @@ from maglev_core import model as core_model
 from maglev_core.errors import MaglevError
 from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
-from maglev_interfaces import contract, identity, lockstep
+from maglev_interfaces import contract, handover, identity, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
@@ -122,7 +122,15 @@ class MonitorNode(Node):
         self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=P["run_id"])
         self.prediction_errors = 0
         self.index = {n: i for i, n in enumerate(contract.magnet_names())}
-        self.declared = {}
+        self.declared = {}         # (car, frame) -> (gains, rate, delay) of the frame's driver now
+        # every controller's declaration per frame, and which one drives it at the sim time
+        # (maglev_interfaces.handover): the loop predicted is the one that runs at that time
+        self.declarations = handover.Roster()
+        self._decl_values = {}     # (key, node) -> (gains, rate, delay)
+        self._decl_dirty = False
+        self._decl_next_edge = 0
+        self.drivers = {}          # (car, frame) -> node driving it now
+        self.handovers = []        # {"t_s", "frame", "car", "from", "to"}
         self.others_rejected = {}
         self.sim_t = 0.0
         self.sim_ns = 0
@@ -177,9 +185,43 @@ class MonitorNode(Node):
                                 + f" (finite, |gain| <= {GAIN_LIMIT:g})")
             return
         g = Gains(*vals)
+        try:
+            decl = handover.parse_declaration(m.data)
+        except handover.DeclarationError as exc:
+            self.rejects.reject(topic, "malformed declaration", str(exc))
+            return
         # a log recorded before /maglev/loop: the controllers declared the rate and delay
-        self.declared[key] = (g, d.get("control_rate_hz"), delay)
-        self._apply_loop()
+        self.declarations.add(key, decl)
+        self._decl_values[(key, decl.node)] = (g, d.get("control_rate_hz"), delay)
+        self._decl_dirty = True
+        self._select_drivers(self.sim_ns)
+
+    def _select_drivers(self, t_ns):
+        """Each frame's declaration that covers the sim time ``t_ns`` (its window; none covering:
+        the one that starts latest, a frame between two drivers), and re-predict when one changed."""
+        if not self._decl_dirty and t_ns < self._decl_next_edge:
+            return
+        changed = False
+        edges = []
+        for key, decls in self.declarations.by_slot.items():
+            covering = [d for d in decls.values() if d.covers(t_ns)]
+            pool = covering or list(decls.values())
+            d = max(pool, key=lambda x: x.active_from_ns)
+            edges += [e for x in decls.values() for e in (x.active_from_ns, x.active_until_ns)
+                      if e is not None and e > t_ns]
+            value = self._decl_values[(key, d.node)]
+            if self.declared.get(key) != value:
+                self.declared[key] = value
+                changed = True
+            if self.drivers.get(key, d.node) != d.node:
+                self.handovers.append({"t_s": t_ns * 1e-9, "car": key[0], "frame": key[1],
+                                       "from": self.drivers[key], "to": d.node})
+                self.get_logger().info(f"frame {key[1]}: now {d.node}'s declaration (t = {t_ns * 1e-9:.6f} s)")
+            self.drivers[key] = d.node
+        self._decl_dirty = False
+        self._decl_next_edge = min(edges, default=1 << 62)
+        if changed:
+            self._apply_loop()
 
     def _on_loop(self):
         """The plant declared its loop: its vehicle, rate, delay and run."""
@@ -343,6 +385,7 @@ class MonitorNode(Node):
     def _take_gaps(self, ns, gaps):
         if ns != self.sim_ns or not self.n_gaps:
             self._apply_inputs(ns)
+            self._select_drivers(ns)
         self.sim_ns = ns
         self.sim_t = ns * 1e-9
         self.core.add_gaps(self.sim_t, gaps)
@@ -386,7 +429,8 @@ class MonitorNode(Node):
         vals = {**self.core.values(), "sim_time_s": self.sim_t, "gaps_received": self.n_gaps,
                 "inputs_stale": stale, "eigen_updates": self.core.n_updates,
                 **self.rejects.diagnostic_values(), "prediction_errors": self.prediction_errors,
-                "rejected_by_other_nodes": json.dumps(self.others_rejected, sort_keys=True)}
+                "rejected_by_other_nodes": json.dumps(self.others_rejected, sort_keys=True),
+                "frame_drivers": json.dumps(self._driver_names()), "handovers": len(self.handovers)}
         if vals.get("past_boundary") is not None:
             vals["past_boundary"] = json.dumps(vals["past_boundary"])
         arr = DiagnosticArray()
@@ -427,6 +471,11 @@ class MonitorNode(Node):
             if ready and not self._gaps_ptrs.isdisjoint(ready):
                 self.batch.nap(self.n_gaps)
 
+    def _driver_names(self) -> dict:
+        """``frame{j}`` (a train's ``car{i}/frame{j}``) -> the node whose declaration the
+        prediction uses now."""
+        return {(f"car{c}/frame{j}" if c else f"frame{j}"): n for (c, j), n in sorted(self.drivers.items())}
+
     def write_result(self):
         if not self.result_file:
             return
@@ -434,7 +483,8 @@ class MonitorNode(Node):
                "level": self.core.state.level, "gaps_received": self.n_gaps,
                "eigen_updates": self.core.n_updates, "rejected": self.rejects.as_dict(),
                "ignored": self.rejects.ignored_dict(), "prediction_errors": self.prediction_errors,
-               "rejected_by_other_nodes": self.others_rejected}
+               "rejected_by_other_nodes": self.others_rejected,
+               "frame_drivers": self._driver_names(), "handovers": self.handovers}
         # written whole or not at all (a full disk leaves no empty or cut file): a sibling, renamed
         tmp = self.result_file + ".tmp"
         try:

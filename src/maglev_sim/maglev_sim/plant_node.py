@@ -65,6 +65,11 @@ DIVERGED_GAP_M = 1.0
 NEIGHBOUR_SETTLE_S = 1.0
 
 
+def _slot_name(slot) -> str:
+    """A frame's name in the history: ``frame2``, of a train ``car1/frame2``."""
+    return f"frame{slot}" if isinstance(slot, int) else f"car{slot[0]}/frame{slot[1]}"
+
+
 class PlantError(MaglevError, RuntimeError):
     """A plant that cannot start or go on (the message names the parameter, topic or input)."""
 
@@ -433,7 +438,8 @@ class PlantNode(Node):
                 "republished_steps": self.server.republish_count,
                 "mode": self.mode,
                 "graph_query_errors": self.server.graph_errors,
-                "locked_magnets": ",".join(self.locked_magnets)}
+                "locked_magnets": ",".join(self.locked_magnets),
+                "handovers": len(self.server.roster.handovers)}
         vals.update(self.rejects.diagnostic_values())
         arr = DiagnosticArray()
         arr.header.frame_id = self.run_id
@@ -692,6 +698,9 @@ class PlantNode(Node):
                 "run_id": self.run_id, "ignored": self.rejects.ignored_dict(),
                 "ignored_total": self.rejects.ignored_total, "neighbours": self.neighbours,
                 "graph_query_errors": s.graph_errors,
+                # who drove each frame (the controllers' declarations), and every handover
+                "frame_drivers": {_slot_name(k): v for k, v in s.roster.drivers().items()},
+                "handovers": [{**h, "slot": _slot_name(h["slot"])} for h in s.roster.handovers],
                 "acknowledged_s": {a: ns * 1e-9 for a, ns in s.acked.items()},
                 "real_time_factor_target": self.rtf_target,
                 "pace_lag_max_s": self.pace_lag_max_s, "pace_late_steps": self.pace_late_steps,
