@@ -32,7 +32,10 @@ latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=Hi
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 state_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-pub_v = node.create_publisher(JointState, f"/maglev/frame{FRAME}/voltage", sensor)
+# voltages RELIABLE (REP 2003: a data source offers the default; the plant reads either way, and a
+# recorder already recording the frame's reliable stream goes on without switching)
+reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+pub_v = node.create_publisher(JointState, f"/maglev/frame{FRAME}/voltage", reliable)
 pub_decl = node.create_publisher(String, f"/maglev/frame{FRAME}/gains", latched)
 
 

@@ -128,13 +128,17 @@ def test_scenario_with_record_and_namespace(launch_module, repo_root, tmp_path):
     aero = by_name["maglev_aero"]["parameters"][0]
     assert (aero["profile"], aero["from_kmh"], aero["to_kmh"], aero["cl"]) == ("ramp", 380.0, 520.0, 0.6)
     assert sections["/veh1/maglev_pd_frame3"]["frame"] == 3 and sections["/veh1/maglev_pd_frame3"]["kp"] == 1800.0
-    # the launch ends when the plant's process ends (and only then), writing summary.json first
-    assert all("on_exit" not in n for n in by_name.values())
+    # the launch ends when the plant's process ends (and only then); summary.json is written
+    # once the recorder, stopped after it, has closed its log
+    assert all("on_exit" not in n for name, n in by_name.items() if name != "maglev_recorder")
 
     class _Exit:
         returncode = 0
+    summary = tmp_path / "out" / "summary.json"
     assert loop["on_exit"](_Exit(), None) == [("shutdown", "the maglev plant ended")]
-    s = yaml.safe_load((tmp_path / "out" / "summary.json").read_text())
+    assert not summary.exists() or "the plant wrote no history" not in summary.read_text()
+    assert by_name["maglev_recorder"]["on_exit"](_Exit(), None) == []
+    s = yaml.safe_load(summary.read_text())
     assert s["scenario"].endswith("demo_ramp_dynamic.yaml") and s["error"] == "the plant wrote no history"
     assert s["predicted_critical_speed_kmh"] == pytest.approx(468.3, abs=0.1)
 

@@ -63,7 +63,8 @@ def test_external_frames_leave_those_frames_to_you(tmp_path):
     assert sc.external_frames == (2,)
     nodes = node_parameters(sc, "", tmp_path)
     assert sorted(n for n in nodes if n.startswith("controller")) == ["controller1", "controller3", "controller4"]
-    assert nodes["live_view"][1:] == ("maglev_live_view", {"port": 9000, "stats_file": str(tmp_path / "live_view_stats.json")})
+    assert nodes["live_view"][1:] == ("maglev_live_view", {"port": 9000, "stats_file": str(tmp_path / "live_view_stats.json"),
+                                                           "use_sim_time": True})
     _, _, sections = composed_loop(composed_controllers(nodes))["plant"]
     assert sections["maglev_controllers"]["frames"] == [1, 3, 4]
     assert "maglev_pd_frame2" not in sections

@@ -9,6 +9,7 @@ node's clock reads the sim time, never the wall's.
 """
 import json
 import subprocess
+import threading
 import time
 
 import pytest
@@ -25,9 +26,30 @@ def maglev_exe(install_dir):
     return str(install_dir / "maglev_bringup" / "lib" / "maglev_bringup" / "maglev")
 
 
-def _watch(proc, timeout_s=300.0) -> list:
+#: the nodes of a maglev run and whether each runs on sim time (the plant makes /clock)
+RUN_NODES = {"/maglev_plant": False, "/maglev_aero": True, "/maglev_monitor": True, "/maglev_recorder": True,
+             **{f"/maglev_pd_frame{j}": True for j in range(1, 5)}}
+
+
+def _use_sim_time(node, names) -> dict:
+    """``use_sim_time`` of each named node, through its get_parameters service (as ``ros2 param
+    get`` asks)."""
+    import rclpy
+    from rcl_interfaces.srv import GetParameters
+    out = {}
+    for n in names:
+        cli = node.create_client(GetParameters, f"{n}/get_parameters")
+        assert cli.wait_for_service(timeout_sec=60.0), n
+        fut = cli.call_async(GetParameters.Request(names=["use_sim_time"]))
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=30.0)
+        out[n] = fut.result().values[0].bool_value
+        node.destroy_client(cli)
+    return out
+
+
+def _watch(proc, timeout_s=300.0, ask=None) -> list:
     """Spin a use_sim_time node with a PERIOD_S timer until ``proc`` ends: the node's clock at
-    each firing (s)."""
+    each firing (s); ``ask``: node names whose use_sim_time is read first (into ``ask``)."""
     import rclpy
     from rclpy.parameter import Parameter
     rclpy.init()
@@ -35,10 +57,23 @@ def _watch(proc, timeout_s=300.0) -> list:
     fired = []
     node.create_timer(PERIOD_S, lambda: fired.append(node.get_clock().now().nanoseconds * 1e-9))
     t0 = time.monotonic()
+    # the timer's node spins in a thread of its own while the questions are asked
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    stop = threading.Event()
+    spinner = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)])
+    spinner.start()
+    asker = rclpy.create_node("sim_time_asker")
     try:
+        if ask is not None:
+            ask.update(_use_sim_time(asker, list(ask)))
         while proc.poll() is None and time.monotonic() - t0 < timeout_s:
-            rclpy.spin_once(node, timeout_sec=0.05)
+            time.sleep(0.05)
     finally:
+        stop.set()
+        spinner.join()
+        asker.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown()
     return fired
@@ -59,11 +94,14 @@ def test_a_users_timer_follows_the_run_and_its_replay(maglev_exe, install_dir, t
           "speed": {"profile": "constant", "kmh": 400}, "aero": {"cl": 0.6, "cth": 0.0},
           "controller": {"type": "pd", "kp": 1800, "kd": 200}}
     f = tmp_path / "st.yaml"
+    sc["plant"]["startup_timeout_s"] = 60.0
     f.write_text(yaml.safe_dump(sc))
     run = subprocess.Popen([maglev_exe, "run", str(f), "--out", str(tmp_path / "out"), "--json"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    fired = _watch(run)
+    asked = dict.fromkeys(RUN_NODES)
+    fired = _watch(run, ask=asked)
     stdout, stderr = run.communicate(timeout=60)
+    assert asked == RUN_NODES          # every node of the run on sim time, but the plant
     assert run.returncode == 0, stderr
     s = json.loads(stdout)
     assert s["sim_time_s"] == pytest.approx(DURATION_S) and s["wall_time_s"] > 1.5 * DURATION_S

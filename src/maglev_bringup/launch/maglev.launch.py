@@ -30,7 +30,8 @@ With a scenario the nodes get exactly the parameters ``maglev run`` gives them
 controllers composed into the plant's process (``maglev_bringup loop``, each node with its own
 section of a params file written to ``out_dir``, or a temporary folder without one) unless the
 scenario says ``controller: {process: own}``; and with ``out_dir`` the same ``summary.json`` is
-written when the plant ends (:func:`maglev_bringup.runner.finish_summary`). The launch shuts
+written when the plant has ended and the recorder closed its log
+(:func:`maglev_bringup.runner.finish_summary`). The launch shuts
 down when the plant process ends (its scenario finished, or it failed), like ``maglev run``.
 Every node but the plant gets ``use_sim_time`` (default true): whatever it schedules on ROS time
 follows the plant's ``/clock``.
@@ -148,8 +149,10 @@ def _write_params(f, sections: dict, ns: str):
 
 
 def _summary_writer(sc, path, out):
-    """What the plant's exit does with ``out_dir``: the run's summary.json, as maglev run writes
-    it (the prediction made now, before the run)."""
+    """The run's summary.json with ``out_dir``, as maglev run writes it (the prediction made now,
+    before the run): written when the plant has ended, and with a recorder once the recorder has
+    closed its log too (the launch stops it after the plant; its counts are final only then).
+    ``write(event)`` is called with each of those processes' exit."""
     import time
 
     from maglev_bringup import runner
@@ -158,26 +161,32 @@ def _summary_writer(sc, path, out):
     params = load_vehicle_params(resolve_vehicle_file(sc, path) or None)
     prediction = runner.run_prediction(sc, params)
     t0 = time.monotonic()
+    state = {"plant": None, "waiting": {"plant", "recorder"} if sc.record else {"plant"}}
 
-    def write(returncode):
+    def write(name, returncode):
+        if name == "plant":
+            state["plant"] = returncode
+        state["waiting"].discard(name)
+        if state["waiting"]:
+            return None
         summary, err = runner.finish_summary(sc, params, out, prediction, time.monotonic() - t0,
-                                             False, returncode, dict(os.environ))
+                                             False, state["plant"], dict(os.environ))
         print(f"maglev launch: {out / 'summary.json'}" + (f" ({err})" if err else ""), flush=True)
         return summary
     return write
 
 
 def _on_exit(name, summary=None):
-    """The plant ending (scenario done, or an error) ends the launch, after writing summary.json
-    when there is an ``out_dir``."""
-    if name != "plant":
+    """The plant ending (scenario done, or an error) ends the launch; with an ``out_dir`` the
+    plant's and the recorder's exits write summary.json (once both are in)."""
+    if name not in ("plant", "recorder"):
         return {}
     if summary is None:
-        return {"on_exit": [Shutdown(reason="the maglev plant ended")]}
+        return {"on_exit": [Shutdown(reason="the maglev plant ended")]} if name == "plant" else {}
 
     def on_exit(event, context):
-        summary(event.returncode)
-        return [Shutdown(reason="the maglev plant ended")]
+        summary(name, event.returncode)
+        return [Shutdown(reason="the maglev plant ended")] if name == "plant" else []
     return {"on_exit": on_exit}
 
 

@@ -154,6 +154,12 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     if run_id:
         for _, _, params in nodes.values():
             params["run_id"] = run_id
+    # every node but the plant (which makes /clock) keeps ROS time on the run's sim time: what it
+    # schedules on ROS time follows /clock (maglev_interfaces.ros_node.SimClock: from the gaps
+    # stamps, no /clock callback per step)
+    for name, (_, _, params) in nodes.items():
+        if name != "plant":
+            params["use_sim_time"] = True
     return nodes
 
 

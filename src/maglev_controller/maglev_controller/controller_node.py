@@ -61,7 +61,7 @@ from maglev_interfaces import contract, handover, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
-from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
+from maglev_interfaces.ros_node import (Rejects, SimClock, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
 from maglev_controller.controller_params import COMPOSED, CONTROLLER, frame_node_name, table_for
@@ -78,6 +78,7 @@ class ControllerNode(LifecycleNode):
                  frame: int = CONTROLLER.default("frame"), car: int = CONTROLLER.default("car"),
                  n_cars: int = CONTROLLER.default("n_cars")):
         super().__init__(node_name or f"maglev_{law_kind}")
+        self.sim_clock = SimClock(self)     # use_sim_time: the ROS clock follows the gaps stamps
         self._guard_change_state()
         self.table = table_for(law_kind)
         # a composed process gives each node its frame (and car) as the default (a params file
@@ -125,10 +126,11 @@ class ControllerNode(LifecycleNode):
                           handover.seconds_to_ns(P["active_until_s"]) if P["active_until_s"] else None)
         self.seen_ns = None               # the latest gaps stamp offered (answered or not)
         self.create_timer(1.0, self._diagnostics)
-        self._publish_gains()
         if P["autostart"]:
             self.trigger_configure()
-            self.trigger_activate()
+            self.trigger_activate()         # declares the gains, active
+        else:
+            self._publish_gains()           # declared inactive until activated
 
     # ---- lifecycle ------------------------------------------------------
     def _guard_change_state(self):
@@ -412,6 +414,7 @@ class ControllerIO:
         known_ff = self._known_feedforward(ns, inputs.events(idx)[0]) if self.known_events else None
         for c in self.controllers:
             c.answer(ns, pos, vel, key, self._load, self._eq, known_ff)
+            c.sim_clock.advance(ns)
         for inp in inputs.cars:
             if len(inp.t) > 2 * self.KEEP_LOADS:
                 inp.forget_before(len(inp.t) - self.KEEP_LOADS)

@@ -144,6 +144,51 @@ class ServiceThread:
             self.error = self.error or exc
 
 
+class SimClock:
+    """``use_sim_time`` for a node on the 1 kHz path: its ROS clock is set from the sim time its
+    data path reads anyway (the gaps stamps: the plant publishes ``/clock`` with the same stamp
+    each step, and a replay republishes both), instead of from rclpy's ``/clock`` subscription,
+    a Python callback for every step (with every node on sim time that halved the loop's
+    real-time factor, 1.0 to 0.5). The clock moves in steps of ``resolution_s`` of sim time (a
+    time override wakes the node's executor for its timers; every step at 1 kHz cost the loop
+    15 %), as a replay's 100 Hz ``/clock`` does: a timer on ROS time fires within that of its
+    time. With ``use_sim_time`` false it does nothing."""
+
+    #: how finely the node's ROS clock follows the sim time (s)
+    RESOLUTION_S = 0.01
+
+    def __init__(self, node, resolution_s: float = RESOLUTION_S):
+        self._ts = getattr(node, "_time_source", None)
+        self._node = node
+        self._last = -1
+        self._step = int(round(resolution_s * 1e9))
+        if self._ts is None:
+            return
+        # the time source keeps its parameter callback (use_sim_time set at run time still
+        # switches the clock), but never subscribes /clock itself
+        self._ts._subscribe_to_clock_topic = lambda: None
+        sub = self._ts._clock_sub
+        if sub is not None:
+            self._ts._clock_sub = None
+            node.destroy_subscription(sub)
+
+    @property
+    def active(self) -> bool:
+        return self._ts is not None and self._ts.ros_time_is_active
+
+    def advance(self, ns: int):
+        """The sim time reached (ns): the node's ROS clock reads it from now on."""
+        if ns is None or ns < self._last + self._step or not self.active:
+            return
+        from rclpy.time import Time
+        from rclpy.clock_type import ClockType
+        self._last = ns
+        t = Time(nanoseconds=int(ns), clock_type=ClockType.ROS_TIME)
+        self._ts._last_time_set = t
+        for clock in self._ts._associated_clocks:
+            clock.set_ros_time_override(t)
+
+
 #: the name suffixes of the data-path companion nodes (:func:`io_node`): a graph endpoint of
 #: ``maglev_monitor_io`` belongs to the participant ``maglev_monitor``
 COMPANION_SUFFIXES = ("_group_io", "_io")

@@ -23,6 +23,7 @@ Parameters: :data:`maglev_monitor.live_view_params.LIVE_VIEW`.
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import time
 
@@ -34,8 +35,8 @@ from maglev_interfaces import contract, identity
 from maglev_interfaces.codecs import set_stamp
 from maglev_interfaces.msg_types import message_class
 from maglev_interfaces.qos import qos_for
-from maglev_interfaces.ros_node import (Rejects, declare_table, diagnostic_status, io_node, run_node,
-                                        stop_requested)
+from maglev_interfaces.ros_node import (Rejects, SimClock, declare_table, diagnostic_status, io_node,
+                                        run_node, stop_requested)
 from maglev_interfaces.wait import WaitLoop
 
 from .live_view import LiveView, LiveViewError
@@ -60,6 +61,7 @@ class _Served:
 class LiveViewNode(Node):
     def __init__(self):
         super().__init__("maglev_live_view")
+        self.sim_clock = SimClock(self)     # use_sim_time: the ROS clock follows the gaps stamps
         P = declare_table(self, LIVE_VIEW)
         try:
             self.fixed_run = identity.check_run_id(P["run_id"])
@@ -77,6 +79,9 @@ class LiveViewNode(Node):
         self.served = {}
         self._by_ptr = {}
         self._loop_name = self.resolve_topic_name(contract.local(contract.LOOP))
+        self._gaps_name = self.resolve_topic_name(contract.local(contract.car_topic(
+            contract.GAPS, contract.cars_of(P["n_cars"])[0])))
+        self.last_gaps_ns = None
         for topic, type_name in contract.all_topics(P["n_cars"]).items():
             name = self.resolve_topic_name(contract.local(topic))
             if name in self.served or topic == contract.PROGRESS:
@@ -125,6 +130,9 @@ class LiveViewNode(Node):
                 continue
             self.view.forward(s.topic, data, info.get("received_timestamp") or time.time_ns())
             s.count += 1
+            if s.topic == self._gaps_name and len(data) >= 12:
+                sec, nsec = struct.unpack_from("<iI", data, 4)
+                self.last_gaps_ns = sec * 1_000_000_000 + nsec
             n += 1
 
     # ---- what it says ----------------------------------------------------------
@@ -175,6 +183,7 @@ class LiveViewNode(Node):
                 s = self._by_ptr.get(ptr)
                 if s is not None:
                     self._take(s)
+            self.sim_clock.advance(self.last_gaps_ns)
             self._diagnostics()
             if ready and self.batch_period > 0:
                 time.sleep(self.batch_period)    # take in batches: one wake-up per period

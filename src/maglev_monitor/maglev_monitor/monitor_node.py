@@ -54,7 +54,7 @@ from maglev_interfaces import contract, handover, identity, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
-from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
+from maglev_interfaces.ros_node import (Rejects, SimClock, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, run_node)
 from maglev_interfaces.wait import Batcher, WaitLoop, take_all, take_raw
 
@@ -73,6 +73,7 @@ GAIN_LIMIT = 1.0e9
 class MonitorNode(Node):
     def __init__(self):
         super().__init__("maglev_monitor")
+        self.sim_clock = SimClock(self)     # use_sim_time: the ROS clock follows the gaps stamps
         P = declare_table(self, MONITOR)
         self._core_options = dict(update_rate_hz=P["update_rate_hz"], warn_margin_kmh=P["warn_margin_kmh"],
                                   window_s=P["window_s"], past_boundary=P["past_boundary"])
@@ -445,6 +446,7 @@ class MonitorNode(Node):
             ready = self.loop.wait(0.1)
             if ready:
                 self._drain(ready)
+                self.sim_clock.advance(self.sim_ns)
             # sim time only from the gaps stamps (a gain change is shown at once by the core);
             # while no gaps flow (no plant yet, a paused log) sim time stands still, and an input
             # that changed is shown at once rather than held back by the sim-time rate limit

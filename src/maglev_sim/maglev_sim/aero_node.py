@@ -43,7 +43,7 @@ from maglev_core.speed import speed_profile
 from maglev_interfaces import contract, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
 from maglev_interfaces.qos import qos_for
-from maglev_interfaces.ros_node import Rejects, declare_table, diagnostic_status, io_node, run_node
+from maglev_interfaces.ros_node import Rejects, SimClock, declare_table, diagnostic_status, io_node, run_node
 from maglev_interfaces.wait import Batcher, WaitLoop, take_raw
 from maglev_sim.aero_params import AERO
 
@@ -51,6 +51,7 @@ from maglev_sim.aero_params import AERO
 class AeroNode(Node):
     def __init__(self):
         super().__init__("maglev_aero")
+        self.sim_clock = SimClock(self)     # use_sim_time: the ROS clock follows the gaps stamps
         P = declare_table(self, AERO)
         if len(P["table_t_s"]) != len(P["table_kmh"]):
             raise MaglevError(f"parameters table_t_s and table_kmh: lengths differ "
@@ -207,6 +208,7 @@ class AeroNode(Node):
             if last is None:
                 continue
             self.last_clock_ns = last
+            self.sim_clock.advance(last)       # use_sim_time: the ROS clock follows the gaps
             self.publish_until(last)
             self.batch.nap(last * 1e-9)
 

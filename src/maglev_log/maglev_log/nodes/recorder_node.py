@@ -66,8 +66,8 @@ from maglev_interfaces import lockstep
 from maglev_interfaces.codecs import set_stamp
 from maglev_interfaces.msg_types import UnknownType, message_class
 from maglev_interfaces.qos import is_keep_all, policy_names, profile, qos_for
-from maglev_interfaces.ros_node import (Rejects, declare_table, diagnostic_status, io_node, run_node,
-                                        stop_requested)
+from maglev_interfaces.ros_node import (Rejects, SimClock, declare_table, diagnostic_status, io_node,
+                                        run_node, stop_requested)
 from maglev_interfaces.wait import Batcher, WaitLoop
 from maglev_log.nodes.recorder_params import RECORDER
 from maglev_core.errors import MaglevError
@@ -123,6 +123,7 @@ class _Topic:
 class RecorderNode(Node):
     def __init__(self):
         super().__init__("maglev_recorder")
+        self.sim_clock = SimClock(self)     # use_sim_time: the ROS clock follows the gaps stamps
         P = declare_table(self, RECORDER)
         out = P["output"]
         if not out or out.endswith("/"):      # "" or "DIR/": a new bag named by the date-time
@@ -453,6 +454,9 @@ class RecorderNode(Node):
                         self._take(t, batch)
                 self._write(batch)
                 self._ack(force=False)
+                gaps = self.topics.get(self._gaps_name)
+                if gaps is not None:
+                    self.sim_clock.advance(gaps.last_stamp)
             elif self.ack.acked_ns >= 0:
                 self._ack(force=True)       # idle: whatever was taken is acknowledged
             now = time.monotonic()
