@@ -68,6 +68,7 @@ def test_a_foxglove_client_decodes_what_is_forwarded(tmp_path):
     try:
         view.add_topic(contract.GAPS, contract.TYPES[contract.GAPS])
         view.add_topic(contract.CURRENTS, contract.TYPES[contract.CURRENTS])
+        view.start()
         assert view.url.startswith("ws://127.0.0.1:") and view.port > 0
         p = _client(view.url, [contract.GAPS], tmp_path / "c", until=500)
         _wait_viewers(view, 1, contract.GAPS)
@@ -96,6 +97,7 @@ def test_a_stalled_viewer_overflows_alone(tmp_path):
     view = LiveView(port=0, viewer_backlog=1024)
     try:
         view.add_topic(contract.GAPS, contract.TYPES[contract.GAPS])
+        view.start()
         stalled = _client(view.url, [contract.GAPS], tmp_path / "stalled")
         _wait_viewers(view, 1, contract.GAPS)
         os.kill(stalled.pid, signal.SIGSTOP)
@@ -122,4 +124,4 @@ def test_a_port_in_use_is_named():
         s.listen()
         port = s.getsockname()[1]
         with pytest.raises(LiveViewError, match=f"127.0.0.1:{port}"):
-            LiveView(port=port)
+            LiveView(port=port).start()

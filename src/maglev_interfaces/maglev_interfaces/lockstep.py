@@ -48,8 +48,13 @@ AERO_LEAD_PERIODS = contract.AERO_LEAD_PERIODS
 PACE_SLACK_S = 0.005
 #: step 0 waits until what the graph shows of the step's streams has not changed for this long
 #: (wall s): one participant's endpoints are discovered one by one, and a subscription not yet
-#: listed is one nobody waits for (a recorder missing a train's first steps of some frames)
-GRAPH_SETTLE_S = 0.3
+#: listed is one nobody waits for (a recorder missing a train's first steps of some frames).
+#: It also covers the reader's side of a match, which the graph does not show: a writer that has
+#: matched the recorder's reader can publish before that reader has matched it, and a volatile
+#: reader then never gets those samples (0.3 s was too short once the frame nodes, being
+#: lifecycle nodes, had five services more each: a recorder missed a frame's first 30 steps
+#: under a loaded CI)
+GRAPH_SETTLE_S = 1.0
 
 
 class StepTimeout(MaglevError, RuntimeError):

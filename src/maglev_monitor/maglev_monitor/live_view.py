@@ -107,7 +107,8 @@ class _Viewers:
 
 
 class LiveView:
-    """A Foxglove WebSocket server with one ``cdr`` channel per topic.
+    """A Foxglove WebSocket server with one ``cdr`` channel per topic: :meth:`add_topic` each,
+    then :meth:`start`.
 
     Parameters
     ----------
@@ -132,17 +133,23 @@ class LiveView:
         self.overflows = _install_overflow_counter()
         self.viewers = _Viewers()
         self.context = foxglove.Context()
-        try:
-            self.server = foxglove.start_server(name=name, host=host, port=int(port),
-                                                server_listener=self.viewers,
-                                                message_backlog_size=int(viewer_backlog),
-                                                context=self.context)
-        except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
-            raise LiveViewError(f"cannot serve Foxglove on {host}:{port}: {exc}") from None
+        self._server_args = dict(name=name, host=host, port=int(port), server_listener=self.viewers,
+                                 message_backlog_size=int(viewer_backlog), context=self.context)
+        self.server = None
         self.host = host
-        self.port = int(self.server.port)
+        self.port = int(port)
         self.channels = {}            # topic -> (foxglove.Channel, type name)
         self.forwarded = {}           # topic -> messages handed to the SDK
+
+    def start(self):
+        """Listen: after the channels are added (a viewer that connects while they are being
+        made can be advertised one it cannot subscribe to yet: the SDK refuses it as unknown)."""
+        try:
+            self.server = self._fg.start_server(**self._server_args)
+        except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
+            raise LiveViewError(f"cannot serve Foxglove on {self.host}:{self.port}: {exc}") from None
+        self.port = int(self.server.port)
+        return self
 
     def add_topic(self, topic: str, type_name: str, definition: str | None = None):
         """Serve ``topic`` (``pkg/msg/Type``); ``definition`` its complete ``ros2msg`` text
@@ -182,7 +189,8 @@ class LiveView:
 
     def close(self):
         try:
-            self.server.stop()
+            if self.server is not None:
+                self.server.stop()
         finally:
             for ch, _ in self.channels.values():
                 ch.close()

@@ -93,6 +93,7 @@ class LiveViewNode(Node):
             s.sub = self.io.create_subscription(s.cls, name, lambda m: None, qos, raw=True)
             self.served[name] = s
             self._by_ptr[s.sub.handle.pointer] = s
+        self.view.start()           # every channel is there before a viewer can connect
         self.loop = WaitLoop(self.io, [s.sub for s in self.served.values()])
         self._last_diag = -math.inf
         self.get_logger().info(f"serving {len(self.served)} topics to Foxglove at {self.view.url}")

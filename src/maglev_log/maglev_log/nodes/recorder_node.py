@@ -364,9 +364,12 @@ class RecorderNode(Node):
             batch.append((recv, n, t, data, info.get("source_timestamp") or recv, seq))
             n += 1
             if t.stamped:
-                if seq > t.last_seq + 1 and t.last_seq and t.sub.get_publisher_count() == 1:
-                    t.lost += seq - t.last_seq - 1      # a hole in the one publisher's sequence
-                    self.get_logger().error(f"lost {seq - t.last_seq - 1} messages on {t.name}",
+                if seq > t.last_seq + 1 and t.sub.get_publisher_count() == 1:
+                    # a hole in the one publisher's sequence; before its first sample taken: what it
+                    # published before this reader had matched it (writers number from 1)
+                    t.lost += seq - t.last_seq - 1
+                    self.get_logger().error(f"lost {seq - t.last_seq - 1} messages on {t.name}"
+                                            + ("" if t.last_seq else " (published before the recorder matched it)"),
                                             throttle_duration_sec=1.0)
                 if seq > t.last_seq:
                     t.last_seq = seq
