@@ -28,7 +28,8 @@ the gaps, the currents and each frame's voltages) after every batch, and a plant
 with ``ack_from: [maglev_recorder]`` never runs more than ``ack_window_steps`` ahead of
 it: a recorder that is paused (SIGSTOP, a slow disk) pauses the loop and loses nothing.
 Loss that still happens (a publisher's sequence numbers jump on a topic with one
-publisher) is counted per topic (``lost``) in ``/diagnostics`` and the stats file.
+publisher, or its first sample taken is numbered above 1: what it published before this reader
+had matched it) is counted per topic (``lost``) in ``/diagnostics`` and the stats file.
 
 The open chunk is completed and handed to the OS every ``flush_period_s``
 (1 s) of wall time, or sooner when it holds ``chunk_size_bytes``: after a
