@@ -60,6 +60,17 @@ def test_none_or_two_covering_is_a_problem_naming_them():
     assert r.forget(2, {"/theirs"}) == ["/ours"] and r.driver(2, 4 * S).node == "/theirs"
 
 
+def test_the_monitors_choice_and_the_next_edge():
+    """latest: the covering declaration, else the one that starts latest (a frame between two
+    drivers is read by the incoming one); next_edge: the first window edge after t."""
+    r = Roster()
+    r.add(2, _decl("/ours", 0.0, 2.0))
+    r.add(2, _decl("/theirs", 3.0))
+    assert r.latest(2, S).node == "/ours" and r.latest(2, int(2.5 * S)).node == "/theirs"
+    assert r.latest(1, 0) is None
+    assert (r.next_edge(0), r.next_edge(2 * S), r.next_edge(3 * S)) == (2 * S, 3 * S, None)
+
+
 def test_a_declaration_equal_to_the_last_changes_nothing():
     r = Roster()
     assert r.add(1, _decl("/a")) and not r.add(1, _decl("/a"))

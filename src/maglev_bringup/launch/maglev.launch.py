@@ -110,7 +110,7 @@ def _scenario_nodes(context, path, ns, sim_time):
         from maglev_bringup.run_output import prepare_output
         prepare_output(Path(out), sc.record)      # refuses, naming it, what another program wrote
         summary = _summary_writer(sc, path, Path(out))
-    from maglev_bringup.system import composed_controllers, composed_loop
+    from maglev_bringup.system import composed_controllers, composed_loop, params_file_text
     nodes = []
     from maglev_interfaces.identity import new_run_id
     run_id = new_run_id()        # this launch's run: every node follows its messages only
@@ -130,7 +130,7 @@ def _scenario_nodes(context, path, ns, sim_time):
                 import tempfile
                 files = Path(tempfile.mkdtemp(prefix="maglev_launch_"))
             f = files / f"{name}.params.yaml"
-            _write_params(f, sections, ns)
+            f.write_text(params_file_text(sections, ns, full_names=True))
             nodes.append(Node(package=pkg, executable=exe, namespace=ns, parameters=[str(f)],
                               output="screen", **_on_exit(name, summary)))
             continue
@@ -138,14 +138,6 @@ def _scenario_nodes(context, path, ns, sim_time):
         nodes.append(Node(package=pkg, executable=exe, name=node_name, namespace=ns,
                           parameters=[{**params, **extra}], output="screen", **_on_exit(name, summary)))
     return nodes
-
-
-def _write_params(f, sections: dict, ns: str):
-    """A ROS params file: one section per node, keyed by its fully qualified name."""
-    import yaml
-    prefix = "/" + ns.strip("/") if ns.strip("/") else ""
-    f.write_text(yaml.safe_dump({f"{prefix}/{n}": {"ros__parameters": p} for n, p in sections.items()},
-                                sort_keys=False))
 
 
 def _summary_writer(sc, path, out):

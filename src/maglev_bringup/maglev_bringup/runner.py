@@ -117,10 +117,9 @@ def realtime_available(priority: int) -> bool:
 def _ros_args(node_name, params: dict, out: Path, file_name=None) -> list:
     """``--ros-args`` naming the node and loading its parameters from a file in ``out``;
     ``node_name`` None: ``params`` maps several node names (one process) to their parameters."""
-    import yaml
+    from maglev_bringup.system import params_file_text
     f = out / f"{node_name or file_name}.params.yaml"
-    sections = {node_name: params} if node_name else params
-    f.write_text(yaml.safe_dump({n: {"ros__parameters": p} for n, p in sections.items()}, sort_keys=False))
+    f.write_text(params_file_text({node_name: params} if node_name else params))
     remap = ["-r", f"__node:={node_name}"] if node_name else []
     return ["--ros-args", *remap, "--params-file", str(f)]
 

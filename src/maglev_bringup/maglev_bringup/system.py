@@ -163,6 +163,17 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     return nodes
 
 
+def params_file_text(sections: dict, namespace: str = "", full_names: bool = False) -> str:
+    """A ROS params file (YAML): one ``ros__parameters`` section per node of ``sections`` (node
+    name -> parameters), keyed by the node's name, or with ``full_names`` by its fully qualified
+    name in ``namespace``. What ``maglev run`` and the launch file give a process of nodes."""
+    import yaml
+    ns = namespace.strip("/")
+    prefix = f"/{ns}/" if ns else ("/" if full_names else "")
+    return yaml.safe_dump({f"{prefix}{n}": {"ros__parameters": p} for n, p in sections.items()},
+                          sort_keys=False)
+
+
 def composed_controllers(nodes: dict) -> dict:
     """``maglev run``'s process table: the four controller nodes of ``nodes`` (from
     :func:`node_parameters`) hosted by one ``controllers`` process (one wake-up per step instead

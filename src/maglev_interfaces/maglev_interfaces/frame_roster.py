@@ -89,9 +89,8 @@ class FrameRoster:
             return out
         self._problem_since = None
         self._dirty = False
-        edges = [e for ds in self.roster.by_slot.values() for d in ds.values()
-                 for e in (d.active_from_ns, d.active_until_ns) if e is not None and e > t_ns]
-        self._next_edge = min(edges, default=1 << 62)
+        edge = self.roster.next_edge(t_ns)
+        self._next_edge = 1 << 62 if edge is None else edge
         return []
 
     def _forget_gone(self, out):

@@ -123,6 +123,20 @@ class Roster:
         c = self.covering(slot, t_ns)
         return c[0] if len(c) == 1 else None
 
+    def latest(self, slot, t_ns: int):
+        """The declaration to read frame ``slot`` by at ``t_ns`` (a monitor's): the one covering
+        it, else (none or several) the one that starts latest; None when nobody declared it."""
+        decls = list(self.by_slot.get(slot, {}).values())
+        pool = [d for d in decls if d.covers(t_ns)] or decls
+        return max(pool, key=lambda d: d.active_from_ns) if pool else None
+
+    def next_edge(self, t_ns: int) -> int | None:
+        """The first window edge of any declaration after ``t_ns`` (None: none): until then what
+        :meth:`problem`, :meth:`driver` and :meth:`latest` say does not change."""
+        edges = [e for ds in self.by_slot.values() for d in ds.values()
+                 for e in (d.active_from_ns, d.active_until_ns) if e is not None and e > t_ns]
+        return min(edges, default=None)
+
     def problem(self, slot, t_ns: int) -> str | None:
         """Why frame ``slot``'s voltages of the step stamped ``t_ns`` cannot be taken (None: they
         can): no declared controller covers it, or more than one does. A slot without any

@@ -203,13 +203,8 @@ class MonitorNode(Node):
         if not self._decl_dirty and t_ns < self._decl_next_edge:
             return
         changed = False
-        edges = []
-        for key, decls in self.declarations.by_slot.items():
-            covering = [d for d in decls.values() if d.covers(t_ns)]
-            pool = covering or list(decls.values())
-            d = max(pool, key=lambda x: x.active_from_ns)
-            edges += [e for x in decls.values() for e in (x.active_from_ns, x.active_until_ns)
-                      if e is not None and e > t_ns]
+        for key in self.declarations.by_slot:
+            d = self.declarations.latest(key, t_ns)
             value = self._decl_values[(key, d.node)]
             if self.declared.get(key) != value:
                 self.declared[key] = value
@@ -220,7 +215,8 @@ class MonitorNode(Node):
                 self.get_logger().info(f"frame {key[1]}: now {d.node}'s declaration (t = {t_ns * 1e-9:.6f} s)")
             self.drivers[key] = d.node
         self._decl_dirty = False
-        self._decl_next_edge = min(edges, default=1 << 62)
+        edge = self.declarations.next_edge(t_ns)
+        self._decl_next_edge = 1 << 62 if edge is None else edge
         if changed:
             self._apply_loop()
 
