@@ -11,7 +11,6 @@ definitions name dependencies ``MSG: std_msgs/msg/Header`` (this project's old f
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 from pathlib import Path
@@ -23,6 +22,7 @@ import yaml
 from maglev_interfaces import cdr
 from maglev_interfaces import contract
 from maglev_log import mcap_log
+from foxglove_npm import node_with
 
 FOXGLOVE = Path(__file__).resolve().parent / "foxglove"
 PINNED = {"@mcap/core": "2.2.2", "@mcap/support": "1.1.0", "@foxglove/rosmsg": "5.0.5",
@@ -37,12 +37,7 @@ MAX_PADDING = 7
 def foxglove_decode(path, sample_topics=(), expect_ok=True) -> dict:
     """Run decode.mjs on ``path``: per topic the message count, how many decoded, the first
     error, the first and last decoded message (and every one of ``sample_topics``)."""
-    node = shutil.which("node")
-    missing = [p for p in PINNED if not (FOXGLOVE / "node_modules" / p / "package.json").is_file()]
-    if node is None or missing:
-        pytest.fail(f"the Foxglove reader check needs node and the npm packages of {FOXGLOVE / 'package.json'}"
-                    f" ({'node not on PATH' if node is None else 'missing: ' + ', '.join(missing)}): "
-                    "run `make setup`", pytrace=False)
+    node = node_with(PINNED, "the Foxglove reader check")
     p = subprocess.run([node, str(FOXGLOVE / "decode.mjs"), str(path), *sample_topics],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode in (0, 1), p.stderr

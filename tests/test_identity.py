@@ -97,6 +97,24 @@ def test_identity_of_each_contract_type():
     assert identity.parse_ack_frame("maglev_recorder") == ("maglev_recorder", "")
 
 
+def test_the_run_filter_follows_the_declared_run_unless_fixed():
+    """RunFilter (the recorder's and the live view's): everything before a declaration, then only
+    the declared run (a framed type by its frame_id bytes, others by their identity); a fixed run
+    ignores another run's declaration."""
+    js = lambda run: cdr.encode_joint_state(5, ["f1m1"], [0.01], frame_id=run)     # noqa: E731
+    loop = lambda run: cdr.encode_string('{"run": "%s"}' % run)                     # noqa: E731
+    f = identity.RunFilter()
+    assert f.run is None and f.ours("sensor_msgs/msg/JointState", js("a"))
+    assert f.ours("std_msgs/msg/String", loop("r1"), is_loop=True) and f.run == "r1"
+    assert f.ours("sensor_msgs/msg/JointState", js("r1")) and not f.ours("sensor_msgs/msg/JointState", js("r2"))
+    assert not f.ours("sensor_msgs/msg/JointState", js("r11"))          # a longer name is another run
+    assert f.ours("rosgraph_msgs/msg/Clock", cdr.encode_clock(5))       # no identity: taken
+    assert not f.ours("std_msgs/msg/String", cdr.encode_string('{"run": "r2"}'))
+    fixed = identity.RunFilter("r1")
+    assert not fixed.ours("std_msgs/msg/String", loop("r2"), is_loop=True) and fixed.run == "r1"
+    assert fixed.follow("r1") is False
+
+
 @pytest.mark.parametrize("bad", ["a b", "x" * 65, "run/1", "ü"])
 def test_run_ids_are_checked(bad):
     with pytest.raises(ValueError, match="run identity"):

@@ -11,7 +11,6 @@
 """
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from foxglove_npm import node_with
 from maglev_interfaces import contract
 from maglev_interfaces.codecs import JointStateCodec
 from maglev_monitor.live_view import LiveView, LiveViewError
@@ -29,10 +29,8 @@ FOXGLOVE = Path(__file__).resolve().parent / "foxglove"
 
 
 def _client(url, topics, log: Path, until=None):
-    node = shutil.which("node")
-    if node is None or not (FOXGLOVE / "node_modules" / "@foxglove" / "ws-protocol").is_dir():
-        pytest.fail("the live view check needs node and tests/foxglove's npm packages: run `make setup`",
-                    pytrace=False)
+    node = node_with(["@foxglove/ws-protocol", "@foxglove/rosmsg", "@foxglove/rosmsg2-serialization", "ws"],
+                     "the live view check")
     extra = ["--until", str(until)] if until else []
     return subprocess.Popen([node, str(FOXGLOVE / "live_client.mjs"), *extra, url, *topics],
                             stdout=open(log.with_suffix(".json"), "w"), stderr=open(log.with_suffix(".err"), "w"))

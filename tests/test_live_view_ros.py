@@ -17,7 +17,6 @@ What is checked:
 """
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -28,6 +27,7 @@ import numpy as np
 import pytest
 import yaml
 
+from foxglove_npm import node_with
 from maglev_interfaces import contract
 from maglev_sim.history import read_history
 
@@ -45,13 +45,7 @@ def maglev_exe(install_dir):
 
 
 def _node():
-    node = shutil.which("node")
-    missing = [p for p in PINNED if not (FOXGLOVE / "node_modules" / p / "package.json").is_file()]
-    if node is None or missing:
-        pytest.fail(f"the live view check needs node and the npm packages of {FOXGLOVE / 'package.json'}"
-                    f" ({'node not on PATH' if node is None else 'missing: ' + ', '.join(missing)}): "
-                    "run `make setup`", pytrace=False)
-    return node
+    return node_with(PINNED, "the live view check")
 
 
 def _free_port() -> int:

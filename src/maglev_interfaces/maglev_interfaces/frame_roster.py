@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 from maglev_interfaces import contract
-from maglev_interfaces.handover import DeclarationError, Roster, parse_declaration
+from maglev_interfaces.handover import DeclarationError, Roster, parse_declaration, slot_name
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.wait import take_all
 
@@ -118,3 +118,10 @@ class FrameRoster:
     def drivers(self) -> dict:
         """Slot -> the node that drove it at the last step checked (None: undeclared)."""
         return dict(self._driver)
+
+    def account(self) -> dict:
+        """What a run's history says of it: ``frame_drivers`` (frame -> the node that drove it
+        at the end) and ``handovers`` (each change), frames named ``frame2`` (a train's
+        ``car1/frame2``)."""
+        return {"frame_drivers": {slot_name(k): v for k, v in self._driver.items()},
+                "handovers": [{**h, "slot": slot_name(h["slot"])} for h in self.handovers]}

@@ -50,6 +50,12 @@ class Declaration:
         return f"{self.node} ({self.state}, from {self.active_from_ns * 1e-9:.6g} s, until {end})"
 
 
+def slot_name(slot) -> str:
+    """A frame's name in a run's account: slot ``2`` (the lone car) ``frame2``, slot ``(1, 2)``
+    (car 1 of a train) ``car1/frame2``."""
+    return f"frame{slot}" if isinstance(slot, int) else f"car{slot[0]}/frame{slot[1]}"
+
+
 def seconds_to_ns(t_s: float) -> int:
     return int(round(float(t_s) * 1e9))
 

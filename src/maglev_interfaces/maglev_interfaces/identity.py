@@ -100,3 +100,47 @@ def identity_of(type_name: str, raw: bytes):
     except (cdr.CdrError, ValueError, IndexError, UnicodeDecodeError):
         return None
     return None
+
+
+#: the types whose ``header.frame_id`` is the run identity (a byte comparison tells them apart)
+FRAMED_TYPES = ("sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped",
+                "geometry_msgs/msg/TwistStamped", "diagnostic_msgs/msg/DiagnosticArray")
+
+
+class RunFilter:
+    """Which run's messages a consumer of raw CDR takes (the recorder, the live view): the run
+    ``fixed`` (a ``run_id`` parameter), or else the one the latest ``/maglev/loop`` declaration
+    names (everything before the first declaration)."""
+
+    def __init__(self, fixed: str = ""):
+        self.fixed = fixed
+        self.run = None
+        self._block = None
+        self.follow(fixed or None)
+
+    def follow(self, run) -> bool:
+        """Take ``run``'s messages from now on; True when that is a change."""
+        changed = run != self.run
+        self.run = run
+        # a framed message's bytes 12.. (after encapsulation and stamp): its frame_id as CDR
+        raw = None if run is None else run.encode()
+        self._block = None if raw is None else (len(raw) + 1).to_bytes(4, "little") + raw + b"\0"
+        return changed
+
+    def ours(self, type_name: str, data, is_loop: bool = False, framed: bool | None = None) -> bool:
+        """Whether a message of ``type_name`` is this run's; a loop declaration (``is_loop``) of a
+        new run is followed unless the run is fixed. ``framed``: the type is one of FRAMED_TYPES
+        (given by a caller that knows it already)."""
+        if is_loop:
+            rid = identity_of(type_name, data)
+            if self.fixed:
+                return rid == self.fixed
+            if rid is not None and rid != self.run:
+                self.follow(rid)
+            return True
+        if self.run is None:
+            return True
+        if framed if framed is not None else type_name in FRAMED_TYPES:
+            return data[12:12 + len(self._block)] == self._block
+        rid = identity_of(type_name, data)
+        return rid is None or rid == self.run

@@ -46,7 +46,7 @@ STATUS_NAME = "maglev live view"
 
 
 class _Served:
-    __slots__ = ("topic", "type", "cls", "sub", "count", "last_seq", "missed", "identified", "sensor")
+    __slots__ = ("topic", "type", "cls", "sub", "count", "last_seq", "missed", "framed", "sensor")
 
     def __init__(self, topic, type_name, cls, sensor):
         self.topic, self.type, self.cls, self.sensor = topic, type_name, cls, sensor
@@ -54,8 +54,7 @@ class _Served:
         self.count = 0
         self.last_seq = 0
         self.missed = 0
-        # the types that say which run they belong to (maglev_interfaces.identity)
-        self.identified = type_name != "rosgraph_msgs/msg/Clock"
+        self.framed = type_name in identity.FRAMED_TYPES
 
 
 class LiveViewNode(Node):
@@ -64,10 +63,10 @@ class LiveViewNode(Node):
         self.sim_clock = SimClock(self)     # use_sim_time: the ROS clock follows the gaps stamps
         P = declare_table(self, LIVE_VIEW)
         try:
-            self.fixed_run = identity.check_run_id(P["run_id"])
+            # only this run's messages: the fixed one, else the one the plant declares
+            self.runs = identity.RunFilter(identity.check_run_id(P["run_id"]))
         except ValueError as exc:
             raise LiveViewError(str(exc)) from None
-        self.run = self.fixed_run or None
         self.batch_period = P["batch_period_s"]
         self.diag_period = P["diagnostics_period_s"]
         self.stats_file = P["stats_file"]
@@ -99,15 +98,9 @@ class LiveViewNode(Node):
         self.get_logger().info(f"serving {len(self.served)} topics to Foxglove at {self.view.url}")
         print(f"live_view: Foxglove WebSocket at {self.view.url}", flush=True)
 
-    # ---- the run served ------------------------------------------------------
-    def _ours(self, s: _Served, data) -> bool:
-        if not s.identified:
-            return True
-        rid = identity.identity_of(s.type, data)
-        if s.topic == self._loop_name and not self.fixed_run and rid:
-            self.run = rid          # the latest declared run is the one served
-            return True
-        return self.run is None or rid is None or rid == self.run
+    @property
+    def run(self):
+        return self.runs.run
 
     def _take(self, s: _Served) -> int:
         take = s.sub.handle.take_message
@@ -126,7 +119,7 @@ class LiveViewNode(Node):
                 s.missed += seq - s.last_seq - 1
             if seq > s.last_seq:
                 s.last_seq = seq
-            if not self._ours(s, data):
+            if not self.runs.ours(s.type, data, is_loop=s.topic == self._loop_name, framed=s.framed):
                 self.rejects.ignore(s.topic, "another run")
                 continue
             self.view.forward(s.topic, data, info.get("received_timestamp") or time.time_ns())

@@ -472,7 +472,7 @@ class MonitorNode(Node):
     def _driver_names(self) -> dict:
         """``frame{j}`` (a train's ``car{i}/frame{j}``) -> the node whose declaration the
         prediction uses now."""
-        return {(f"car{c}/frame{j}" if c else f"frame{j}"): n for (c, j), n in sorted(self.drivers.items())}
+        return {handover.slot_name((c, j) if c else j): n for (c, j), n in sorted(self.drivers.items())}
 
     def write_result(self):
         if not self.result_file:

@@ -51,6 +51,7 @@ from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declar
                                         unmatched)
 from maglev_interfaces.wait import take_all
 from maglev_sim.history import HistoryError, open_history
+from maglev_sim.neighbours import NeighbourWatch
 from maglev_sim.plant_params import PLANT
 
 from maglev_sim.exit_status import (EXIT_CONFIG, EXIT_DISK, EXIT_DIVERGED, EXIT_LOCKED,  # noqa: F401,E402
@@ -63,11 +64,6 @@ DIVERGED_GAP_M = 1.0
 #: its creation) before step 0: discovery on a loopback domain completes well within it, and a
 #: run's start-up with a monitor or recorder takes longer anyway
 NEIGHBOUR_SETTLE_S = 1.0
-
-
-def _slot_name(slot) -> str:
-    """A frame's name in the history: ``frame2``, of a train ``car1/frame2``."""
-    return f"frame{slot}" if isinstance(slot, int) else f"car{slot[0]}/frame{slot[1]}"
 
 
 class PlantError(MaglevError, RuntimeError):
@@ -178,6 +174,13 @@ class PlantNode(Node):
             extra_subscriptions=[*self.subs_aero, *self.subs_event, self.sub_speed], run=self.run_id,
             n_cars=self.n_cars)
         self.server.on_inputs = self._drain_aero
+
+        def graph_error():
+            self.server.graph_errors += 1
+        self.neighbour_watch = NeighbourWatch(
+            self, self.io, self.cars, on_graph_error=graph_error, period_s=self.diag_period,
+            publishes=[t for t, pub in ((contract.GUIDEWAY, self.pub_gw), (contract.CAR_BODY, self.pub_body))
+                       if pub is not None])
         # SIGINT/SIGTERM only set a flag (run_node(own_signals=True)): the loop ends between
         # two steps, so the history, the counts and what was published agree
         self.server.stop = stop_requested
@@ -199,8 +202,6 @@ class PlantNode(Node):
         self.c_gw = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=run)
         self.c_body = JointStateCodec(list(contract.CAR_BODY_NAMES), fields=("position", "velocity", "effort"),
                                       frame_id=run)
-        self.neighbours = {}       # topic -> nodes of another run publishing on this run's topics
-        self._next_watch = 0.0
         self.n_published = 0       # steps published (each: /clock, gaps, currents once)
         self.step = 0
         self.lock_since = None
@@ -325,55 +326,10 @@ class PlantNode(Node):
             self.plant.set_loads(self.loads)   # (the speed moves nothing else: a flat guideway)
         inp.forget_before(idx)
 
-    # ---- neighbours ----------------------------------------------------------
-    #: the topics only this run's plant publishes
-    OWN_TOPICS = (contract.CLOCK, contract.GAPS, contract.CURRENTS, contract.LOOP, contract.GUIDEWAY,
-                  contract.CAR_BODY)
-
-    def foreign_publishers(self) -> dict:
-        """Topic -> the nodes other than this plant that publish on a topic only the plant
-        publishes (another plant, another clock: a replay, a second run, a tool)."""
-        mine = {contract.CLOCK, contract.LOOP}
-        mine |= {contract.car_topic(t, i) for t in (contract.GAPS, contract.CURRENTS) for i in self.cars}
-        if self.pub_gw is not None:
-            mine.add(contract.GUIDEWAY)
-        if self.pub_body is not None:
-            mine.add(contract.CAR_BODY)
-        me = (self.get_namespace(), self.get_name())
-        out = {}
-        own = [t for t in self.OWN_TOPICS if t not in (contract.GAPS, contract.CURRENTS)]
-        own[1:1] = [contract.car_topic(t, i) for i in self.cars for t in (contract.GAPS, contract.CURRENTS)]
-        for topic in own:
-            try:
-                infos = self.io.get_publishers_info_by_topic(self.io.resolve_topic_name(contract.local(topic)))
-            except Exception:  # noqa: BLE001 - counted by the server's queries; never fatal here
-                self.server.graph_errors += 1
-                continue
-            # this plant has one publisher on each topic it publishes; any other endpoint is
-            # someone else's (another plant of the same name too: names are not unique on a domain)
-            others = [i for i in infos]
-            if topic in mine:
-                for n, i in enumerate(others):
-                    if (i.node_namespace, i.node_name) == me:
-                        del others[n]
-                        break
-            if others:
-                out[topic] = sorted({(i.node_namespace.rstrip("/") + "/" + i.node_name) for i in others})
-        return out
-
-    def watch_neighbours(self):
-        """Every diagnostics period: name the publishers of another run on this run's topics (their
-        messages carry another identity and are ignored by this run's nodes)."""
-        now = time.monotonic()
-        if now < self._next_watch:
-            return
-        self._next_watch = now + max(self.diag_period, 1.0)
-        for topic, nodes in self.foreign_publishers().items():
-            new = [n for n in nodes if n not in self.neighbours.get(topic, [])]
-            if new:
-                self.neighbours[topic] = sorted(set(self.neighbours.get(topic, [])) | set(new))
-                self.get_logger().warning(f"another publisher on {topic}: {', '.join(new)} "
-                                          f"({ros_domain()}); its messages are not this run's and are ignored")
+    @property
+    def neighbours(self) -> dict:
+        """Topic -> nodes of another run publishing on this run's topics (seen so far)."""
+        return self.neighbour_watch.found
 
     # ---- outputs ----------------------------------------------------------
     def publish_step(self, t_ns, new_step=True):
@@ -460,7 +416,7 @@ class PlantNode(Node):
             self.server.loop.wait(0.02)
             self.server.take_progress()
             self._drain_aero()
-            others = self.foreign_publishers()
+            others = self.neighbour_watch.foreign_publishers()
             if others and first_seen is None:
                 first_seen = time.monotonic()
             unnamed = any("_NODE_NAME_UNKNOWN_" in n for v in others.values() for n in v)
@@ -664,7 +620,7 @@ class PlantNode(Node):
             if not self.check_state():
                 break
             self._diagnostics()
-            self.watch_neighbours()
+            self.neighbour_watch.watch()
         t_ns = k * self.T_ns
         self._open_step(k, t_ns)
         self.apply_inputs(t_ns)
@@ -698,9 +654,7 @@ class PlantNode(Node):
                 "run_id": self.run_id, "ignored": self.rejects.ignored_dict(),
                 "ignored_total": self.rejects.ignored_total, "neighbours": self.neighbours,
                 "graph_query_errors": s.graph_errors,
-                # who drove each frame (the controllers' declarations), and every handover
-                "frame_drivers": {_slot_name(k): v for k, v in s.roster.drivers().items()},
-                "handovers": [{**h, "slot": _slot_name(h["slot"])} for h in s.roster.handovers],
+                **s.roster.account(),      # who drove each frame, and every handover
                 "acknowledged_s": {a: ns * 1e-9 for a, ns in s.acked.items()},
                 "real_time_factor_target": self.rtf_target,
                 "pace_lag_max_s": self.pace_lag_max_s, "pace_late_steps": self.pace_late_steps,

@@ -83,9 +83,6 @@ class RecorderError(MaglevError, ValueError):
     pass
 
 
-#: the types whose header.frame_id is the run identity
-_FRAMED = ("sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/TwistStamped",
-           "diagnostic_msgs/msg/DiagnosticArray")
 
 
 def _offered_profile(qos) -> dict:
@@ -118,7 +115,7 @@ class _Topic:
         self.stamped = qos_class == "sensor"
         self.contract = False     # a contract topic: only this run's messages are recorded
         # its run identity is the header's frame_id (a fast byte comparison)
-        self.framed = type_name in _FRAMED
+        self.framed = type_name in identity.FRAMED_TYPES
 
 
 class RecorderNode(Node):
@@ -151,8 +148,8 @@ class RecorderNode(Node):
             self.fixed_run = identity.check_run_id(P["run_id"])
         except ValueError as exc:
             raise RecorderError(str(exc)) from None
-        self.run = self.fixed_run or None   # the run recorded (None: everything, until declared)
-        self._frame_block = None
+        # the run recorded: the fixed one, else the declared one (everything, until declared)
+        self.runs = identity.RunFilter(self.fixed_run)
         self.ack = None           # created after the contract's subscriptions (below)
         self.io = io_node(self)
         self.rejects = Rejects(self.get_logger())
@@ -187,7 +184,8 @@ class RecorderNode(Node):
         # the acknowledgement publisher last: a plant that sees it on the graph has been told of
         # every subscription made before it (one participant's entities come in one message)
         self.ack = lockstep.Acknowledger(self, period_s=P["ack_period_s"], run=self.fixed_run)
-        self._set_run(self.run)
+        if self.run is not None:
+            self.ack.set_run(self.run)
         self._rebuild_loop()
         self._lower_main_thread()
         self.get_logger().info(f"recording to {self.writer.path} ({len(self.topics)} topics so far)")
@@ -256,29 +254,18 @@ class RecorderNode(Node):
         self._loop = WaitLoop(self.io, [t.sub for t in self.topics.values() if t.sub is not None])
 
     # ---- the run recorded ---------------------------------------------------
-    def _set_run(self, run):
-        self.run = run
-        self._frame_block = None if run is None else (
-            _struct.pack("<I", len(run.encode()) + 1) + run.encode() + b"\0")
-        if run is not None and self.ack is not None:
-            self.ack.set_run(run)
+    @property
+    def run(self):
+        """The run recorded (None: everything, until a declaration names one)."""
+        return self.runs.run
 
     def _ours(self, t: _Topic, data) -> bool:
         """Whether a contract topic's message is this run's (and follow a new declared run)."""
-        if t.name == self._loop_name:
-            rid = identity.identity_of(t.type, data)
-            if self.fixed_run:
-                return rid == self.fixed_run
-            if rid is not None and rid != self.run:
-                self._set_run(rid)
-            return True
-        if self.run is None:
-            return True
-        if t.framed:
-            fb = self._frame_block
-            return data[12:12 + len(fb)] == fb
-        rid = identity.identity_of(t.type, data)
-        return rid is None or rid == self.run
+        before = self.runs.run
+        ok = self.runs.ours(t.type, data, is_loop=t.name == self._loop_name, framed=t.framed)
+        if self.runs.run != before and self.ack is not None:
+            self.ack.set_run(self.runs.run)
+        return ok
 
     def _adapt(self):
         """A contract stream read RELIABLE whose publisher offers BEST_EFFORT (a controller may
