@@ -108,6 +108,16 @@ class _Services:
         self.rclpy.try_shutdown()
 
 
+def _end(p):
+    """Stop a helper process: SIGTERM, then SIGKILL if it has not gone in 10 s (a loaded host)."""
+    p.terminate()
+    try:
+        p.wait(10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait(10)
+
+
 def _wait_line(log: Path, prefix: str, proc, timeout_s=120.0) -> str:
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s:
@@ -144,8 +154,7 @@ def _swap_run(maglev_exe, tmp_path, name, kp, kd):
         if run is not None and run.poll() is None:
             run.kill()
         srv.close()
-        ext.terminate()
-        ext.wait(10)
+        _end(ext)
     return s
 
 
@@ -194,8 +203,7 @@ def test_two_controllers_for_one_step_stop_the_run(maglev_exe, tmp_path):
     try:
         code, stdout, stderr = _finish(_run(maglev_exe, f, tmp_path / "two"), ok=False)
     finally:
-        ext.terminate()
-        ext.wait(10)
+        _end(ext)
     s = json.loads((tmp_path / "two" / "summary.json").read_text())
     assert code != 0
     msg = json.dumps(s) + stderr + (tmp_path / "two" / "plant.log").read_text()
@@ -216,8 +224,7 @@ def test_one_frame_left_to_your_own_controller(maglev_exe, tmp_path):
     try:
         s = _finish(_run(maglev_exe, f, tmp_path / "ext"))
     finally:
-        ext.terminate()
-        ext.wait(10)
+        _end(ext)
     assert s["steps"] == 3000 and s["observed"]["verdict"] == "stable"
     assert s["frame_drivers"] == {"frame1": "/maglev_pd_frame1", "frame2": NEW, "frame3": "/maglev_pd_frame3",
                                   "frame4": "/maglev_pd_frame4"}

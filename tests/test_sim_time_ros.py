@@ -2,10 +2,11 @@
 /clock, in a run and in a replay of its log.
 
 A node of the test process with ``use_sim_time`` true and a 0.25 s timer watches a ``maglev
-run`` paced at half real time (2 s of sim in about 4 s of wall time), then a replay of that
-run's log at twice real time: the timer fires at the quarter seconds of sim time, as many times
-as the sim time allows (8 in 2 s; a wall-clock timer would fire about 16 and 4 times), and the
-node's clock reads the sim time, never the wall's.
+run`` paced at a quarter of real time (2 s of sim in about 8 s of wall time, time enough to ask
+every node of the run for its use_sim_time), then a replay of that run's log at twice real time:
+the timer fires at the quarter seconds of sim time, as many times as the sim time allows (8 in
+2 s; a wall-clock timer would fire about 32 and 4 times), and the node's clock reads the sim
+time, never the wall's.
 """
 import json
 import subprocess
@@ -40,8 +41,14 @@ def _use_sim_time(node, names) -> dict:
     for n in names:
         cli = node.create_client(GetParameters, f"{n}/get_parameters")
         assert cli.wait_for_service(timeout_sec=60.0), n
-        fut = cli.call_async(GetParameters.Request(names=["use_sim_time"]))
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=30.0)
+        for _ in range(3):
+            # a reply sent before the service's reply path has matched this client is lost: ask
+            # again, as any client would
+            fut = cli.call_async(GetParameters.Request(names=["use_sim_time"]))
+            rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+            if fut.done() and fut.result() is not None:
+                break
+        assert fut.done() and fut.result() is not None, f"{n} did not answer get_parameters in 3 tries"
         out[n] = fut.result().values[0].bool_value
         node.destroy_client(cli)
     return out
@@ -90,7 +97,7 @@ def _check(fired, sim_end_s):
 
 def test_a_users_timer_follows_the_run_and_its_replay(maglev_exe, install_dir, tmp_path):
     sc = {"duration_s": DURATION_S, "control_rate_hz": 1000, "record": True,
-          "plant": {"model": "nonlinear", "real_time_factor": 0.5},
+          "plant": {"model": "nonlinear", "real_time_factor": 0.25},
           "speed": {"profile": "constant", "kmh": 400}, "aero": {"cl": 0.6, "cth": 0.0},
           "controller": {"type": "pd", "kp": 1800, "kd": 200}}
     f = tmp_path / "st.yaml"
@@ -106,7 +113,7 @@ def test_a_users_timer_follows_the_run_and_its_replay(maglev_exe, install_dir, t
     s = json.loads(stdout)
     assert s["sim_time_s"] == pytest.approx(DURATION_S) and s["wall_time_s"] > 1.5 * DURATION_S
     _check(fired, DURATION_S)
-    assert len(fired) <= DURATION_S / PERIOD_S + 1          # a wall timer: ~16 over the run's wall time
+    assert len(fired) <= DURATION_S / PERIOD_S + 1          # a wall timer: ~32 over the run's wall time
 
     replay = subprocess.Popen([str(install_dir / "maglev_log" / "lib" / "maglev_log" / "replay"), "--ros-args",
                                "-p", f"input:={s['mcap']}", "-p", "rate:=2.0", "-p", "clock_rate_hz:=1000.0",
