@@ -135,6 +135,7 @@ CORE = SRC / "maglev_core" / "maglev_core"
 CORE_ROOMS = {
     "errors": set(), "modes": set(), "blas": set(), "files": set(), "jsonio": set(),
     "speed": {"errors"},
+    "faults": {"errors"},                   # a run's faults: what the plant, laws and monitor read
     "model": {"errors", "files", "ride"},   # model.plant: the guideway signal under each magnet
     "laws": {"model"},                      # the frame laws the controller nodes run
     # analysis.records: ride indices of a log; analysis.event: the frame laws close the

@@ -2,7 +2,8 @@
 
 Subcommands (``maglev <cmd> --help`` for each):
 
-critical   critical speed and failure mode of one configuration
+critical   critical speed and failure mode of one configuration (--magnets-out: degraded)
+degraded   critical speed with each single magnet out, for the default load cases
 tables     the paper's Tables 1 and 2
 sweep      critical speed versus one gain or the control rate
 locus      closed-loop eigenvalues versus speed (root locus, Fig. 2)
@@ -52,7 +53,17 @@ def _build_parser():
     p.add_argument("--max-speed", type=positive("--max-speed"), default=5000.0, metavar="KMH",
                    help="top of the search when no magnet can lock (km/h)")
     add_train(p)
+    p.add_argument("--magnets-out", default=None, metavar="f1m1[,f2m4...]",
+                   help="the degraded vehicle: these coils open, each frame's remaining magnets share "
+                        "its load (docs/faults.md)")
     p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("degraded", help="critical speed with each single magnet out, for the default "
+                                        "load cases")
+    add_load_and_gains(p)
+    add_common(p)
+    p.add_argument("--json", action="store_true", help="print one JSON row per magnet out and load case")
+    p.add_argument("--plot", metavar="FILE.png", help="save a bar chart")
 
     p = sub.add_parser("tables", help="the paper's Tables 1 and 2")
     add_common(p)
@@ -200,11 +211,16 @@ def cmd_critical(args):
     from maglev_core.analysis.search import CriticalSpeedSolver
     params = vehicle_params(args)
     if args.cars is not None:
+        if args.magnets_out:
+            from maglev_core.errors import ParameterError
+            raise ParameterError("--magnets-out: the degraded vehicle is the lone car's (not with --cars)")
         return cmd_critical_train(args, params)
     if args.coupler is not None:
         from maglev_core.errors import ParameterError
         raise ParameterError("--coupler: only with --cars (a train)")
-    solver = CriticalSpeedSolver(params, max_speed_kmh=args.max_speed)
+    from maglev_core.model.degraded import magnet_names_of, parse_magnets_out
+    out = magnet_names_of(params, parse_magnets_out(params, args.magnets_out or ""))
+    solver = CriticalSpeedSolver(params, max_speed_kmh=args.max_speed, magnets_out=out)
     g = gains_from_args(args)
     check_delay(args)
     r = solver.critical_speed(args.cl, args.cth, g, args.control_rate, args.delay_samples)
@@ -217,10 +233,29 @@ def cmd_critical(args):
         print(jsonio.dumps(out, indent=1))
     else:
         print(_describe(r))
+        if r.magnets_out:
+            print(f"  magnets out: {', '.join(r.magnets_out)} (their frames' loads shared by the "
+                  "remaining magnets, docs/faults.md)")
         if args.control_rate:
             cs = out["continuous_critical_speed_kmh"]
             print(f"  continuous control: {'stable' if cs is None else format(cs, '.1f') + ' km/h'}"
                   f" ({out['continuous_mode'].replace('_', ' ')})")
+    return 0
+
+
+def cmd_degraded(args):
+    from maglev_core.analysis.degraded import single_magnet_table
+    check_delay(args)
+    if args.cl or args.cth:
+        raise CliError("--cl/--cth: the degraded table has its own load cases (C_L 0.6, +-1; C_theta +-1)")
+    t = single_magnet_table(vehicle_params(args), gains_from_args(args), args.control_rate,
+                            args.delay_samples)
+    if args.plot:
+        save_plot(t.plot(), args.plot)
+    if args.json:
+        print(jsonio.dumps(t.to_dicts(), indent=1))
+    else:
+        print(t.format())
     return 0
 
 
@@ -384,7 +419,7 @@ def cmd_analyze(args):
     return 0
 
 
-COMMANDS = {"run": cmd_run, "analyze": cmd_analyze, "critical": cmd_critical, "tables": cmd_tables, "sweep": cmd_sweep,
+COMMANDS = {"run": cmd_run, "analyze": cmd_analyze, "critical": cmd_critical, "degraded": cmd_degraded, "tables": cmd_tables, "sweep": cmd_sweep,
             "locus": cmd_locus, "response": cmd_response}
 
 

@@ -14,10 +14,17 @@ def predict(sc: Scenario, params) -> dict:
     g = sc.gains
     if sc.n_cars > 1:
         return _predict_train(sc, params, g)
-    s = CriticalSpeedSolver(params)
+    from maglev_core.faults import reported_magnets_out
+    from maglev_core.model.degraded import magnet_names_of
+    # with magnets reported out: the degraded loop that runs once the last of them is out
+    out_idx = reported_magnets_out(sc.faults, float("inf"))
+    s = CriticalSpeedSolver(params, magnets_out=magnet_names_of(params, out_idx))
     sampled = s.critical_speed(sc.cl, sc.cth, g, sc.control_rate_hz, sc.delay_samples)
     cont = s.critical_speed(sc.cl, sc.cth, g, None)
     out = {}
+    if out_idx:
+        out["predicted_magnets_out"] = list(sampled.magnets_out)
+        out["predicted_from_s"] = max(f.t_s for f in sc.faults if f.type == "magnet_out" and f.reported)
     if sc.events:
         out["predicted_transient"] = predict_transient(sc, params)
     return {**out, "predicted_critical_speed_kmh": sampled.critical_speed_kmh,

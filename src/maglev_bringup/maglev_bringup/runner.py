@@ -369,6 +369,7 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                    run_id=meta.get("run_id"), ignored_messages=meta.get("ignored", {}),
                    neighbours=meta.get("neighbours", {}),
                    frame_drivers=meta.get("frame_drivers", {}), handovers=meta.get("handovers", []),
+                   faults_injected=meta.get("faults_injected", []), open_coils=meta.get("open_coils", []),
                    republished_steps=meta.get("republished_steps"),
                    published=meta.get("published"),
                    real_time_factor_target=meta.get("real_time_factor_target"),

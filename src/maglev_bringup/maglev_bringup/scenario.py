@@ -17,6 +17,8 @@ Example (all keys; see config/scenarios/ and the README)::
     guideway: {spectrum: german_low, band_m: [1, 200], seed: 1}   # optional (docs/guideway.md)
     record: false
     live: {port: 8765}        # optional: serve the run to Foxglove (maglev_monitor live_view)
+    faults: [{t_s: 2.0, type: magnet_out, target: f1m4},      # optional (docs/faults.md)
+             {t_s: 4.0, type: sensor_bias, target: f2m1, bias_m: 5.0e-4}]
     train: {cars: [{cl: 0.6, cth: 1.0}, {cl: 0.1, cth: 0.035}, {cl: 0.35, cth: 0.78}],
             disturbance_car: 1}   # optional: a train (or {file: train_tr08_3car.yaml}); docs/train.md
 
@@ -125,6 +127,8 @@ class Scenario:
     external_frames: tuple = ()
     #: ``live``: the live view's parameters (port, host, viewer_backlog); None: no live view
     live: dict | None = field(default=None, compare=False)
+    #: ``faults``: what the plant breaks at stated sim times (maglev_core.faults.Fault)
+    faults: tuple = ()
 
     @property
     def n_cars(self) -> int:
@@ -192,7 +196,8 @@ def _choice(d, key, choices, src, path, default):
 
 
 TOP_KEYS = {"duration_s", "control_rate_hz", "vehicle", "plant", "speed", "aero", "controller",
-            "disturbance", "record", "monitor", "name", "description", "guideway", "train", "live"}
+            "disturbance", "record", "monitor", "name", "description", "guideway", "train", "live",
+            "faults"}
 
 
 def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
@@ -331,6 +336,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     delay_samples=delay, controller_process=cprocess,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)},
                     guideway=guideway_spec, cars=cars, disturbance_car=dist_car, events=events,
+                    faults=_faults(data, src, cars, plant),
                     live=live, external_frames=external_frames)
 
 
@@ -361,6 +367,28 @@ def _events(aero, src) -> tuple:
         return tuple(event_from_dict(d, f"aero.events[{i}]") for i, d in enumerate(raw))
     except EventError as exc:
         raise ScenarioError(f"{src}: {exc}") from None
+
+
+def _faults(data, src, cars, plant) -> tuple:
+    """``faults``: checked as the plant takes them (its ``faults_json``); the lone car's nonlinear
+    plant in lock-step."""
+    if "faults" not in data:
+        return ()
+    from maglev_core.faults import FaultError, faults_from_list
+    raw = data["faults"]
+    if not isinstance(raw, list) or not raw:
+        raise _err(src, "faults", f"expected a non-empty list of faults, got {raw!r}")
+    try:
+        faults = faults_from_list(raw)
+    except FaultError as exc:
+        raise ScenarioError(f"{src}: {exc}") from None
+    if cars is not None:
+        raise _err(src, "faults", "faults act on the lone car (not with train)")
+    for key, want in (("model", "nonlinear"), ("mode", "lockstep")):
+        if plant.get(key, want) != want:
+            raise _err(src, f"plant.{key}", f"faults act in the {want} plant's {key}"
+                       if key == "model" else "faults act in lock-step")
+    return faults
 
 
 def _train(data, src, aero, plant, guideway_spec):

@@ -113,6 +113,9 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
                     p["ki"] = float(ki)
                 if any(e.known for e in getattr(sc, "events", ())):
                     p["known_events"] = True
+                if getattr(sc, "faults", ()):
+                    from maglev_core.faults import faults_to_json
+                    p["faults_json"] = faults_to_json(sc.faults)
                 nodes[f"controller{j}" if not i else f"controller{i}_{j}"] = (
                     sc.controller_type, frame_node_name(sc.controller_type, j, i), p)
     plant = {"model": sc.plant_model, "mode": sc.plant_mode,
@@ -128,6 +131,9 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
         plant.update(n_cars=n_cars, disturbance_car=int(sc.disturbance_car))
     if getattr(sc, "events", ()):
         plant["aero_events"] = True
+    if getattr(sc, "faults", ()):
+        from maglev_core.faults import faults_to_json
+        plant["faults_json"] = faults_to_json(sc.faults)
     if getattr(sc, "guideway", None) is not None:
         from maglev_core.ride import guideway
         plant["guideway_json"] = guideway.spec_to_json(sc.guideway)
@@ -142,6 +148,9 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
         plant["ack_from"] = ack_from
     if sc.monitor_enabled:
         mon = {"result_file": files("monitor_result.json"), **sc.monitor_params}
+        if getattr(sc, "faults", ()):
+            from maglev_core.faults import faults_to_json
+            mon["faults_json"] = faults_to_json(sc.faults)
         if sc.n_cars > 1:
             mon["n_cars"] = sc.n_cars
         nodes["monitor"] = ("monitor", "maglev_monitor", mon)

@@ -53,6 +53,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from maglev_core.errors import MaglevError
+from maglev_core.faults import reported_magnets_out
 from maglev_core.model import Gains
 from maglev_interfaces import contract, handover, lockstep
 from maglev_interfaces.codecs import JointStateCodec, set_stamp
@@ -89,6 +90,16 @@ class ControllerNode(LifecycleNode):
         if self.known_events and self.car:
             raise MaglevError("parameter known_events: a known event's feedforward models one car body on "
                               "its suspension; a car of a train (parameter car > 0) has none")
+        from maglev_core.faults import FaultError, faults_from_json
+        try:
+            # delta0 of the TR08 bounds a bias; the plant checks the faults against its own vehicle
+            self.faults = faults_from_json(P["faults_json"], "parameter faults_json")
+        except FaultError as exc:
+            raise MaglevError(str(exc)) from None
+        self._magnets_out = ()      # the coils reported open by the step answered last
+        #: sensor_dropout: this frame's gaps held at their last reading (steps, per magnet k)
+        self.held_readings = [0] * contract.MAGNETS_PER_FRAME
+        self._last_reading = None
         #: the answering slot of this frame in the plant's step (maglev_interfaces.lockstep)
         self.slot = self.frame if not self.car else (self.car, self.frame)
         self.run_id = P["run_id"]
@@ -290,23 +301,49 @@ class ControllerNode(LifecycleNode):
                                 f"{ns * 1e-9:.6f} s after {self.stamps.last_ns * 1e-9:.6f} s")
             self.law.reset()
             self.stamps.reset()
+        out = reported_magnets_out(self.faults, ns * 1e-9) if self.faults else ()
+        if out != self._magnets_out:
+            # a reported open coil: the feedforward shares its frame's load from this step on
+            self._magnets_out = out
+            self.law.magnets_out = out
+            self.load_stamp = None
         if load_stamp != self.load_stamp:
-            if eq is not None and type(self.law).set_load is ControlLaw.set_load:
+            if out:
+                self.law.set_load(load)
+            elif eq is not None and type(self.law).set_load is ControlLaw.set_load:
                 # what ControlLaw.set_load computes, from the equilibrium shared by the frames
                 self.law.feedforward = self.law.params.R * np.nan_to_num(eq.current[self.frame - 1], nan=0.0)
             else:
                 self.law.set_load(load)
             self.load_stamp = load_stamp
         dt = self.stamps.dt(ns)
-        v = self.law.voltages(pos[self.sl], vel[self.sl], dt)
+        p, d = pos[self.sl], vel[self.sl]
+        if np.isnan(p).any() or np.isnan(d).any():
+            p, d = self._hold_missing(p, d)
+        else:
+            self._last_reading = (p, d)
+        v = self.law.voltages(p, d, dt)
         if known_ff is not None:
             v = v + known_ff[self.sl]
         self._last_v = self.c_v.encode(ns, effort=v)
         self._publish_raw(self._last_v)
         self.n_answered += 1
 
+    def _hold_missing(self, p, d):
+        """sensor_dropout: a magnet's missing reading (NaN) is its last one (the nominal gap and
+        rate 0 before any), each held step counted."""
+        if self._last_reading is None:
+            self._last_reading = (np.full(len(p), self.law.params.delta0), np.zeros(len(d)))
+        lp, ld = self._last_reading
+        miss = np.isnan(p) | np.isnan(d)
+        for k in np.flatnonzero(miss):
+            self.held_readings[k] += 1
+        p, d = np.where(miss, lp, p), np.where(miss, ld, d)
+        self._last_reading = (p, d)
+        return p, d
+
     def _diagnostics(self):
-        level = DiagnosticStatus.WARN if self.rejects.total else DiagnosticStatus.OK
+        level = DiagnosticStatus.WARN if self.rejects.total or any(self.held_readings) else DiagnosticStatus.OK
         msg = (f"car {self.car} " if self.car else "") + \
             f"frame {self.frame} {self.law_kind}: answered {self.n_answered} gap messages"
         if self.rejects.total:
@@ -317,6 +354,8 @@ class ControllerNode(LifecycleNode):
                 "kd": self.gains.kd, "ki": self.gains.ki, "answered": self.n_answered,
                 "have_loop_declaration": self.params is not None,
                 "lifecycle_active": self.active, "active_from_s": self.window_ns[0] * 1e-9,
+                "held_readings": ",".join(str(n) for n in self.held_readings),
+                "magnets_out_reported": ",".join(f"f{n // 4 + 1}m{n % 4 + 1}" for n in self._magnets_out),
                 "active_until_s": None if self.window_ns[1] is None else self.window_ns[1] * 1e-9,
                 **self.rejects.diagnostic_values()}
         if not self.active:

@@ -26,6 +26,9 @@ CONTROLLER = ParameterTable("maglev_{law}_frame{j}", [
           read_only=False),
     Param("known_events", "bool", False, "feed forward the known unsteady events too (their increments "
           "on /maglev/aero_known, docs/events.md); the lone car only"),
+    Param("faults_json", "string", "", "the run's faults (the plant's faults_json): from the step stamped "
+          "at a reported magnet_out, the feedforward shares that frame's load between its remaining "
+          "magnets (docs/faults.md); \"\" = none"),
     Param("autostart", "bool", True, "configure and activate at start-up (false: the node waits "
           "unconfigured for `ros2 lifecycle set NODE configure`, then `activate`; it answers only "
           "while ACTIVE)"),

@@ -79,7 +79,7 @@ class ControllerIO:
         if not self.c_gaps.frame_ok(raw):
             self.rejects.ignore(self.gaps_topic, "another run")
             return True
-        ns, vals, why = self.c_gaps.decode(raw, index=self.index)
+        ns, vals, why = self.c_gaps.decode(raw, index=self.index, missing_ok=True)
         if why:
             self.rejects.reject(self.gaps_topic, why.split(":")[0], why)
             return True

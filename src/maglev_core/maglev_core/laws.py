@@ -38,13 +38,31 @@ class ControlLaw:
         self.params = params
         self.frame = int(frame)
         self.feedforward = np.zeros(params.n_magnets_per_frame)
-        self.set_load(AeroLoad(0.0, 0.0))
+        #: the vehicle's magnets reported out (0-based f1m1 = 0 ... f4m4 = 15): the feedforward
+        #: shares their frames' loads by the reported rule of :mod:`maglev_core.model.degraded`
+        self.magnets_out = ()
+        self.load = AeroLoad(0.0, 0.0)
+        self.set_load(self.load)
 
     def set_load(self, load: AeroLoad):
-        """Aerodynamic load changed: recompute the equilibrium voltage R I0,jk."""
+        """Aerodynamic load changed: recompute the equilibrium voltage R I0,jk (with magnets
+        reported out, R I_jk of the degraded equilibrium's share)."""
+        self.load = load
+        if self.magnets_out:
+            from maglev_core.model.degraded import shared_equilibrium
+            nm = self.params.n_magnets_per_frame
+            cur = shared_equilibrium(self.params, load, self.magnets_out).current
+            self.feedforward = self.params.R * cur[(self.frame - 1) * nm:self.frame * nm]
+            return
         eq = model.equilibrium(self.params, load)
         I0 = np.nan_to_num(eq.current[self.frame - 1], nan=0.0)
         self.feedforward = self.params.R * I0
+
+    def set_magnets_out(self, magnets_out):
+        """The coils reported open (0-based indices of the vehicle's 16): the feedforward shares
+        their frames' loads from now on (the load as last set)."""
+        self.magnets_out = tuple(sorted(int(n) for n in magnets_out))
+        self.set_load(self.load)
 
     def set_gains(self, gains: Gains):
         raise NotImplementedError

@@ -128,18 +128,21 @@ class JointStateCodec:
             out[f] = np.frombuffer(b, dtype="<f8", count=self.n, offset=self._fast[f][2])
         return out
 
-    def decode(self, b, fields=None, index=None):
+    def decode(self, b, fields=None, index=None, missing_ok=False):
         """``(stamp_ns, {field: array}, None)`` or ``(stamp_ns|None, None, reason)``.
 
         Validates like :func:`check_joint_state` (lengths, names, finiteness);
-        names may come in any order when ``index`` maps name -> position.
+        names may come in any order when ``index`` maps name -> position. With ``missing_ok`` a
+        NaN is a missing reading (a gaps message's dropped sensor, docs/interfaces.md) and only
+        an infinite value is refused.
         """
         fields = fields or self.fields
+        bad = np.isinf if missing_ok else (lambda v: ~np.isfinite(v))
         fast = self._decode_fast(b, fields) if all(self._fast[f][1] for f in fields) else None
         if fast is not None:
             sec, nsec = _struct.unpack_from("<iI", b, 4)
             for f, v in fast.items():
-                if not np.isfinite(v).all():
+                if bad(v).any():
                     return sec * 1_000_000_000 + nsec, None, f"non-finite value in {f}"
             return sec * 1_000_000_000 + nsec, fast, None
         lay = self._walk(b)
@@ -169,7 +172,7 @@ class JointStateCodec:
                 w = np.empty(self.n)
                 w[order] = v
                 v = w
-            if not np.all(np.isfinite(v)):
+            if bad(v).any():
                 return stamp, None, f"non-finite value in {f}"
             out[f] = v
         return stamp, out, None

@@ -118,6 +118,9 @@ class StabilityMonitor:
         self.judge_period = float(judge_period_s)
         self.min_amplitude = float(min_amplitude_m)
         self.solver = CriticalSpeedSolver(params)
+        #: the coils reported open (0-based): the loop predicted is the degraded vehicle's
+        #: (maglev_core.model.degraded, the reported rule)
+        self.magnets_out = ()
         self.gains = None                  # Gains or LoopGains of the loop that runs
         self.delay_samples = 0
         self.load = AeroLoad(0.0, 0.0)
@@ -155,6 +158,16 @@ class StabilityMonitor:
             self.delay_samples = d
             self._dirty = True
             self._last_update_t = -math.inf      # a change of the loop is shown at once
+
+    def set_magnets_out(self, magnets_out):
+        """The coils reported open (0-based indices): from now on the predictions are the degraded
+        vehicle's, its frames' loads shared by their remaining magnets."""
+        out = tuple(sorted(int(n) for n in magnets_out))
+        if out != self.magnets_out:
+            self.magnets_out = out
+            self.solver = CriticalSpeedSolver(self.params, magnets_out=out)
+            self._dirty = True
+            self._last_update_t = -math.inf
 
     def set_load(self, load: AeroLoad):
         if load != self.load:
@@ -231,7 +244,11 @@ class StabilityMonitor:
         if not self._update_due(t):
             return False
         s = self.state
-        eq = model.equilibrium(self.params, self.load)
+        if self.magnets_out:
+            from maglev_core.model.degraded import shared_equilibrium
+            eq = shared_equilibrium(self.params, self.load, self.magnets_out).as_equilibrium()
+        else:
+            eq = model.equilibrium(self.params, self.load)
         v_kmh = self.speed_mps * 3.6
         if eq.locked:
             s.failure_mode = MAGNET_LOCK

@@ -48,6 +48,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from maglev_core import jsonio
 from maglev_core import model as core_model
 from maglev_core.errors import MaglevError
+from maglev_core.faults import reported_magnets_out
 from maglev_core.model import Gains
 from maglev_core.model.params import load_vehicle_params
 from maglev_interfaces import contract, handover, identity, lockstep
@@ -83,6 +84,11 @@ class MonitorNode(Node):
         self.params = load_vehicle_params(None)
         self.n_cars = P["n_cars"]
         self.cars = contract.cars_of(self.n_cars)
+        from maglev_core.faults import FaultError, faults_from_json
+        try:
+            self.faults = faults_from_json(P["faults_json"], "parameter faults_json")
+        except FaultError as exc:
+            raise MaglevError(str(exc)) from None
         self.core = self._make_core(self.params, None)
         self.stale_after, self.diag_period = P["stale_after_s"], P["diagnostics_period_s"]
         self.result_file = P["result_file"]
@@ -148,7 +154,10 @@ class MonitorNode(Node):
 
     def _make_core(self, params, rate):
         if self.n_cars == 1:
-            return StabilityMonitor(params, rate, **self._core_options)
+            core = StabilityMonitor(params, rate, **self._core_options)
+            if getattr(self, "faults", ()):
+                core.set_magnets_out(reported_magnets_out(self.faults, 0.0))   # out from the start
+            return core
         from .train_monitor import TrainStabilityMonitor
         return TrainStabilityMonitor(params, rate, self.n_cars, **self._core_options)
 
@@ -344,7 +353,8 @@ class MonitorNode(Node):
                     if self.loop_decl.run is not None and not self.c_gaps.frame_ok(raw):
                         self.rejects.ignore(topic, "another run")
                         continue
-                    ns, vals, why = self.c_gaps.decode(raw, fields=("position",), index=self.index)
+                    ns, vals, why = self.c_gaps.decode(raw, fields=("position",), index=self.index,
+                                                       missing_ok=True)
                     if why:
                         self.rejects.reject(topic, why.split(":")[0], why)
                         continue
@@ -380,9 +390,18 @@ class MonitorNode(Node):
                 del self._partial[t]
 
     def _take_gaps(self, ns, gaps):
+        miss = np.isnan(gaps)
+        if miss.any():
+            # a dropped sensor (NaN: no reading): its last reading stands in, counted
+            held = getattr(self, "_last_gaps", None)
+            gaps = np.where(miss, held if held is not None else np.nanmean(gaps), gaps)
+            self.missing_readings = getattr(self, "missing_readings", 0) + int(miss.sum())
+        self._last_gaps = gaps
         if ns != self.sim_ns or not self.n_gaps:
             self._apply_inputs(ns)
             self._select_drivers(ns)
+            if self.faults:
+                self.core.set_magnets_out(reported_magnets_out(self.faults, ns * 1e-9))
         self.sim_ns = ns
         self.sim_t = ns * 1e-9
         self.core.add_gaps(self.sim_t, gaps)

@@ -15,6 +15,8 @@ MONITOR = ParameterTable("maglev_monitor", [
     Param("diagnostics_period_s", "double", 0.2, "period of /diagnostics", unit="s (wall)",
           range=(1e-3, 1e6), read_only=False),
     Param("result_file", "string", "", "JSON written at exit (\"\" = none)"),
+    Param("faults_json", "string", "", "the run's faults (the plant's faults_json): from the sim time of a "
+          "reported magnet_out the predictions are the degraded vehicle's (docs/faults.md); \"\" = none"),
     Param("ack_period_steps", "integer", 10, "acknowledge on /maglev/progress every this many gaps",
           range=(1, contract.ACK_WINDOW_STEPS)),
     Param("batch_period_s", "double", 0.005, "nap after taking gaps, to take them in batches "

@@ -130,6 +130,7 @@ class PlantNode(Node):
             self.plant.set_guideway(prof, start_m=spec.get("start_m", 0.0))
             self.guideway = spec
         self.publish_car_body = P["publish_car_body"] or self.guideway is not None
+        self.faults = self._faults(P)
         self.T = 1.0 / self.rate
         self.T_ns = int(round(1e9 / self.rate))
         self.plant_stop_check = STOP_TOLERANCE_M + getattr(self.plant, "stop_gap", 0.0)
@@ -244,6 +245,48 @@ class PlantNode(Node):
             raise PlantError(f"a train (n_cars = {self.n_cars}) runs the nonlinear model in lock-step on a "
                              "flat guideway: " + "; ".join(f"parameter {n} is {v}, expected {w}" for n, v, w in why))
 
+    def _faults(self, P):
+        """The run's fault schedule (maglev_core.faults), or None: the lone car's nonlinear plant
+        in lock-step applies faults."""
+        from maglev_core.faults import FaultError, FaultSchedule, faults_from_json
+        try:
+            faults = faults_from_json(P["faults_json"], "parameter faults_json", self.params.delta0)
+        except FaultError as exc:
+            raise PlantError(str(exc)) from None
+        if not faults:
+            return None
+        why = [(n, f"{P[n]!r}", w) for n, w in (("model", "nonlinear"), ("mode", "lockstep"))
+               if P[n] != w]
+        if self.n_cars > 1:
+            why.append(("n_cars", str(self.n_cars), "1"))
+        if why:
+            raise PlantError("parameter faults_json: faults act in the lone car's nonlinear plant in "
+                             "lock-step: " + "; ".join(f"parameter {n} is {v}, expected {w}" for n, v, w in why))
+        self._held_v = None          # the voltages the silent frames' choppers hold
+        return FaultSchedule(faults)
+
+    def _begin_faults(self, t_ns):
+        """The faults stamped at or before t_k start now (before step k's gaps are published)."""
+        if self.faults is None:
+            return
+        for f in self.faults.begin_step(t_ns * 1e-9, self.plant.gaps()):
+            if f.type == "magnet_out":
+                self.plant.open_coil(f.index)
+            self.get_logger().warning(f"fault at t = {t_ns * 1e-9:.3f} s: {f.type} of {f.target}")
+
+    def _silence(self, voltages):
+        """controller_silent: a silent frame's chopper holds the last voltages it was given."""
+        if self.faults is None:
+            return voltages
+        if self._held_v is None:
+            self._held_v = voltages.copy()
+        m = contract.MAGNETS_PER_FRAME
+        for j in range(1, contract.N_FRAMES + 1):
+            if self.faults.silent(j):
+                voltages[(j - 1) * m:j * m] = self._held_v[(j - 1) * m:j * m]
+        self._held_v = voltages.copy()
+        return voltages
+
     # ---- co-hosted nodes (maglev_bringup loop) -----------------------------------
     def cohost(self, host):
         """Serve another host's data path from this loop, in this thread (ROS 2 composition):
@@ -337,7 +380,9 @@ class PlantNode(Node):
         p = self.plant
         g, gr, cur = p.gaps(), p.gap_rates(), p.currents()
         if self.n_cars == 1:
-            self.server.call(t_ns, self.c_gaps.encode(t_ns, position=g, velocity=gr), new_step)
+            # the gaps as measured (the faults' sensors); the history keeps the true ones
+            mg, mgr = (g, gr) if self.faults is None else self.faults.measure(g, gr)
+            self.server.call(t_ns, self.c_gaps.encode(t_ns, position=mg, velocity=mgr), new_step)
             self.pub_clock.publish(self.c_clock.encode(t_ns))
             self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
         else:
@@ -452,7 +497,10 @@ class PlantNode(Node):
             # delay_samples: the equilibrium voltages R I0 of every car's start
             self._v_eq = self.params.R * self.plant.currents()
         else:
-            self.plant.reset(self.load, dz)
+            # a magnet reported out from t = 0: the vehicle starts at its degraded equilibrium
+            start_out = [] if self.faults is None else [
+                f.index for f in self.faults.faults if f.type == "magnet_out" and f.reported and f.t_s == 0.0]
+            self.plant.reset(self.load, dz, magnets_out=start_out)
             self.plant.set_speed(self.speed)
             self._load_i = 0
             eq = core_model.equilibrium(self.params, self.load)
@@ -599,8 +647,9 @@ class PlantNode(Node):
             self._pace(k)
             self._open_step(k, t_ns)
             self.apply_inputs(t_ns)
+            self._begin_faults(t_ns)
             self.publish_step(t_ns)
-            voltages = server.collect(k, t_ns)
+            voltages = self._silence(server.collect(k, t_ns))
             if self.delay_samples:
                 # the answer to step k applies from step k + d; the equilibrium before that
                 self._v_queue.append(voltages.copy())
@@ -624,6 +673,7 @@ class PlantNode(Node):
         t_ns = k * self.T_ns
         self._open_step(k, t_ns)
         self.apply_inputs(t_ns)
+        self._begin_faults(t_ns)
         self.publish_step(t_ns)
         server.serve_cohosted(t_ns)           # the co-hosted controllers answer the last step too
         self._loop_end = time.monotonic()     # the loop's wall time ends here; what follows is closing
@@ -661,6 +711,8 @@ class PlantNode(Node):
                 "final_ack_wait_s": self.final_ack_wait_s,
                 "lock_time_s": self.lock_since, "locked_magnets": self.locked_magnets,
                 "limits_reached": list((self.limit_hits or {}).values()),
+                "faults_injected": [] if self.faults is None else self.faults.account(),
+                "open_coils": [n for n, o in zip(self.all_names, getattr(self.plant, "open_coils", [])) if o],
                 "names": self.all_names, "n_cars": self.n_cars}
         try:
             self._hist.close(meta)

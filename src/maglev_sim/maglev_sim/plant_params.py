@@ -65,5 +65,9 @@ PLANT = ParameterTable("maglev_plant", [
           "guideway)"),
     Param("aero_events", "bool", False, "add the aero node's event increments (/maglev/aero_event, "
           "each car's) to the load: every step also waits for them (a scenario with aero.events)"),
+    Param("faults_json", "string", "", "the run's faults, applied at their sim times (a JSON list of "
+          "{t_s, type, target, ...}: magnet_out, sensor_bias, sensor_stuck, sensor_noise, sensor_dropout, "
+          "controller_silent; maglev_core.faults, docs/faults.md); \"\" = none; the lone car's nonlinear "
+          "plant in lock-step"),
     run_id_param(plant=True),
 ], summary="integrates the 36-state vehicle and serves the lock-step loop")

@@ -68,6 +68,9 @@ class CriticalSpeed:
     locked_magnet: str | None
     max_speed_kmh: float
     delay_samples: int = 0
+    #: the magnets out (``f{j}m{k}``), their load shared by the reported rule
+    #: (:mod:`maglev_core.model.degraded`); empty for the healthy vehicle
+    magnets_out: tuple = ()
 
     @property
     def critical_speed_mps(self):
@@ -86,6 +89,7 @@ class CriticalSpeed:
             "magnet_lock_speed_kmh": self.magnet_lock_speed_kmh,
             "locked_magnet": self.locked_magnet,
             "max_speed_kmh": self.max_speed_kmh,
+            "magnets_out": list(self.magnets_out),
         }
 
 
@@ -145,10 +149,14 @@ class CriticalSpeedSolver:
     grid : number of speed samples used to bracket the first crossing
     rtol : relative tolerance on the critical speed
     max_speed_kmh : top of the search when no magnet can lock
+    magnets_out : the degraded vehicle's open coils (0-based indices or ``f{j}m{k}`` names):
+        their frames' loads shared by the reported rule of :mod:`maglev_core.model.degraded`,
+        every gap at delta0, so the equilibrium forces stay linear in the dynamic pressure,
+        F = P (W - q a), and the one search serves it
     """
 
     def __init__(self, params: VehicleParams, grid: int = 10, rtol: float = 1e-6,
-                 max_speed_kmh: float = DEFAULT_MAX_SPEED_KMH):
+                 max_speed_kmh: float = DEFAULT_MAX_SPEED_KMH, magnets_out=()):
         if grid < 2:
             raise ValueError("grid must be at least 2")
         self.params = params
@@ -160,13 +168,42 @@ class CriticalSpeedSolver:
         self._builders = _LRU(CACHE_SIZE)
         self._W = params.static_magnet_load
         self._slopes = _LRU(CACHE_SIZE)
+        from maglev_core.model import degraded
+        out = degraded.parse_magnets_out(params, [m if isinstance(m, str) else
+                                                  degraded.magnet_names_of(params, [m])[0] for m in magnets_out])
+        self.magnets_out = tuple(degraded.magnet_names_of(params, out))
+        self._P = None
+        if out:
+            self._P = degraded.sharing_matrix(params, out)
+            self._W = (self._P @ np.full(params.n_magnets, params.static_magnet_load)).reshape(
+                params.n_frames, params.n_magnets_per_frame)
+        #: the magnets that carry load (all but the open coils)
+        self._live = np.ones((params.n_frames, params.n_magnets_per_frame), dtype=bool)
+        for n in out:
+            self._live.flat[n] = False
 
     # -- one evaluation ---------------------------------------------------
     def _slope(self, ul, ut):
         a = self._slopes.get((ul, ut))
         if a is None:
-            a = self._slopes[(ul, ut)] = model.magnet_load_slope(self.params, ul, ut)
+            a = model.magnet_load_slope(self.params, ul, ut)
+            if self._P is not None:
+                a = (self._P @ a.reshape(-1)).reshape(a.shape)
+            self._slopes[(ul, ut)] = a
         return a
+
+    def _lock(self, ul, ut):
+        """``(Q_lock, (j, k))``: the smallest load along (ul, ut) at which a magnet that carries
+        load reaches F_m0 = 0 (Eq. 14), or ``(inf, None)``."""
+        a = self._slope(ul, ut)
+        W = np.broadcast_to(self._W, a.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Q = np.where(self._live & (a > 0.0), W / np.where(a > 0.0, a, 1.0), np.inf)
+        n = int(np.argmin(Q))
+        if not math.isfinite(float(Q.flat[n])):
+            return math.inf, None
+        j, k = np.unravel_index(n, a.shape)
+        return float(Q.flat[n]), (int(j) + 1, int(k) + 1)
 
     def _k(self, Q, ul, ut):
         return model.linearisation_constants(self.params, self._W - Q * self._slope(ul, ut))
@@ -190,9 +227,7 @@ class CriticalSpeedSolver:
 
     # -- along one direction ----------------------------------------------
     def _search(self, ul, ut, gains, T, Q_cap, d=0):
-        a = self._slope(ul, ut)
-        amax = float(np.max(a))
-        Q_lock = self._W / amax if amax > 0 else math.inf
+        Q_lock = self._lock(ul, ut)[0]
         Q_top = min(Q_lock * (1.0 - 1e-12), Q_cap)
 
         def f(sqrtQ):
@@ -275,7 +310,7 @@ class CriticalSpeedSolver:
             mode = d.mode if d.Q == 0.0 else STABLE
             return CriticalSpeed(cl, cth, gains, control_rate_hz or None,
                                  0.0 if d.Q == 0.0 else None, mode, d.criterion,
-                                 d.eigenvalue, None, None, self.max_speed_kmh, dly)
+                                 d.eigenvalue, None, None, self.max_speed_kmh, dly, self.magnets_out)
         ul, ut = cl / s, cth / s
         Q_cap = q_max * s
         key = (round(ul, 12), round(ut, 12), gains, T, dly)
@@ -283,20 +318,20 @@ class CriticalSpeedSolver:
         if d is None or not (d.Q is not None and d.Q <= Q_cap or d.Q is None and d.Q_top >= Q_cap):
             d = self._search(ul, ut, gains, T, Q_cap, dly)
             self._cache[key] = d
-        Q_lock, mag = model.magnet_lock_pressure(p, ul, ut)
+        Q_lock, mag = self._lock(ul, ut)
         v_lock = None if math.isinf(Q_lock) else model.speed_from_dynamic_pressure(p, Q_lock / s) / KMH
         locked = None if mag is None else f"f{mag[0]}m{mag[1]}"
         if d.Q is None or d.Q > Q_cap:
             return CriticalSpeed(cl, cth, gains, control_rate_hz or None, None, STABLE,
                                  "no eigenvalue crossed and no magnet lost its load up to "
                                  f"{self.max_speed_kmh:g} km/h", None, v_lock, locked,
-                                 self.max_speed_kmh, dly)
+                                 self.max_speed_kmh, dly, self.magnets_out)
         v = model.speed_from_dynamic_pressure(p, d.Q / s) / KMH
         crit = d.criterion
         if d.mode == MAGNET_LOCK:
             crit = f"equilibrium magnet force F_m0 of {locked} reached 0 (Eq. 14)"
         return CriticalSpeed(cl, cth, gains, control_rate_hz or None, v, d.mode, crit,
-                             d.eigenvalue, v_lock, locked, self.max_speed_kmh, dly)
+                             d.eigenvalue, v_lock, locked, self.max_speed_kmh, dly, self.magnets_out)
 
 
 def critical_speed(params: VehicleParams, cl: float, cth: float, gains,

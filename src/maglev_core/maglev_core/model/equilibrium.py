@@ -108,6 +108,14 @@ class Equilibrium:
         return float(np.min(self.force))
 
 
+def static_car_body_offset(params: VehicleParams, load: AeroLoad):
+    """Heave and pitch of the car body that balance the load with all gaps at delta0."""
+    x = np.array([lc + lb for lc in params.l_c for lb in params.l_b])
+    z_c = -load.lift / (len(x) * params.k_s)
+    th_c = load.moment / (params.k_s * float(np.sum(x * x)))
+    return z_c, th_c
+
+
 def equilibrium(params: VehicleParams, load: AeroLoad) -> Equilibrium:
     """Equilibrium forces, currents and linearisation constants (Eqs. 6, 13)."""
     force = equilibrium_forces(params, load)

@@ -37,6 +37,7 @@ import numpy as np
 
 from maglev_core import model
 from maglev_core.model import AeroLoad
+from maglev_core.model.equilibrium import static_car_body_offset  # noqa: F401 (its old home)
 from maglev_core.model.params import VehicleParams
 from maglev_core.model.statespace import foh, guideway_input_matrix, zoh
 
@@ -51,14 +52,6 @@ CONTACT_ZONE = 1.0e-3
 CONTACT_SUBSTEPS = 10
 #: Below this gap the force and inductance formulas use this gap (iron saturation), m.
 FORCE_GAP_FLOOR = 1.0e-3
-
-
-def static_car_body_offset(params: VehicleParams, load: AeroLoad):
-    """Heave and pitch of the car body that balance the load with all gaps at delta0."""
-    x = np.array([lc + lb for lc in params.l_c for lb in params.l_b])
-    z_c = -load.lift / (len(x) * params.k_s)
-    th_c = load.moment / (params.k_s * float(np.sum(x * x)))
-    return z_c, th_c
 
 
 def magnet_forces(force_constant: float, current, gap, rate, stop_gap: float):
@@ -128,9 +121,12 @@ class NonlinearPlant:
         self._load = AeroLoad(0.0, 0.0)
         self._ext = self._gravity.copy()
         self._y = np.zeros(2 * model.N_DOF + params.n_magnets)
+        #: the open coils (a magnet out: no current, no force; its voltage goes nowhere)
+        self.open_coils = np.zeros(params.n_magnets, dtype=bool)
         self._prepare()
         self.set_load(self._load)
         self.time = 0.0
+        self._any_open = False
         _init_guideway(self)
 
     # -- set-up -----------------------------------------------------------
@@ -146,19 +142,33 @@ class NonlinearPlant:
     def load(self) -> AeroLoad:
         return self._load
 
-    def reset(self, load: AeroLoad, displacements: dict | None = None):
-        """Start at the paper's equilibrium for ``load`` plus displacements (m, rad)."""
+    def reset(self, load: AeroLoad, displacements: dict | None = None, magnets_out=()):
+        """Start at the paper's equilibrium for ``load`` plus displacements (m, rad); with
+        ``magnets_out`` (0-based indices) those coils open from the start and the others at the
+        reported rule's degraded equilibrium (:func:`maglev_core.model.degraded.shared_equilibrium`)."""
         self.set_load(load)
-        eq = model.equilibrium(self.p, load)
         y = np.zeros_like(self._y)
         y[0], y[1] = static_car_body_offset(self.p, load)
-        y[20:] = np.nan_to_num(eq.current.reshape(-1), nan=0.0)
+        self.open_coils[:] = False
+        if len(magnets_out):
+            from maglev_core.model.degraded import shared_equilibrium
+            y[20:] = shared_equilibrium(self.p, load, magnets_out).current
+            self.open_coils[list(magnets_out)] = True
+        else:
+            eq = model.equilibrium(self.p, load)
+            y[20:] = np.nan_to_num(eq.current.reshape(-1), nan=0.0)
         for name, v in (displacements or {}).items():
             y[model.DOF_NAMES.index(name)] += float(v)
         self._y = y
         self.time = 0.0
         self._V = None
         _reset_guideway(self)
+
+    def open_coil(self, n: int):
+        """Magnet n (0-based, f1m1 = 0) is out from now on: its coil opens, its current is 0 at
+        once and stays 0 (no force), whatever voltage it is given."""
+        self.open_coils[int(n)] = True
+        self._y[20 + int(n)] = 0.0
 
     # guideway (module docstring)
     def set_guideway(self, profile, start_m: float = 0.0):
@@ -213,11 +223,14 @@ class NonlinearPlant:
         dy[10:20] = self._ext_acc + self._Bq @ y[:20] + self._Bf @ force
         # dI/dt = (V - R I)/L(delta) + I delta'/delta, L = 2 Cf / delta
         dy[20:] = (V - self.p.R * I) * geff * self._inv_2Cf + ratio * rate
+        if self._any_open:
+            dy[20:][self.open_coils] = 0.0
         return dy
 
     def step(self, voltages, dt: float):
         """Advance by ``dt`` with the 16 coil voltages held (V)."""
         V = np.asarray(voltages, dtype=float)
+        self._any_open = bool(self.open_coils.any())
         if self.voltage_limit is not None:
             lim = self.voltage_limit
             self.voltage_limited = np.abs(V) > lim
