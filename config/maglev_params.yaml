@@ -31,6 +31,7 @@
     guideway_duration_s: 60.0  # length of the run: how much guideway to tabulate (s); [0.0, 1000000000]
     publish_car_body: false  # publish /maglev/car_body every step (always with a guideway); true | false
     aero_events: false  # add the aero node's event increments (/maglev/aero_event, each car's) to the load: every step also waits for them (a scenario with aero.events); true | false
+    faults_json: ""  # the run's faults, applied at their sim times (a JSON list of {t_s, type, target, ...}: magnet_out, sensor_bias, sensor_stuck, sensor_noise, sensor_dropout, controller_silent; maglev_core.faults, docs/faults.md); "" = none; the lone car's nonlinear plant in lock-step; text
     run_id: ""  # this run's identity, carried by every message of the run (letters, digits, _ and -; "" = a fresh random one); text
 /**/maglev_aero:
   ros__parameters:
@@ -57,6 +58,7 @@
     stale_after_s: 1.0  # inputs stale after this wall time (s (wall)); [0.001, 1000000]
     diagnostics_period_s: 0.2  # period of /diagnostics (s (wall)); [0.001, 1000000]
     result_file: ""  # JSON written at exit ("" = none); text
+    faults_json: ""  # the run's faults (the plant's faults_json): from the sim time of a reported magnet_out the predictions are the degraded vehicle's (docs/faults.md); "" = none; text
     ack_period_steps: 10  # acknowledge on /maglev/progress every this many gaps; [1, 50]
     batch_period_s: 0.005  # nap after taking gaps, to take them in batches (never more than a quarter of the acknowledgement window at the measured rate) (s (wall)); [0.0, 1.0]
     n_cars: 1  # cars of the train watched (every car's gaps, load and gains under /maglev/car{i}/); must be the plant's; [1, 8]

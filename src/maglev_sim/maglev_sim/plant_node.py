@@ -269,10 +269,10 @@ class PlantNode(Node):
         """The faults stamped at or before t_k start now (before step k's gaps are published)."""
         if self.faults is None:
             return
-        for f in self.faults.begin_step(t_ns * 1e-9, self.plant.gaps()):
+        for f in self.faults.begin_step(t_ns / 1e9, self.plant.gaps()):
             if f.type == "magnet_out":
                 self.plant.open_coil(f.index)
-            self.get_logger().warning(f"fault at t = {t_ns * 1e-9:.3f} s: {f.type} of {f.target}")
+            self.get_logger().warning(f"fault at t = {t_ns / 1e9:.3f} s: {f.type} of {f.target}")
 
     def _silence(self, voltages):
         """controller_silent: a silent frame's chopper holds the last voltages it was given."""
