@@ -124,3 +124,53 @@ def test_a_silent_frame_holds_its_voltages_and_falls(maglev_exe, tmp_path):
     assert len(gone) and t[gone[0]] > 0.5
     others = np.r_[0:8, 12:16]
     assert np.max(gaps[t <= t[gone[0]]][:, others]) < DEPARTED_GAPS * 1e-2
+
+
+def test_a_controller_that_dies_stops_the_run_as_stated(maglev_exe, tmp_path):
+    """The policy for a controller that really stops answering (docs/faults.md): the plant takes no
+    step without every frame's answer; it waits voltage_timeout_s, then stops with status
+    "stopped: controller timeout" and exit status EXIT_TIMEOUT, the error naming the step it
+    waited for; history and recording end at the last step taken. Frame 2 is served by a
+    controller outside the project (tests/outside_frame_controller.py), killed once it answered."""
+    import signal
+    import sys
+    import time
+    from pathlib import Path
+
+    from maglev_sim.exit_status import EXIT_TIMEOUT
+    outside = Path(__file__).resolve().parent / "outside_frame_controller.py"
+    sc = _scenario(30.0, [{"t_s": 0.0, "type": "sensor_bias", "target": "f1m1", "bias_m": 1e-4}],
+                   controller={"type": "pd", "kp": 1800.0, "kd": 200.0, "external_frames": [2]},
+                   plant={"model": "nonlinear", "voltage_timeout_s": 2.0, "real_time_factor": 1.0})
+    f = tmp_path / "dies.yaml"
+    f.write_text(yaml.safe_dump(sc))
+    out = tmp_path / "dies"
+    log = tmp_path / "outside.log"
+    ext = subprocess.Popen([sys.executable, str(outside), "2", "0.0", "1800", "200", "outside_frame2"],
+                           stdout=open(log, "w"), stderr=subprocess.STDOUT, text=True)
+    run = subprocess.Popen([maglev_exe, "run", str(f), "--out", str(out), "--json"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while not any(line.startswith("first t_ns") for line in log.read_text().splitlines()):
+            assert ext.poll() is None and run.poll() is None, log.read_text()
+            assert time.monotonic() - t0 < 120, log.read_text()
+            time.sleep(0.05)
+        ext.send_signal(signal.SIGKILL)          # the controller's process dies
+        ext.wait(10)
+        stdout, stderr = run.communicate(timeout=300)
+    finally:
+        if ext.poll() is None:
+            ext.kill()
+        if run.poll() is None:
+            run.kill()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["plant_status"] == "stopped: controller timeout", s["plant_status"]
+    assert s["plant_exit_code"] == EXIT_TIMEOUT
+    assert run.returncode != 0
+    k = s["steps"]
+    assert 0 < k < 30000
+    assert f"no voltage for step {k}" in s["error"], s["error"]
+    h, meta = read_history(out / "plant_history.npz")
+    assert len(h["t"]) == k + 1 and h["t"][-1] == pytest.approx(k * 1e-3)
+    assert s["recording_complete"], s.get("recording_error")

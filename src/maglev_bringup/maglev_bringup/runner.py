@@ -487,10 +487,11 @@ def _read_lines(path: Path) -> list:
 
 def recording_complete(summary: dict) -> dict:
     """``{topic: (recorded, at least expected)}``: /clock, gaps and currents as the plant
-    published them, and each frame's voltages once per step (a re-published step may be
-    answered twice)."""
+    published them, and each frame's voltages once per step the plant took (a re-published step
+    may be answered twice; the step published last may have no answer of a frame: a run stopped
+    waiting for it)."""
     rec, pub = summary.get("recorded") or {}, dict(summary.get("published") or {})
-    steps = pub.get(contract.CLOCK, 0)
+    steps = summary.get("steps", pub.get(contract.CLOCK, 0))
     for car in contract.cars_of(summary.get("n_cars") or 1):
         for j in range(1, contract.N_FRAMES + 1):
             pub[contract.car_topic(contract.voltage_topic(j), car)] = steps
