@@ -103,6 +103,25 @@ def test_magnet_and_sensor_faults_at_their_sim_times(maglev_exe, tmp_path):
     assert np.all(np.isfinite(g[~on, k]))
     assert np.all(np.isfinite(true_g[:, k]))
 
+    # what the monitor found (summary.json "faults"): each part, its kind, within 0.5 s of sim time
+    # (the open coil, out from the first sample, once a window of samples is in)
+    found = {f["part"]: f for f in s["faults"]}
+    want = {"f1m1": "magnet_out", "f4m1": "sensor_noise", "f2m3": "sensor_bias", "f3m2": "sensor_stuck",
+            "f2m1": "sensor_dropout"}
+    assert {k: v["kind"] for k, v in found.items()} == want, s["faults"]
+    for fault in faults:
+        f = found[fault["target"]]
+        assert fault["t_s"] <= f["detected_t_s"] <= fault["t_s"] + 0.5, f
+    assert found["f2m3"]["estimate"] == pytest.approx(5e-4, rel=0.02)
+    assert found["f4m1"]["estimate"] == pytest.approx(1e-4, rel=0.25)
+    # and maglev analyze finds the same in the log
+    p = subprocess.run([maglev_exe, "analyze", str(out / "recording"), "--out", str(out / "report"),
+                        "--no-plots", "--quiet", "--json"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert rep["fault_detection"] == "on"
+    assert rep["faults"] == s["faults"]
+
 
 def test_a_silent_frame_holds_its_voltages_and_falls(maglev_exe, tmp_path):
     """controller_silent: from t_s the plant takes none of frame 3's voltages and holds the last

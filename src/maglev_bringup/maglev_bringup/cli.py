@@ -411,6 +411,10 @@ def cmd_analyze(args):
         if getattr(rep, "measured_outcome", None):
             from maglev_core.analysis.records import outcome_text
             print(f"  past the boundary: {outcome_text(rep.measured_outcome)}")
+        for fault in getattr(rep, "faults", None) or []:
+            est = "" if fault["estimate"] is None else f", estimate {fault['estimate'] * 1e3:+.3f} mm"
+            print(f"  fault: {fault['kind'].replace('_', ' ')} of {fault['part']} at "
+                  f"t = {fault['detected_t_s']:.3f} s{est}")
         for name, r in ((rep.ride or {}).get("points") or {}).items():
             print(f"  ride at the car body's {name}: W_z {r['sperling_wz']:.3f}, ISO a_w "
                   f"{r['iso_aw_mps2']:.4f} m/s^2, acceleration RMS {r['accel_rms_mps2']:.4f} m/s^2")

@@ -353,6 +353,8 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
             m = None
         if m:
             summary["monitor"] = m
+            # what the monitor found faulty: part, kind, estimate, detection time (sim s)
+            summary["faults"] = m.get("faults", [])
             summary["failure_mode"] = m.get("first_failure_mode")
             summary["failure_speed_kmh"] = m.get("first_failure_speed_kmh")
             summary["failure_time_s"] = m.get("first_failure_time_s")
@@ -522,6 +524,13 @@ def format_summary(s: dict) -> str:
                      + (f"; predicted {pt['min_gap_mm']:.3f} mm" if "min_gap_mm" in pt else ""))
     if s.get("failure_mode"):
         lines.append(f"  monitor: {s['failure_mode']} at {f(s['failure_speed_kmh'])} km/h")
+    if s.get("faults_injected"):
+        lines.append("  faults injected: " + "; ".join(f"{x['type']} of {x['target']} at {x['applied_t_s']:g} s"
+                                                     for x in s["faults_injected"]))
+    for x in s.get("faults") or []:
+        est = "" if x["estimate"] is None else f", estimate {x['estimate'] * 1e3:+.3f} mm"
+        lines.append(f"  fault found: {x['kind'].replace('_', ' ')} of {x['part']} at "
+                     f"t = {x['detected_t_s']:.3f} s{est}")
     rej = s.get("rejected_messages") or {}
     if rej:
         lines.append(f"  rejected messages: {json.dumps(rej)}")

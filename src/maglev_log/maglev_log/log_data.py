@@ -82,6 +82,10 @@ class LogData:
     body_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     body_rate: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     body_accel: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: the frames' coil voltages by stamp (``/maglev/frame{j}/voltage``, V, (k, 16); NaN where a
+    #: frame's answer to that stamp is not in the log)
+    t_voltage: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    voltages: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))
 
     @property
     def has_guideway(self) -> bool:
@@ -194,9 +198,10 @@ def load_logs(path, progress=None, namespace=None, cars=None) -> list:
     reader = mcap_log.LogReader(path)
     ns = None if namespace is None else ("/" + namespace.strip("/") if namespace.strip("/") else "")
     want = [contract.GAPS, contract.CURRENTS, contract.SPEED, contract.AERO, contract.MONITOR_EIGENVALUES,
-            contract.DIAGNOSTICS, contract.GUIDEWAY, contract.CAR_BODY, contract.LOOP] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)]
+            contract.DIAGNOSTICS, contract.GUIDEWAY, contract.CAR_BODY, contract.LOOP] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)] + [
+        contract.voltage_topic(j) for j in range(1, contract.N_FRAMES + 1)]
 
-    def needed(ch):   # the voltages and /clock are counted, not decoded
+    def needed(ch):   # /clock is counted, not decoded
         generic = re.sub(r"/maglev/car\d+/", "/maglev/", ch.topic)
         return any(generic == w or generic.endswith(w) for w in want)
 
@@ -306,6 +311,15 @@ def _vehicle_data(reader, raw, counts, ns, car, n_cars) -> LogData:
     t_gw, (gw_r, gw_rate) = stamped_joint_state(contract.GUIDEWAY, ("position", "velocity"), names)
     t_body, (b_pos, b_rate, b_acc) = stamped_joint_state(contract.CAR_BODY, ("position", "velocity", "effort"),
                                                          list(contract.CAR_BODY_NAMES))
+    # every frame's voltages, on the union of their stamps
+    nm = contract.MAGNETS_PER_FRAME
+    per_frame = [stamped_joint_state(contract.voltage_topic(j), ("effort",), names[(j - 1) * nm:j * nm])
+                 for j in range(1, contract.N_FRAMES + 1)]
+    t_v = np.unique(np.concatenate([tf for tf, _ in per_frame])) if per_frame else np.zeros(0)
+    volts = np.full((len(t_v), len(names)), np.nan)
+    for j, (tf, (vf,)) in enumerate(per_frame):
+        if len(tf):
+            volts[np.searchsorted(t_v, tf), j * nm:(j + 1) * nm] = vf
 
     def parsed(log_times, datas, parse):
         """(log times, values) of the messages that parse; the others are counted."""
@@ -381,4 +395,4 @@ def _vehicle_data(reader, raw, counts, ns, car, n_cars) -> LogData:
                    truncated=reader.truncated, duplicates_dropped=int(dup), bad_messages=bad_count[0],
                    namespace=ns, car=car, n_cars=n_cars, damaged=reader.damaged, t_guideway=t_gw, guideway_r=gw_r,
                    guideway_rate=gw_rate, t_body=t_body, body_position=b_pos, body_rate=b_rate,
-                   body_accel=b_acc)
+                   body_accel=b_acc, t_voltage=t_v, voltages=volts)

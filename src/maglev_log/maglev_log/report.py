@@ -46,6 +46,10 @@ def analyze_log_file(path, out_dir, vehicle_file=None, plots=True, progress=None
     from maglev_core.ride.quality import point_positions
     reps = [analyze(d, params.delta0, window_s=window_s, ride_points=point_positions(params),
                     min_allowed_gap_m=params.min_allowed_gap) for d in datas]
+    from maglev_core.analysis.fault_isolation import faults_in_log
+    for d, r in zip(datas, reps):
+        if hasattr(r, "faults"):
+            r.faults, r.fault_detection = faults_in_log(d, params)
     files = {}
     train = car is None and datas[0].car
     if plots:

@@ -59,6 +59,7 @@ from maglev_interfaces.ros_node import (Rejects, SimClock, check_parameter_chang
                                         diagnostic_status, io_node, run_node)
 from maglev_interfaces.wait import Batcher, WaitLoop, take_all, take_raw
 
+from .fault_watch import FaultWatch
 from .monitor_core import ERROR, OK, WARN, StabilityMonitor
 from .monitor_params import MONITOR
 from .past_worker import PastWorker
@@ -122,8 +123,11 @@ class MonitorNode(Node):
                                              qos_for(EIGENVALUES_TOPIC, "publisher"))
         self.pub_state = self.create_publisher(JointState, contract.local(contract.MONITOR_STATE),
                                                qos_for(contract.MONITOR_STATE, "publisher"))
+        # fault detection and isolation (the lone car): currents and voltages beside the gaps
+        self.fault_watch = FaultWatch(self.io, self.rejects) if self.n_cars == 1 else None
         self.loop = WaitLoop(self.io, [*self.subs_gaps, *self.subs_aero, self.sub_speed, self.sub_diag,
-                                       self.loop_decl.sub, *self.sub_gains.values()])
+                                       self.loop_decl.sub, *self.sub_gains.values(),
+                                       *(self.fault_watch.subscriptions if self.fault_watch else [])])
         self._gaps_ptrs = {s.handle.pointer for s in self.subs_gaps}
         self._partial = {}         # a train: stamp -> each car's gaps, until all are in
         self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=P["run_id"])
@@ -262,6 +266,8 @@ class MonitorNode(Node):
                     self.core.set_loads(old.loads)
                 self.core.set_speed(old.speed_mps)
         self._apply_loop()         # the declared rate and delay, whatever the vehicle
+        if self.fault_watch is not None:
+            self.fault_watch.configure(self.params, decl)     # (its run: the declared one)
 
     def _apply_loop(self):
         """The model of the loop that runs: the declared gains of every frame (a frame not
@@ -345,6 +351,8 @@ class MonitorNode(Node):
         if ptr(self.sub_diag) in ready:
             for m in take_all(self.sub_diag, DiagnosticArray):
                 self._on_diag(m)
+        if self.fault_watch is not None:
+            self._found(self.fault_watch.drain(ready, ptr))
         if not self._gaps_ptrs.isdisjoint(ready):
             for n, (topic, sub) in enumerate(zip(self.gaps_topics, self.subs_gaps)):
                 if ptr(sub) not in ready:
@@ -353,12 +361,13 @@ class MonitorNode(Node):
                     if self.loop_decl.run is not None and not self.c_gaps.frame_ok(raw):
                         self.rejects.ignore(topic, "another run")
                         continue
-                    ns, vals, why = self.c_gaps.decode(raw, fields=("position",), index=self.index,
+                    ns, vals, why = self.c_gaps.decode(raw, fields=("position", "velocity"), index=self.index,
                                                        missing_ok=True)
                     if why:
                         self.rejects.reject(topic, why.split(":")[0], why)
                         continue
                     if self.n_cars == 1:
+                        self._found(self.fault_watch.take_gaps(ns, vals["position"], vals["velocity"]))
                         self._take_gaps(ns, vals["position"])
                     else:
                         self._take_car_gaps(n, ns, vals["position"])
@@ -429,6 +438,19 @@ class MonitorNode(Node):
         msg.position = self.core.plot_values()
         self.pub_state.publish(msg)
 
+    def _found(self, findings):
+        """Faulty parts just named: said at once (log and /diagnostics)."""
+        for f in findings:
+            est = "" if f.estimate is None else f", estimate {f.estimate * 1e3:+.3f} mm"
+            self.get_logger().error(f"fault: {f.kind} of {f.part} at t = {f.detected_t_s:.3f} s{est}")
+        if findings:
+            self._diagnostics(force=True)
+
+    def _fault_text(self) -> str:
+        fs = self.fault_watch.findings if self.fault_watch is not None else []
+        return "; ".join(f"{f.kind.replace('_', ' ')} of {f.part} at {f.detected_t_s:.3f} s"
+                         + ("" if f.estimate is None else f" ({f.estimate * 1e3:+.3f} mm)") for f in fs)
+
     def _diagnostics(self, force=False):
         now = time.monotonic()
         if not force and now - self._last_diag < self.diag_period:
@@ -449,6 +471,12 @@ class MonitorNode(Node):
                 "frame_drivers": json.dumps(self._driver_names()), "handovers": len(self.handovers)}
         if vals.get("past_boundary") is not None:
             vals["past_boundary"] = json.dumps(vals["past_boundary"])
+        if self.fault_watch is not None:
+            fv = self.fault_watch.values()
+            vals.update(fv, faults=json.dumps(fv["faults"]))
+            if fv["faults"]:
+                level = DiagnosticStatus.ERROR
+                message = "FAULT: " + self._fault_text() + "; " + message
         arr = DiagnosticArray()
         arr.header.frame_id = self.loop_decl.run or ""
         set_stamp(arr.header.stamp, int(self.sim_t * 1e9))
@@ -501,7 +529,8 @@ class MonitorNode(Node):
                "eigen_updates": self.core.n_updates, "rejected": self.rejects.as_dict(),
                "ignored": self.rejects.ignored_dict(), "prediction_errors": self.prediction_errors,
                "rejected_by_other_nodes": self.others_rejected,
-               "frame_drivers": self._driver_names(), "handovers": self.handovers}
+               "frame_drivers": self._driver_names(), "handovers": self.handovers,
+               **(self.fault_watch.values() if self.fault_watch is not None else {"faults": []})}
         # written whole or not at all (a full disk leaves no empty or cut file): a sibling, renamed
         tmp = self.result_file + ".tmp"
         try:

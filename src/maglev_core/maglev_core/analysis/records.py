@@ -90,6 +90,10 @@ class LogReport:
     #: what the run did past its boundary, in the words of analysis.beyond (:func:`measured_outcome`);
     #: None for a stable run
     measured_outcome: dict | None = None
+    #: what the fault isolation of the monitor finds in the log (analysis.fault_isolation): part,
+    #: kind, estimate, detected_t_s, onset_t_s each; and whether it could judge (``"on"``) or why not
+    faults: list = field(default_factory=list)
+    fault_detection: str = "not run"
 
     def to_dict(self) -> dict:
         return asdict(self)
