@@ -22,6 +22,8 @@
     startup_timeout_s: 60.0  # wall-clock wait for the participants at start-up (s); [0.001, 1000000]
     stop_on_lock_s: 0.5  # stop this long after a magnet locks; < 0: never (s); [-1000000000, 1000000000]
     history_file: ""  # the .npz history written at exit ("" = none; streamed to history_file.part as the run goes); text
+    history_max_bytes: 0  # rotate the history into a new segment (history_file's NAME_i.npz) once a segment holds this much (0: one file) (B); [0, 4611686018427387904]
+    history_max_duration_s: 0.0  # rotate the history once a segment spans this much sim time (0: one file) (s); [0.0, 1000000000]
     diagnostics_period_s: 1.0  # period of /diagnostics (s (wall)); [0.001, 1000000]
     real_time_factor: 1.0  # pace to this real-time factor; 0 = as fast as possible; [0.0, 1000000]
     stall_republish_s: 0.05  # say a step's gaps again after this wall time (s); [0.0001, 10.0]

@@ -206,3 +206,54 @@ def test_maglev_history_reports_and_recovers_a_killed_stream(tmp_path, capsys):
     assert "no stream to recover" in capsys.readouterr().err
     assert cli.main(["history", str(tmp_path / "nope.npz")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def _fill(h, n, dt=1e-3):
+    rows = []
+    for k in range(n):
+        t = k * dt
+        g = 0.01 + 1e-6 * np.arange(16) + t
+        h.append(t, g, g * 2, g * 3, 100.0 + t)
+        rows.append(t)
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("limits,segments", [({"max_duration_s": 1.0}, 4), ({"max_bytes": 400 * 1000}, 4)])
+def test_rotated_history_reads_back_whole_and_by_segment(tmp_path, limits, segments):
+    """plant parameters history_max_bytes / history_max_duration_s: segments plant_history_i.npz,
+    each a history of its own; the index (history_file itself) reads as the unrotated history,
+    sample for sample; nothing of an earlier run's segments is mixed in."""
+    from maglev_sim.history import open_history, read_history, segment_path
+    path = tmp_path / "plant_history.npz"
+    segment_path(path, 7).write_bytes(b"an earlier run's segment")   # not ours: removed at start
+    h = open_history(str(path), {"model": "nonlinear"}, **limits)
+    t = _fill(h, 3500)
+    h.close({"status": "finished"})
+    arrays, meta = read_history(path)
+    assert np.array_equal(arrays["t"], t) and arrays["gaps"].shape == (3500, 16)
+    assert meta["segments"] == [f"plant_history_{i}.npz" for i in range(segments)]
+    assert meta["status"] == "finished" and meta["history_complete"]
+    assert not segment_path(path, 7).exists()
+    total = 0
+    for i in range(segments):
+        a, m = read_history(segment_path(path, i))
+        assert m["segment"] == i and len(a["t"]) <= 1000
+        assert np.array_equal(a["t"], t[total:total + len(a["t"])])
+        total += len(a["t"])
+    assert total == 3500
+
+
+def test_rotated_history_of_a_killed_plant(tmp_path):
+    """No close (SIGKILL): the segments on disk read back to their last flush; recover() makes the
+    index from them (history_complete false)."""
+    from maglev_sim.history import open_history, read_history, recover
+    path = tmp_path / "plant_history.npz"
+    h = open_history(str(path), {"model": "nonlinear"}, max_duration_s=1.0, block_rows=100)
+    t = _fill(h, 2550)
+    h.flush()
+    arrays, meta = read_history(path)                 # no index: the segments as they are
+    assert np.array_equal(arrays["t"], t) and not meta["history_complete"]
+    assert recover(path) == path
+    arrays, meta = read_history(path)
+    assert np.array_equal(arrays["t"], t) and not meta["history_complete"]
+    assert meta["segments"] == ["plant_history_0.npz", "plant_history_1.npz", "plant_history_2.npz"]

@@ -465,3 +465,42 @@ def test_replay_renames_the_recorded_diagnostics():
     again = cdr.parse_diagnostic_array(_renamed_diagnostics(_renamed_diagnostics(rec, "replayed: "), "replayed: "))
     assert again["status"][0]["name"] == "replayed: maglev stability monitor"      # once only
     assert _renamed_diagnostics(b"\x00\x01\x00\x00junk", "replayed: ") == b"\x00\x01\x00\x00junk"
+
+
+@pytest.mark.parametrize("split", [{"max_bag_size": 200_000}, {"max_bag_duration_s": 3.0}])
+def test_a_bag_split_by_size_or_duration(tmp_path, split):
+    """rosbag2's --max-bag-size / --max-bag-duration: one bag directory of NAME_0.mcap,
+    NAME_1.mcap...; metadata.yaml lists them (their counts add up to the bag's); every file is
+    read alone by our reader, by rosbags and by the mcap package, with its own channels; the whole
+    bag reads as the unsplit one, message for message, in maglev analyze's loader and rosbags."""
+    from mcap.reader import make_reader
+    from maglev_log.log_data import load_log
+    from maglev_log.synthetic_log import write_synthetic_log
+    whole = write_synthetic_log(tmp_path / "whole", duration_s=10.0, speed_kmh=450.0)
+    info = write_synthetic_log(tmp_path / "split", duration_s=10.0, speed_kmh=450.0, **split)
+    files = [Path(f) for f in info["paths"]]
+    assert len(files) >= 3 and [f.name for f in files] == [f"split_{i}.mcap" for i in range(len(files))]
+    meta = yaml.safe_load((tmp_path / "split" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["relative_file_paths"] == [f.name for f in files]
+    assert sum(f["message_count"] for f in meta["files"]) == meta["message_count"] == sum(info["counts"].values())
+    if "max_bag_duration_s" in split:
+        assert all(f["duration"]["nanoseconds"] < 3.0e9 for f in meta["files"])
+    else:
+        assert all(f.stat().st_size < 200_000 + 4 * 1024 * 1024 for f in files)
+    total = {}
+    for f, entry in zip(files, meta["files"]):
+        r = mcap_log.LogReader(f)                      # alone
+        n = sum(1 for _ in r.messages())
+        assert n == entry["message_count"] and not r.truncated and r.damaged is None
+        with open(f, "rb") as fh:                      # the mcap package's reader, alone
+            assert sum(1 for _ in make_reader(fh).iter_messages()) == n
+        with _rosbags_reader(f) as rb:                 # rosbags, alone
+            assert sum(c.msgcount for c in rb.connections) == n
+        for t, c in r.counts.items():
+            total[t] = total.get(t, 0) + c
+    assert total == info["counts"]
+    with _rosbags_reader(tmp_path / "split") as rb:    # the whole bag
+        assert {c.topic: 0 for c in rb.connections} and sum(c.msgcount for c in rb.connections) == meta["message_count"]
+    a, b = load_log(tmp_path / "whole"), load_log(tmp_path / "split")
+    assert np.array_equal(a.t, b.t) and np.array_equal(a.gaps, b.gaps) and np.array_equal(a.currents, b.currents)
+    assert a.counts == b.counts

@@ -415,8 +415,16 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
 
 def _recording_summary(out: Path) -> dict:
     """``mcap`` (path of the log), ``recorded`` (messages per topic) from the recorder."""
-    _, mcap_file = recording_paths(out)
+    bag, mcap_file = recording_paths(out)
     res = {"mcap": str(mcap_file) if mcap_file.exists() else None}
+    if bag.is_dir():
+        from maglev_log.mcap_log import LogError
+        from maglev_log.mcap_reader import resolve_log_paths
+        try:
+            # a bag split by size or duration: every file, in order (maglev analyze reads the directory)
+            res["mcap_files"] = [str(f) for f in resolve_log_paths(bag)]
+        except LogError:
+            res["mcap_files"] = []
     stats = out / RECORDER_STATS
     if stats.exists():
         try:

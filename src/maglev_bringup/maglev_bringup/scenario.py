@@ -5,7 +5,8 @@ Example (all keys; see config/scenarios/ and the README)::
     duration_s: 30.0
     control_rate_hz: 1000
     vehicle: vehicle_tr08.yaml        # optional: parameter file (relative to config/)
-    plant: {model: nonlinear, mode: lockstep, substeps: 1, stop_on_lock_s: 0.5}
+    plant: {model: nonlinear, mode: lockstep, substeps: 1, stop_on_lock_s: 0.5,
+            history_max_duration_s: 3600}      # optional: rotate the history (and record: below)
     speed: {profile: ramp, from_kmh: 400, to_kmh: 560, rate_kmh_per_s: 8}
     aero: {cl: 0.6, cth: 0.0, publish_rate_hz: 100,
            events: [{preset: passing_train, t0: 1.0}]}   # optional: unsteady events (docs/events.md)
@@ -15,7 +16,7 @@ Example (all keys; see config/scenarios/ and the README)::
                           {kp: 1400, kd: 160}]}       # optional: per-frame gains
     disturbance: {frame: 1, dz_m: 1.0e-4}
     guideway: {spectrum: german_low, band_m: [1, 200], seed: 1}   # optional (docs/guideway.md)
-    record: false
+    record: false             # or {max_bag_size_bytes: 1.0e9, max_bag_duration_s: 600}: a split bag
     live: {port: 8765}        # optional: serve the run to Foxglove (maglev_monitor live_view)
     faults: [{t_s: 2.0, type: magnet_out, target: f1m4},      # optional (docs/faults.md)
              {t_s: 4.0, type: sensor_bias, target: f2m1, bias_m: 5.0e-4}]
@@ -35,6 +36,7 @@ from maglev_core.errors import ScenarioError  # noqa: F401 (raised here; importa
 from maglev_core.speed import SPEED_PROFILES, SpeedProfile, speed_profile
 from maglev_interfaces.parameters import Param, ParameterTable
 from maglev_controller.controller_params import CONTROLLER, LAWS, table_for
+from maglev_log.nodes.recorder_params import RECORDER
 from maglev_monitor.live_view_params import LIVE_VIEW
 from maglev_monitor.monitor_params import MONITOR
 from maglev_sim.aero_params import AERO
@@ -77,6 +79,10 @@ SCENARIO_PARAMETERS = {
     "monitor.warn_margin_kmh": (MONITOR, "warn_margin_kmh"), "monitor.window_s": (MONITOR, "window_s"),
     "live.port": (LIVE_VIEW, "port"), "live.host": (LIVE_VIEW, "host"),
     "live.viewer_backlog": (LIVE_VIEW, "viewer_backlog"),
+    "record.max_bag_size_bytes": (RECORDER, "max_bag_size_bytes"),
+    "plant.history_max_bytes": (PLANT, "history_max_bytes"),
+    "plant.history_max_duration_s": (PLANT, "history_max_duration_s"),
+    "record.max_bag_duration_s": (RECORDER, "max_bag_duration_s"),
 }
 _REQUIRED = object()
 
@@ -129,6 +135,10 @@ class Scenario:
     live: dict | None = field(default=None, compare=False)
     #: ``faults``: what the plant breaks at stated sim times (maglev_core.faults.Fault)
     faults: tuple = ()
+    #: ``record: {max_bag_size_bytes, max_bag_duration_s}``: the recorder's split of the bag
+    record_params: dict = field(default_factory=dict, compare=False)
+    #: ``plant: {history_max_bytes, history_max_duration_s}``: the history's rotation
+    history_params: dict = field(default_factory=dict, compare=False)
 
     @property
     def n_cars(self) -> int:
@@ -213,7 +223,11 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
 
     plant = _section(data, "plant", src)
     _check_keys(plant, {"model", "mode", "substeps", "stop_on_lock_s", "startup_timeout_s",
-                        "voltage_timeout_s", "real_time_factor", "realtime_priority"}, src, "plant.")
+                        "voltage_timeout_s", "real_time_factor", "realtime_priority",
+                        "history_max_bytes", "history_max_duration_s"}, src, "plant.")
+    # the history's rotation (plant parameters of the same names)
+    history_params = {k: _param(plant, k, src, "plant.") for k in ("history_max_bytes", "history_max_duration_s")
+                      if k in plant}
     rt_prio = _param(plant, "realtime_priority", src, "plant.")
     rtf = _param(plant, "real_time_factor", src, "plant.")
     startup_timeout = _param(plant, "startup_timeout_s", src, "plant.")
@@ -299,8 +313,15 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
         except GuidewayError as exc:
             raise ScenarioError(str(exc)) from None
     record = data.get("record", False)
+    record_params = {}
+    if isinstance(record, dict):
+        # record: {max_bag_size_bytes, max_bag_duration_s}: recorded, the bag split as the recorder does
+        _check_keys(record, {"max_bag_size_bytes", "max_bag_duration_s"}, src, "record.")
+        record_params = {k: _param(record, k, src, "record.") for k in record}
+        record = True
     if not isinstance(record, bool):
-        raise _err(src, "record", f"expected true or false, got {record!r}")
+        raise _err(src, "record", f"expected true, false or a mapping {{max_bag_size_bytes, "
+                   f"max_bag_duration_s}}, got {record!r}")
     vehicle = data.get("vehicle")
     if vehicle is not None and not isinstance(vehicle, str):
         raise _err(src, "vehicle", f"expected a file name, got {vehicle!r}")
@@ -329,9 +350,9 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
                     aero_rate_hz=aero_rate, controller_type=ctype, kp=kp, kd=kd, ki=ki,
                     plant_model=model, plant_mode=mode, substeps=substeps,
                     stop_on_lock_s=stop_on_lock, startup_timeout_s=startup_timeout,
-                    voltage_timeout_s=voltage_timeout, real_time_factor=rtf,
+                    voltage_timeout_s=voltage_timeout, real_time_factor=rtf, history_params=history_params,
                     realtime_priority=rt_prio, disturbance_frame=frame, disturbance_dz_m=dz,
-                    record=record, vehicle_file=vehicle, monitor_enabled=mon_enabled,
+                    record=record, record_params=record_params, vehicle_file=vehicle, monitor_enabled=mon_enabled,
                     monitor_params=mon_params, source=src, frame_gains=frame_gains,
                     delay_samples=delay, controller_process=cprocess,
                     extra={"monitor": monitor, "name": data.get("name", Path(src).stem)},

@@ -75,6 +75,7 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
                "stats_file": files(RECORDER_STATS)}
         if sc.n_cars > 1:
             rec["n_cars"] = sc.n_cars
+        rec.update(getattr(sc, "record_params", None) or {})
         nodes["recorder"] = ("recorder", "maglev_recorder", {k: v for k, v in rec.items() if v})
     sp = sc.speed
     aero = {"profile": sp.profile, "cl": float(sc.cl), "cth": float(sc.cth),
@@ -134,6 +135,7 @@ def node_parameters(sc: Scenario, vehicle_file: str, out: Path | None = None,
     if getattr(sc, "faults", ()):
         from maglev_core.faults import faults_to_json
         plant["faults_json"] = faults_to_json(sc.faults)
+    plant.update(getattr(sc, "history_params", None) or {})
     if getattr(sc, "guideway", None) is not None:
         from maglev_core.ride import guideway
         plant["guideway_json"] = guideway.spec_to_json(sc.guideway)

@@ -368,33 +368,104 @@ class BagWriter:
     output : bag directory (created; must not hold a log already) or ``*.mcap`` path
     compression : ``zstd`` (default), ``lz4`` or ``none``
     chunk_size : bytes of uncompressed messages per chunk
+    max_bag_size : split the bag into a new file once the file holds this many bytes (0: never),
+        as ``ros2 bag record --max-bag-size`` does; the file is closed at the first message past
+        the size of its completed chunks, so it may exceed it by up to one chunk
+    max_bag_duration_s : split once a file's messages span this much log time (0: never), as
+        ``--max-bag-duration``
+
+    A split bag is one directory of files ``NAME_0.mcap``, ``NAME_1.mcap``, ... (of an output
+    ``x.mcap``: ``x.mcap``, ``x_1.mcap``, ...). Every file is a complete MCAP of its own: its
+    schemas and channels (the same ids in every file), its messages, its summary and the rosbag2
+    metadata record of the bag so far; ``metadata.yaml`` lists them all (``relative_file_paths``,
+    ``files`` with each one's start, duration and message count) and is rewritten at every split,
+    so a recorder killed later leaves the completed files listed.
     """
 
     def __init__(self, output, compression: str = "zstd", chunk_size: int = 4 * 1024 * 1024,
-                 overwrite: bool = False):
-        from mcap.writer import CompressionType, Writer
+                 overwrite: bool = False, max_bag_size: int = 0, max_bag_duration_s: float = 0.0):
         if compression not in COMPRESSIONS:
             raise LogError(f"compression: expected one of {', '.join(COMPRESSIONS)}, got {compression!r}")
         if int(chunk_size) < 1024:
             raise LogError(f"chunk_size: expected at least 1024 bytes, got {chunk_size!r}")
+        if int(max_bag_size) < 0 or not (max_bag_duration_s >= 0):
+            raise LogError(f"max_bag_size / max_bag_duration_s: expected >= 0 (0: no split), got "
+                           f"{max_bag_size!r} / {max_bag_duration_s!r}")
         self.bag_dir, self.path = bag_paths(output)
         self._dir_output = Path(output).suffix != ".mcap"
         if self.path.exists() and not overwrite:
             raise LogError(f"{self.path} exists already; choose another output or remove it")
         self.bag_dir.mkdir(parents=True, exist_ok=True)
         self.compression = compression
-        self._file = open(self.path, "wb")
-        ctype = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                 "none": CompressionType.NONE}[compression]
-        self._w = Writer(self._file, chunk_size=int(chunk_size), compression=ctype)
-        _pack_chunk_indexes(self._w)
-        self._w.start(profile=PROFILE, library=f"maglev recorder (mcap python), rosbag2 v{ROSBAG2_VERSION}")
-        self._file.flush()
+        self._chunk_size = int(chunk_size)
+        self.max_bag_size = int(max_bag_size)
+        self.max_bag_duration_ns = int(round(float(max_bag_duration_s) * 1e9))
+        self._overwrite = overwrite
+        self._first_path = self.path
+        self._registered = []     # (type_name, encoding, text) then ("channel", name, ...) in order
         self._schemas = {}
         self.topics = {}          # name -> TopicRecord
         self._by_channel = {}
+        self.files = []           # the files closed so far: {path, start, duration, count}
         self.start_wall_ns = time.time_ns()
         self.closed = False
+        self._open(self.path)
+
+    def _open(self, path):
+        from mcap.writer import CompressionType, Writer
+        if path.exists() and not self._overwrite and path != self._first_path:
+            raise LogError(f"{path} exists already; choose another output or remove it")
+        self.path = path
+        self._file = open(path, "wb")
+        ctype = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                 "none": CompressionType.NONE}[self.compression]
+        self._w = Writer(self._file, chunk_size=self._chunk_size, compression=ctype)
+        _pack_chunk_indexes(self._w)
+        self._w.start(profile=PROFILE, library=f"maglev recorder (mcap python), rosbag2 v{ROSBAG2_VERSION}")
+        self._file.flush()
+        self._cur = {"path": path.name, "first": None, "last": None, "count": 0}
+        # a new file of a split bag: every schema and channel again, in order (the same ids)
+        for kind, *args in self._registered:
+            if kind == "schema":
+                self._w.register_schema(*args)
+            else:
+                self._w.register_channel(*args)
+        if self._registered:
+            self._file.flush()
+
+    def _split_path(self, n: int) -> Path:
+        if self._dir_output:
+            return self.bag_dir / f"{self.bag_dir.name}_{n}.mcap"
+        p = self._first_path
+        return p.with_name(f"{p.stem}_{n}{p.suffix}")
+
+    def _finish_file(self):
+        meta = self.metadata()
+        self._w.add_metadata(METADATA_NAME, {METADATA_KEY: yaml.safe_dump(meta, sort_keys=False)})
+        self._w.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        self.files.append(self._file_entry(self._cur))
+
+    @staticmethod
+    def _file_entry(cur) -> dict:
+        first = cur["first"] or 0
+        return {"path": cur["path"], "starting_time": {"nanoseconds_since_epoch": int(first)},
+                "duration": {"nanoseconds": int((cur["last"] or first) - first)},
+                "message_count": int(cur["count"])}
+
+    def _write_metadata_yaml(self, meta):
+        if self._dir_output:
+            tmp = self.bag_dir / "metadata.yaml.tmp"
+            tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": meta}, sort_keys=False))
+            os.replace(tmp, self.bag_dir / "metadata.yaml")
+
+    def _split(self):
+        """Close the file and go on in the next one (``max_bag_size`` / ``max_bag_duration_s``)."""
+        self._finish_file()
+        self._write_metadata_yaml(self.metadata(current=False))
+        self._open(self._split_path(len(self.files)))
 
     def add_topic(self, name: str, type_name: str, qos_profiles=(), type_hash: str = "",
                   definition: "str | MessageDefinition | None" = None,
@@ -416,14 +487,16 @@ class BagWriter:
                 enc, text = definition.encoding, definition.text
             else:
                 enc, text = definition_encoding, definition
-            sid = self._w.register_schema(name=type_name, encoding=enc,
-                                          data=text.encode("utf-8", "surrogateescape"))
+            args = (type_name, enc, text.encode("utf-8", "surrogateescape"))
+            sid = self._w.register_schema(*args)
+            self._registered.append(("schema", *args))
             self._schemas[type_name] = sid
         meta = {"offered_qos_profiles": dump_qos_profiles(qos_profiles)}
         if type_hash:
             meta["topic_type_hash"] = type_hash
-        cid = self._w.register_channel(topic=name, message_encoding=MESSAGE_ENCODING,
-                                       schema_id=sid, metadata=meta)
+        args = (name, MESSAGE_ENCODING, sid, meta)
+        cid = self._w.register_channel(*args)
+        self._registered.append(("channel", *args))
         rec = TopicRecord(name, type_name, cid, list(qos_profiles), type_hash)
         self.topics[name] = rec
         self._by_channel[cid] = rec
@@ -433,7 +506,13 @@ class BagWriter:
 
     def write(self, rec: TopicRecord, log_time_ns: int, data, publish_time_ns: int | None = None,
               sequence: int = 0):
-        """Append one serialized message to ``rec``'s channel."""
+        """Append one serialized message to ``rec``'s channel (in a new file of the bag first when
+        the current one reached ``max_bag_size`` or ``max_bag_duration_s``)."""
+        cur = self._cur
+        if cur["count"] and ((self.max_bag_size and self._file.tell() >= self.max_bag_size) or
+                             (self.max_bag_duration_ns and log_time_ns - cur["first"] >= self.max_bag_duration_ns)):
+            self._split()
+            cur = self._cur
         self._w.add_message(rec.channel_id, log_time_ns, data,
                             log_time_ns if publish_time_ns is None else publish_time_ns,
                             sequence & 0xFFFFFFFF)
@@ -441,6 +520,11 @@ class BagWriter:
         if rec.first_ns is None:
             rec.first_ns = log_time_ns
         rec.last_ns = log_time_ns
+        cur["count"] += 1
+        if cur["first"] is None or log_time_ns < cur["first"]:
+            cur["first"] = log_time_ns
+        if cur["last"] is None or log_time_ns > cur["last"]:
+            cur["last"] = log_time_ns
 
     def flush(self):
         """Complete the open chunk and hand everything to the OS."""
@@ -453,13 +537,27 @@ class BagWriter:
     def counts(self) -> dict:
         return {t.name: t.count for t in self.topics.values()}
 
-    def metadata(self) -> dict:
-        """The rosbag2 bag metadata (``rosbag2_bagfile_information``)."""
+    @property
+    def file_paths(self) -> list:
+        """Every file of the bag so far (the one being written last)."""
+        return [self.bag_dir / f["path"] for f in self.files] + ([] if self.closed else [self.path])
+
+    def metadata(self, current: bool = True) -> dict:
+        """The rosbag2 bag metadata (``rosbag2_bagfile_information``) of every file so far (with
+        ``current`` the one being written too)."""
         firsts = [t.first_ns for t in self.topics.values() if t.first_ns is not None]
         lasts = [t.last_ns for t in self.topics.values() if t.last_ns is not None]
         start = min(firsts) if firsts else self.start_wall_ns
         duration = (max(lasts) - start) if lasts else 0
         n = self.message_count
+        files = list(self.files)
+        if current and not (self.files and self.files[-1]["path"] == self._cur["path"]):
+            entry = self._file_entry(self._cur)
+            if self._cur["first"] is None:
+                entry["starting_time"]["nanoseconds_since_epoch"] = int(start if not self.files else
+                                                                        self.files[-1]["starting_time"]
+                                                                        ["nanoseconds_since_epoch"])
+            files.append(entry)
         return {
             "version": ROSBAG2_VERSION,
             "storage_identifier": "mcap",
@@ -474,9 +572,8 @@ class BagWriter:
                 for t in self.topics.values()],
             "compression_format": "",
             "compression_mode": "",
-            "relative_file_paths": [self.path.name],
-            "files": [{"path": self.path.name, "starting_time": {"nanoseconds_since_epoch": int(start)},
-                       "duration": {"nanoseconds": int(duration)}, "message_count": n}],
+            "relative_file_paths": [f["path"] for f in files],
+            "files": files,
             "custom_data": {"writer": "maglev recorder", "mcap_compression": self.compression},
             "ros_distro": ROS_DISTRO,
         }
@@ -496,16 +593,9 @@ class BagWriter:
         """Write the rosbag2 metadata record, the summary and ``metadata.yaml``."""
         if self.closed:
             return
+        self._finish_file()
         self.closed = True
-        meta = self.metadata()
-        self._w.add_metadata(METADATA_NAME, {METADATA_KEY: yaml.safe_dump(meta, sort_keys=False)})
-        self._w.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        if self._dir_output:
-            (self.bag_dir / "metadata.yaml").write_text(
-                yaml.safe_dump({"rosbag2_bagfile_information": meta}, sort_keys=False))
+        self._write_metadata_yaml(self.metadata(current=False))
 
 
 # ---------------------------------------------------------------------------

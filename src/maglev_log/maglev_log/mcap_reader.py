@@ -6,6 +6,7 @@ counted and named. Plain Python: no rclpy import. The names are importable from
 """
 from __future__ import annotations
 
+import re
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,20 +29,29 @@ class ChannelInfo:
     definition_encoding: str = ""
 
 
-def resolve_log_path(path) -> Path:
-    """The MCAP file of ``path`` (a ``.mcap`` file, or a bag directory holding one)."""
+def _split_index(p: Path):
+    m = re.search(r"_(\d+)\.mcap$", p.name)
+    return (int(m.group(1)) if m else -1, p.name)
+
+
+def resolve_log_paths(path) -> list:
+    """The MCAP files of ``path``: a ``.mcap`` file, or every file of a bag directory in split
+    order (``NAME_0.mcap``, ``NAME_1.mcap``, ...: a bag split by size or duration, as
+    ``ros2 bag record --max-bag-size`` writes it)."""
     p = Path(path)
     if p.is_dir():
-        files = sorted(p.glob("*.mcap"))
+        files = sorted(p.glob("*.mcap"), key=_split_index)
         if not files:
             raise LogError(f"{p}: bag directory holds no .mcap file")
-        if len(files) > 1:
-            raise LogError(f"{p}: more than one .mcap file ({', '.join(f.name for f in files)}); "
-                           "give the file")
-        return files[0]
+        return files
     if not p.is_file():
         raise LogError(f"{p}: no such log file or bag directory")
-    return p
+    return [p]
+
+
+def resolve_log_path(path) -> Path:
+    """The (first) MCAP file of ``path`` (a ``.mcap`` file, or a bag directory)."""
+    return resolve_log_paths(path)[0]
 
 
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END, _OP_FOOTER = (
@@ -111,10 +121,16 @@ class LogReader:
     """
 
     def __init__(self, path):
-        self.path = resolve_log_path(path)
-        self.size = self.path.stat().st_size
+        #: the bag's files in split order (one for a bag that was not split); ``path`` the first
+        self.paths = resolve_log_paths(path)
+        self.path = self.paths[0]
+        self.size = sum(f.stat().st_size for f in self.paths)
         self.schemas = {}
+        #: channels by an id of the whole bag: a split bag's files each register their channels,
+        #: and the same topic and type keep one id (the first file's) across them
         self.channels = {}
+        self._by_key = {}         # (topic, type, encoding) -> id of the bag
+        self._local = {}          # this file's channel id -> id of the bag
         self.metadata = {}
         self.truncated = False
         self.damaged = None       # why part of the file was skipped, if it was
@@ -133,9 +149,26 @@ class LogReader:
         does not decompress, a record running past its end, an unknown opcode) is skipped or
         ends the scan, and ``damaged`` says where and why: what was read before stays good.
         """
+        for i, path in enumerate(self.paths):
+            self.schemas, self._local = {}, {}
+            yield None, None                    # a new file: its own channel ids
+            if i:
+                with open(path, "rb") as f:
+                    head = f.read(8)
+                if head != MAGIC:
+                    self._damage(f"{path.name}: not an MCAP file (bad magic); skipped")
+                    continue
+            was = self.truncated
+            self.truncated = False
+            yield from self._records_of(path, progress)
+            if self.truncated and i < len(self.paths) - 1:
+                self._damage(f"{path.name}: cut short (not the bag's last file)")
+            self.truncated = self.truncated or was
+
+    def _records_of(self, path, progress=None):
         import mmap
-        with open(self.path, "rb") as f:
-            if self.size <= 8:
+        with open(path, "rb") as f:
+            if path.stat().st_size <= 8:
                 self.truncated = True
                 return
             data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
@@ -151,7 +184,7 @@ class LogReader:
         try:
             yield from self._scan(memoryview(data), progress, release)
         except (struct.error, UnicodeDecodeError, IndexError) as exc:
-            raise LogError(f"{self.path}: malformed record ({exc})") from None
+            raise LogError(f"{path}: malformed record ({exc})") from None
 
     def _damage(self, why):
         if self.damaged is None:
@@ -250,7 +283,13 @@ class LogReader:
         elif op == _OP_CHANNEL:
             cid, sid, topic, enc, meta = _parse_channel(body)
             name, senc, text = self.schemas.get(sid, ("", "", ""))
-            self.channels[cid] = ChannelInfo(cid, topic, name, enc,
+            key = (topic, name, enc)
+            gid = self._by_key.get(key)
+            if gid is None:
+                gid = cid if cid not in self.channels else max(self.channels) + 1
+                self._by_key[key] = gid
+            self._local[cid] = gid
+            self.channels[gid] = ChannelInfo(gid, topic, name, enc,
                                              load_qos_profiles(meta.get("offered_qos_profiles", "")),
                                              text, meta, senc)
         elif op == _OP_METADATA:
@@ -274,6 +313,7 @@ class LogReader:
         wanted = {}           # channel id -> ChannelInfo or False
         per_id = {}
         unpack = _MSG.unpack_from
+        unknown = {}          # messages of a channel id no channel record of its file named
         try:
             for op, body in self._records(progress):
                 if op == _OP_MESSAGE:
@@ -281,20 +321,29 @@ class LogReader:
                         self.bad_records += 1            # a message record too short to be one
                         continue
                     cid, _, log_t, pub_t = unpack(body, 0)
-                    per_id[cid] = per_id.get(cid, 0) + 1
-                    ch = wanted.get(cid)
-                    if ch is None:
-                        c = self.channels.get(cid)
-                        ch = wanted[cid] = c if c is not None and (pick is None or pick(c)) else False
-                    if ch:
-                        yield ch, log_t, pub_t, body[22:]
+                    w = wanted.get(cid)
+                    if w is None:
+                        gid = self._local.get(cid)
+                        c = None if gid is None else self.channels.get(gid)
+                        if c is None:                    # no channel record (yet) in its file
+                            unknown[cid] = unknown.get(cid, 0) + 1
+                            continue
+                        w = wanted[cid] = (c, pick is None or pick(c))
+                    c, chosen = w
+                    per_id[c.id] = per_id.get(c.id, 0) + 1
+                    if chosen:
+                        yield c, log_t, pub_t, body[22:]
+                elif op is None:
+                    wanted.clear()                       # a new file of the bag: its own ids
                 elif self._note(op, body) and op == _OP_CHANNEL:
                     wanted.pop(struct.unpack_from("<H", body, 0)[0], None)
         finally:
             self.counts = {}
-            for cid, n in per_id.items():
-                t = self.channels[cid].topic if cid in self.channels else f"<channel {cid}>"
+            for gid, n in per_id.items():
+                t = self.channels[gid].topic if gid in self.channels else f"<channel {gid}>"
                 self.counts[t] = self.counts.get(t, 0) + n
+            for cid, n in unknown.items():
+                self.counts[f"<channel {cid}>"] = self.counts.get(f"<channel {cid}>", 0) + n
 
     def messages_in_time_order(self, topics=None, window_ns: int = 2_000_000_000, progress=None):
         """Like :meth:`messages`, sorted by log time through a reorder buffer of

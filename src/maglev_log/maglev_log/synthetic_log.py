@@ -77,7 +77,7 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
                         control_rate_hz: float = 1000.0, compression: str = "zstd",
                         start_wall_ns: int = 1_700_000_000_000_000_000, with_monitor: bool = True,
                         params=None, ramp_kmh_per_s: float = 0.0, guideway=None,
-                        guideway_start_m: float = 0.0) -> dict:
+                        guideway_start_m: float = 0.0, **writer_options) -> dict:
     """Write the log; returns {"path", "counts", "prediction"}. With ``ramp_kmh_per_s`` the
     speed rises from ``speed_kmh`` at that rate; with ``guideway`` (a profile, constant speed
     only) the run is the loop's response to it (module docstring)."""
@@ -108,7 +108,7 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
     if body is None:
         rates = np.gradient(gap, T, axis=0)
     volts = params.R * cur
-    w = mcap_log.BagWriter(output, compression=compression)
+    w = mcap_log.BagWriter(output, compression=compression, **writer_options)
 
     def topic(name):
         rel, dur, depth = contract.offered_qos(name)
@@ -181,4 +181,5 @@ def write_synthetic_log(output, duration_s: float = 10.0, speed_kmh: float = 482
                   "values": {kk: ("None" if vv is None else vv) for kk, vv in vals.items()}}
             w.write(t_diag, wall + 8000, cdr.encode_diagnostic_array(ns, [st], frame_id=run))
     w.close()
-    return {"path": str(w.path), "counts": w.counts(), "prediction": pred}
+    return {"path": str(w.file_paths[0]), "paths": [str(f) for f in w.file_paths], "counts": w.counts(),
+            "prediction": pred}

@@ -204,9 +204,124 @@ def _write_all(fd, buffers, where):
         raise HistoryError(f"history stream {where}: write failed: {exc}") from exc
 
 
-def open_history(path, meta: dict | None = None, **kw):
-    """A :class:`HistoryWriter` for ``path``, or a :class:`NullHistory` when ``path`` is ""."""
-    return HistoryWriter(path, meta, **kw) if path else NullHistory()
+def segment_path(path, i: int) -> Path:
+    """Segment ``i`` of a rotated history ``path``: ``plant_history.npz`` -> ``plant_history_3.npz``."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}_{int(i)}{p.suffix or '.npz'}")
+
+
+def segments_of(path) -> list:
+    """The segments of a rotated history on disk, in order (each its ``.npz`` or, not finished,
+    its stream), or [] for a history that did not rotate."""
+    p = Path(path)
+    found = {}
+    for f in p.parent.glob(f"{p.stem}_*{p.suffix or '.npz'}*"):
+        rest = f.name[len(p.stem) + 1:]
+        num = rest.split(".", 1)[0]
+        if not num.isdigit() or not (rest == f"{num}{p.suffix}" or rest == f"{num}{p.suffix}{PART_SUFFIX}"):
+            continue
+        i = int(num)
+        if i not in found or not f.name.endswith(PART_SUFFIX):
+            found[i] = f                      # a finished segment before its stream
+    return [found[i] for i in sorted(found)]
+
+
+class RotatingHistory:
+    """A history in segments, rotated as the recorder splits its bag: a new segment once the
+    current one holds ``max_bytes`` of samples or spans ``max_duration_s`` of sim time.
+
+    Segment i is ``plant_history_i.npz`` (each a history of its own, readable alone by
+    :func:`read_history`, with its stream while it is written); at close ``path`` itself is
+    written as the index: no samples, the run's metadata with ``segments`` (their file names).
+    :func:`read_history` of ``path`` reads the segments back to back; of a killed run (no index),
+    whatever segments are on disk. Nothing is ever deleted: rotation bounds each file, not the
+    disk (a full disk stops the run, as it does an unrotated history).
+    """
+
+    def __init__(self, path, meta: dict | None = None, max_bytes: int = 0, max_duration_s: float = 0.0,
+                 n_magnets: int = 16, **kw):
+        if int(max_bytes) < 0 or not float(max_duration_s) >= 0:
+            raise HistoryError(f"history rotation: expected max_bytes, max_duration_s >= 0, got "
+                               f"{max_bytes!r}, {max_duration_s!r}")
+        self.path = Path(path)
+        self.meta = dict(meta or {})
+        self.kw = dict(kw, n_magnets=n_magnets)
+        width = sum(w for _, w in columns(n_magnets))
+        self.max_rows = (max(1, int(max_bytes) // (8 * width)) if max_bytes else 0)
+        self.max_duration_s = float(max_duration_s)
+        self.segments = []                    # file names of the finished segments
+        self.closed = False
+        self._done_rows = 0
+        for old in [self.path, *segments_of(self.path)]:
+            if old.exists() and not old.name.endswith(PART_SUFFIX):
+                old.unlink()                  # a finished history of an earlier run: not ours
+        self._open()
+
+    def _open(self):
+        i = len(self.segments)
+        self._seg = HistoryWriter(segment_path(self.path, i), {**self.meta, "segment": i}, **self.kw)
+        self._seg_t0 = None
+
+    @property
+    def rows(self) -> int:
+        return self._done_rows + self._seg.rows
+
+    @property
+    def flushed_rows(self) -> int:
+        return self._done_rows + self._seg.flushed_rows
+
+    def append(self, t, gaps, rates, currents, speed):
+        seg = self._seg
+        if seg.rows and ((self.max_rows and seg.rows >= self.max_rows) or
+                         (self.max_duration_s and t - self._seg_t0 >= self.max_duration_s)):
+            self._rotate()
+            seg = self._seg
+        if self._seg_t0 is None:
+            self._seg_t0 = float(t)
+        seg.append(t, gaps, rates, currents, speed)
+
+    def _rotate(self):
+        seg = self._seg
+        seg.close({**self.meta, "segment": len(self.segments), "history_complete": True})
+        self.segments.append(seg.path.name)
+        self._done_rows += seg.rows
+        self._open()
+
+    def flush(self):
+        self._seg.flush()
+
+    def close(self, meta: dict | None = None) -> Path:
+        """Close the last segment (with ``meta``), then write the index ``path``."""
+        if self.closed:
+            return self.path
+        full = {**self.meta, **(meta or {})}
+        self._seg.close({**full, "segment": len(self.segments)})
+        self.segments.append(self._seg.path.name)
+        self._done_rows += self._seg.rows
+        self.closed = True
+        _write_index(self.path, {**full, "segments": list(self.segments)}, self.kw["n_magnets"])
+        return self.path
+
+
+def _write_index(path, meta, n_magnets=16):
+    tmp = Path(path).with_name(Path(path).name + ".tmp")
+    try:
+        arrays = {name: np.zeros((0, w)) if w > 1 else np.zeros(0) for name, w in columns(n_magnets)}
+        with open(tmp, "wb") as f:
+            np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise HistoryError(f"history_file {path}: cannot write the index of its segments: {exc}") from exc
+
+
+def open_history(path, meta: dict | None = None, max_bytes: int = 0, max_duration_s: float = 0.0, **kw):
+    """A :class:`HistoryWriter` for ``path`` (a :class:`RotatingHistory` with ``max_bytes`` or
+    ``max_duration_s``), or a :class:`NullHistory` when ``path`` is ""."""
+    if not path:
+        return NullHistory()
+    if max_bytes or max_duration_s:
+        return RotatingHistory(path, meta, max_bytes, max_duration_s, **kw)
+    return HistoryWriter(path, meta, **kw)
 
 
 # ---------------------------------------------------------------------------
@@ -372,7 +487,15 @@ def recover(path) -> Path | None:
     (up to its last complete block). Returns the ``.npz`` path, or None if there is no stream."""
     part = stream_path(path)
     if not part.exists():
-        return None
+        segs = segments_of(path)
+        if not segs:
+            return None
+        # a rotated history: each segment's stream made its .npz, then the index of them all
+        done = [finalize(f, _final_path(f)) if f.name.endswith(PART_SUFFIX) else f for f in segs]
+        _, meta = read_history(done[-1])
+        meta = {**meta, "history_complete": False, "segments": [f.name for f in done]}
+        _write_index(_final_path(path), meta, len(meta.get("names") or []) or 16)
+        return _final_path(path)
     return finalize(part, _final_path(path))
 
 
@@ -397,8 +520,15 @@ def read_history(path) -> tuple:
                 raise HistoryError(f"history_file {p}: unreadable: {exc}") from exc
         else:
             meta.setdefault("history_complete", True)
+            if "segments" in meta:              # a rotated history's index: its segments in order
+                return _read_segments([p.with_name(n) for n in meta["segments"]], meta)
             return arrays, meta
     if not part.exists():
+        segs = segments_of(p)
+        if segs:                                 # a rotated history whose plant was killed
+            arrays, meta = _read_segments(segs, None)
+            meta["history_complete"] = False
+            return arrays, meta
         raise HistoryError(f"history_file {p}: no such file (nor its stream {part.name})")
     s = _Stream(part)
     try:
@@ -413,6 +543,21 @@ def read_history(path) -> tuple:
     finally:
         s.close()
     return arrays, meta
+
+
+def _read_segments(files, meta):
+    parts = []
+    last = None
+    for f in files:
+        if not f.exists() and not stream_path(f).exists():
+            raise HistoryError(f"history_file {f}: a segment of the history is missing")
+        a, m = read_history(f)
+        parts.append(a)
+        last = m
+    arrays = {name: np.concatenate([a[name] for a in parts]) for name, _ in COLUMNS}
+    out = dict(meta if meta is not None else (last or {}))
+    out["segments"] = [f.name for f in files]
+    return arrays, out
 
 
 def stream_rows(path) -> int:

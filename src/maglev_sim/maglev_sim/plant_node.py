@@ -218,7 +218,8 @@ class PlantNode(Node):
             self._hist = open_history(self.history_file, {
                 "model": self.model_kind, "mode": self.mode, "control_rate_hz": self.rate,
                 "real_time_factor_target": self.rtf_target, "names": self.all_names,
-                "n_cars": self.n_cars}, n_magnets=len(self.all_names))
+                "n_cars": self.n_cars}, n_magnets=len(self.all_names),
+                max_bytes=P["history_max_bytes"], max_duration_s=P["history_max_duration_s"])
         except HistoryError as exc:
             raise PlantError(f"parameter history_file: {exc}") from exc
         self._last_diag = -1e9

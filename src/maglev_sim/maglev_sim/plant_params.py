@@ -45,6 +45,11 @@ PLANT = ParameterTable("maglev_plant", [
           unit="s", range=(-1e9, 1e9)),
     Param("history_file", "string", "", "the .npz history written at exit (\"\" = none; streamed "
           "to history_file.part as the run goes)"),
+    Param("history_max_bytes", "integer", 0, "rotate the history into a new segment "
+          "(history_file's NAME_i.npz) once a segment holds this much (0: one file)", unit="B",
+          range=(0, 2**62)),
+    Param("history_max_duration_s", "double", 0.0, "rotate the history once a segment spans this "
+          "much sim time (0: one file)", unit="s", range=(0.0, 1e9)),
     Param("diagnostics_period_s", "double", 1.0, "period of /diagnostics", unit="s (wall)",
           range=(1e-3, 1e6), read_only=False),
     Param("real_time_factor", "double", 1.0, "pace to this real-time factor; 0 = as fast as "

@@ -45,8 +45,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: default thresholds (SI): the one place for them (the monitor's parameter table takes these)
-DEFAULTS = {"window_s": 0.1, "bias_threshold_m": 2.0e-4, "noise_threshold_m": 5.0e-5,
+#: default thresholds (SI), the one place for them: a healthy residual's window mean stays below
+#: 30 um and its spread below 25 um (docs/faults.md), a bias of interest is 0.5 mm
+DEFAULTS = {"window_s": 0.1, "bias_threshold_m": 1.5e-4, "noise_threshold_m": 5.0e-5,
             "stuck_motion_m": 1.0e-5, "open_current_a": 1.0e-6, "near_stop_m": 2.0e-3}
 #: how many magnets of a frame alarmed at once make it the frame's controller
 CONTROLLER_MAGNETS = 3

@@ -139,7 +139,9 @@ class RecorderNode(Node):
         self.stats_file = P["stats_file"]
         self.diag_period = P["diagnostics_period_s"]
         try:
-            self.writer = mcap_log.BagWriter(out, compression=compression, chunk_size=chunk)
+            self.writer = mcap_log.BagWriter(out, compression=compression, chunk_size=chunk,
+                                             max_bag_size=P["max_bag_size_bytes"],
+                                             max_bag_duration_s=P["max_bag_duration_s"])
         except (mcap_log.LogError, OSError) as exc:
             raise RecorderError(f"parameter output/compression/chunk_size_bytes: {exc}") from exc
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,

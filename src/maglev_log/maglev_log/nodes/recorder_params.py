@@ -13,6 +13,11 @@ RECORDER = ParameterTable("maglev_recorder", [
     Param("compression", "string", "zstd", "chunk compression", choices=("zstd", "lz4", "none")),
     Param("chunk_size_bytes", "integer", 1024 * 1024, "a chunk is written when it holds this "
           "much", unit="B", range=(1024, 2**31 - 1)),
+    Param("max_bag_size_bytes", "integer", 0, "split the bag into a new file of its directory once the "
+          "file holds this much (as ros2 bag record --max-bag-size; 0: never)", unit="B",
+          range=(0, 2**62)),
+    Param("max_bag_duration_s", "double", 0.0, "split the bag once a file's messages span this much "
+          "time (as ros2 bag record --max-bag-duration; 0: never)", unit="s", range=(0.0, 1e9)),
     Param("flush_period_s", "double", 1.0, "the open chunk is written at least this often (at most "
           "this much is lost to a SIGKILL)", unit="s (wall)", range=(0.0, 1e6), exclusive_low=True),
     Param("discovery_period_s", "double", 0.5, "how often new topics are looked for",
