@@ -25,6 +25,8 @@ from maglev_core.model.plant import NonlinearPlant
     ([{"t_s": 1.0, "type": "magnet_out", "target": "f1m1", "reported": "yes"}], r"reported"),
     ([{"t_s": 1.0, "type": "sensor_stuck", "target": "f1m1"},
       {"t_s": 2.0, "type": "sensor_dropout", "target": "f1m1"}], r"faults\[1\]: f1m1 already has a sensor fault"),
+    ([{"t_s": 1.0, "type": "magnet_out", "target": f"f2m{k}"} for k in (1, 2, 3)],
+     r"faults\[2\]: a third reported magnet_out on frame 2"),
 ])
 def test_bad_faults_are_named(raw, match):
     with pytest.raises(FaultError, match=match):

@@ -253,6 +253,7 @@ def test_rotated_history_of_a_killed_plant(tmp_path):
     h.flush()
     arrays, meta = read_history(path)                 # no index: the segments as they are
     assert np.array_equal(arrays["t"], t) and not meta["history_complete"]
+    assert meta["steps"] == 2549 and meta["sim_time_s"] == t[-1]      # the run's, not a segment's
     assert recover(path) == path
     arrays, meta = read_history(path)
     assert np.array_equal(arrays["t"], t) and not meta["history_complete"]

@@ -25,6 +25,14 @@ def predict(sc: Scenario, params) -> dict:
     if out_idx:
         out["predicted_magnets_out"] = list(sampled.magnets_out)
         out["predicted_from_s"] = max(f.t_s for f in sc.faults if f.type == "magnet_out" and f.reported)
+    beyond = [f for f in sc.faults if f.type == "controller_silent" or (f.type == "magnet_out" and not f.reported)]
+    if beyond:
+        first = min(beyond, key=lambda f: f.t_s)
+        # the loop after an unreported open coil or a silent frame is not the one predicted
+        out["predicted_until_s"] = first.t_s
+        out["predicted_note"] = (f"the prediction holds until t = {first.t_s:g} s: the {first.type} of "
+                                 f"{first.target}" + (" (not reported)" if first.type == "magnet_out" else "")
+                                 + " makes a loop the core does not predict from there")
     if sc.events:
         out["predicted_transient"] = predict_transient(sc, params)
     return {**out, "predicted_critical_speed_kmh": sampled.critical_speed_kmh,

@@ -532,6 +532,8 @@ def format_summary(s: dict) -> str:
                      + (f"; predicted {pt['min_gap_mm']:.3f} mm" if "min_gap_mm" in pt else ""))
     if s.get("failure_mode"):
         lines.append(f"  monitor: {s['failure_mode']} at {f(s['failure_speed_kmh'])} km/h")
+    if s.get("predicted_note"):
+        lines.append(f"  note: {s['predicted_note']}")
     if s.get("faults_injected"):
         lines.append("  faults injected: " + "; ".join(f"{x['type']} of {x['target']} at {x['applied_t_s']:g} s"
                                                      for x in s["faults_injected"]))

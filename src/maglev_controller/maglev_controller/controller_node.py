@@ -301,6 +301,8 @@ class ControllerNode(LifecycleNode):
                                 f"{ns * 1e-9:.6f} s after {self.stamps.last_ns * 1e-9:.6f} s")
             self.law.reset()
             self.stamps.reset()
+            self._last_reading = None             # a new run: no reading of the old one held
+            self.held_readings = [0] * len(self.held_readings)
         out = reported_magnets_out(self.faults, ns * 1e-9) if self.faults else ()
         if out != self._magnets_out:
             # a reported open coil: the feedforward shares its frame's load from this step on

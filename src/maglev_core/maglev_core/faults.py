@@ -144,6 +144,15 @@ def faults_from_list(raw, where: str = "faults", delta0: float = 0.01) -> tuple:
             raise FaultError(f"{where}[{i}]: {f.target} already has a "
                              f"{'sensor fault' if key[0] == 'sensor' else f.type} ({where}[{seen[key]}])")
         seen[key] = i
+    per_frame = {}
+    for i, f in enumerate(out):
+        if f.type == "magnet_out" and f.reported:
+            per_frame.setdefault(f.index // 4, []).append(i)
+    for j, idx in per_frame.items():
+        if len(idx) > 2:
+            raise FaultError(f"{where}[{idx[2]}]: a third reported magnet_out on frame {j + 1}: a frame's "
+                             "remaining magnets share its load only while two of them are left "
+                             "(docs/faults.md); make it reported: false")
     return tuple(sorted(out, key=lambda f: f.t_s))
 
 

@@ -43,10 +43,36 @@ def resolve_log_paths(path) -> list:
         files = sorted(p.glob("*.mcap"), key=_split_index)
         if not files:
             raise LogError(f"{p}: bag directory holds no .mcap file")
+        listed = _listed(p)
+        if listed:
+            # metadata.yaml's files, then any later split file of the same bag (a recorder
+            # killed after its last split had not listed the file it was writing)
+            stem = re.sub(r"_\d+$", "", Path(listed[-1]).stem)
+            have = [p / n for n in listed if (p / n).is_file()]
+            last = _split_index(have[-1])[0] if have else -1
+            have += [f for f in files if f not in have and re.sub(r"_\d+$", "", f.stem) == stem
+                     and _split_index(f)[0] > last]
+            if have:
+                return have
+        stems = sorted({re.sub(r"_\d+$", "", f.stem) for f in files})
+        if len(stems) > 1:
+            raise LogError(f"{p}: holds the files of more than one bag ({', '.join(f.name for f in files)}) "
+                           "and no metadata.yaml naming its own; give the file")
         return files
     if not p.is_file():
         raise LogError(f"{p}: no such log file or bag directory")
     return [p]
+
+
+def _listed(bag: Path) -> list:
+    """The files ``metadata.yaml`` of a bag directory lists (``relative_file_paths``), or []."""
+    f = bag / "metadata.yaml"
+    try:
+        info = yaml.safe_load(f.read_text()) or {}
+        names = (info.get("rosbag2_bagfile_information") or {}).get("relative_file_paths") or []
+        return [str(n) for n in names if isinstance(n, str) and "/" not in n and n.endswith(".mcap")]
+    except (OSError, yaml.YAMLError, AttributeError):
+        return []
 
 
 def resolve_log_path(path) -> Path:

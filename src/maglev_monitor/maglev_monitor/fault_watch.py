@@ -58,9 +58,15 @@ class FaultWatch:
                          for j in range(contract.N_FRAMES)]
 
     def configure(self, params, decl):
-        """The plant's loop declaration: the detector of its vehicle, rate and delay, for its run."""
+        """The plant's loop declaration: the detector of its vehicle, rate and delay, for its run
+        (a new run: everything of the old one forgotten)."""
         if decl.run != self.run:
             self.set_run(decl.run)
+            self.detector = None
+            self._gaps.clear()
+            self._cur.clear()
+            self._v.clear()
+            self.skipped = self.steps = 0
         if decl.model != "nonlinear":
             self.detector, self.enabled_why = None, f"off: the {decl.model} plant's currents do not obey the flux law"
             return
@@ -68,10 +74,20 @@ class FaultWatch:
         if self.detector is None or getattr(self, "_key", None) != key:
             self.detector = FaultDetector(params, 1.0 / decl.control_rate_hz, decl.delay_samples,
                                           params.voltage_limit)
+            self._gaps.clear()
+            self._cur.clear()
+            self._v.clear()
             self._key = key
             self.enabled_why = "on"
 
     def drain(self, ready, ptr):
+        if self.detector is None:
+            # off (no loop declared yet, the linear plant): taken and let go, nothing kept
+            for sub in self.subscriptions:
+                if ptr(sub) in ready:
+                    for _ in take_raw(sub, JointState):
+                        pass
+            return []
         if ptr(self.sub_cur) in ready:
             for raw in take_raw(self.sub_cur, JointState):
                 if not self.c_cur.frame_ok(raw):
@@ -106,6 +122,8 @@ class FaultWatch:
         out = []
         if self.detector is None:
             self._gaps.clear()
+            self._cur.clear()
+            self._v.clear()
             return out
         while self._gaps:
             ns = min(self._gaps)
@@ -122,7 +140,7 @@ class FaultWatch:
                 self._cur.pop(ns, None)
                 self._v.pop(ns, None)
                 self.skipped += 1
-                self.detector.psi = None       # the observer starts again after a gap
+                self.detector.restart()        # the observer starts again after a gap
                 continue
             break
         # what no gaps will ever ask for (older than every pending step)

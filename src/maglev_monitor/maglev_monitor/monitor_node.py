@@ -90,6 +90,9 @@ class MonitorNode(Node):
             self.faults = faults_from_json(P["faults_json"], "parameter faults_json")
         except FaultError as exc:
             raise MaglevError(str(exc)) from None
+        if self.faults and P["n_cars"] > 1:
+            raise MaglevError("parameter faults_json: faults act on the lone car (n_cars 1), not a train")
+        self.missing_readings = 0        # sensor_dropout: gaps the monitor held at their last reading
         self.core = self._make_core(self.params, None)
         self.stale_after, self.diag_period = P["stale_after_s"], P["diagnostics_period_s"]
         self.result_file = P["result_file"]
@@ -404,7 +407,7 @@ class MonitorNode(Node):
             # a dropped sensor (NaN: no reading): its last reading stands in, counted
             held = getattr(self, "_last_gaps", None)
             gaps = np.where(miss, held if held is not None else np.nanmean(gaps), gaps)
-            self.missing_readings = getattr(self, "missing_readings", 0) + int(miss.sum())
+            self.missing_readings += int(miss.sum())
         self._last_gaps = gaps
         if ns != self.sim_ns or not self.n_gaps:
             self._apply_inputs(ns)
@@ -468,7 +471,8 @@ class MonitorNode(Node):
                 "inputs_stale": stale, "eigen_updates": self.core.n_updates,
                 **self.rejects.diagnostic_values(), "prediction_errors": self.prediction_errors,
                 "rejected_by_other_nodes": json.dumps(self.others_rejected, sort_keys=True),
-                "frame_drivers": json.dumps(self._driver_names()), "handovers": len(self.handovers)}
+                "frame_drivers": json.dumps(self._driver_names()), "handovers": len(self.handovers),
+                "missing_readings": self.missing_readings}
         if vals.get("past_boundary") is not None:
             vals["past_boundary"] = json.dumps(vals["past_boundary"])
         if self.fault_watch is not None:
@@ -530,6 +534,7 @@ class MonitorNode(Node):
                "ignored": self.rejects.ignored_dict(), "prediction_errors": self.prediction_errors,
                "rejected_by_other_nodes": self.others_rejected,
                "frame_drivers": self._driver_names(), "handovers": self.handovers,
+               "missing_readings": self.missing_readings,
                **(self.fault_watch.values() if self.fault_watch is not None else {"faults": []})}
         # written whole or not at all (a full disk leaves no empty or cut file): a sibling, renamed
         tmp = self.result_file + ".tmp"

@@ -177,8 +177,9 @@ class HistoryWriter:
         self.flushed_rows += n
         self.blocks += 1
 
-    def close(self, meta: dict | None = None) -> Path:
-        """Flush, append ``meta`` to the stream, write ``path`` (.npz) and remove the stream."""
+    def close(self, meta: dict | None = None, final: bool = True) -> Path:
+        """Flush, append ``meta`` to the stream, write ``path`` (.npz) and remove the stream
+        (``final`` False: the stream is left complete, its ``.npz`` made later by :func:`finalize`)."""
         if self.closed:
             return self.path
         self.flush()
@@ -188,7 +189,8 @@ class HistoryWriter:
             _write_all(self._fd, [_META.pack(_META_TAG, len(body), zlib.crc32(body), 0), body], self.part)
         finally:
             os.close(self._fd)
-        finalize(self.part, self.path, compress=self.compress)
+        if final:
+            finalize(self.part, self.path, compress=self.compress)
         return self.path
 
 
@@ -253,8 +255,9 @@ class RotatingHistory:
         self.closed = False
         self._done_rows = 0
         for old in [self.path, *segments_of(self.path)]:
-            if old.exists() and not old.name.endswith(PART_SUFFIX):
-                old.unlink()                  # a finished history of an earlier run: not ours
+            for f in (old, stream_path(old)):
+                if f.exists():
+                    f.unlink()                # a history (or a killed run's stream) of an earlier run: not ours
         self._open()
 
     def _open(self):
@@ -281,8 +284,11 @@ class RotatingHistory:
         seg.append(t, gaps, rates, currents, speed)
 
     def _rotate(self):
+        # the segment's stream is closed (its metadata appended) but made its .npz only at the
+        # end of the run: no column-by-column rewrite of hundreds of MB inside the loop
         seg = self._seg
-        seg.close({**self.meta, "segment": len(self.segments), "history_complete": True})
+        seg.close({**self.meta, "segment": len(self.segments), "history_complete": True,
+                   "steps": max(seg.rows - 1, 0), "wall_time_s": time.monotonic() - seg._t0}, final=False)
         self.segments.append(seg.path.name)
         self._done_rows += seg.rows
         self._open()
@@ -299,6 +305,10 @@ class RotatingHistory:
         self.segments.append(self._seg.path.name)
         self._done_rows += self._seg.rows
         self.closed = True
+        for name in self.segments[:-1]:
+            f = self.path.with_name(name)
+            if stream_path(f).exists():
+                finalize(stream_path(f), f, compress=self.kw.get("compress", False))
         _write_index(self.path, {**full, "segments": list(self.segments)}, self.kw["n_magnets"])
         return self.path
 
@@ -492,8 +502,8 @@ def recover(path) -> Path | None:
             return None
         # a rotated history: each segment's stream made its .npz, then the index of them all
         done = [finalize(f, _final_path(f)) if f.name.endswith(PART_SUFFIX) else f for f in segs]
-        _, meta = read_history(done[-1])
-        meta = {**meta, "history_complete": False, "segments": [f.name for f in done]}
+        _, meta = _read_segments(done, None)
+        meta = {**meta, "history_complete": False}
         _write_index(_final_path(path), meta, len(meta.get("names") or []) or 16)
         return _final_path(path)
     return finalize(part, _final_path(path))
@@ -546,24 +556,40 @@ def read_history(path) -> tuple:
 
 
 def _read_segments(files, meta):
-    parts = []
+    parts, metas = [], []
     last = None
     for f in files:
         if not f.exists() and not stream_path(f).exists():
             raise HistoryError(f"history_file {f}: a segment of the history is missing")
         a, m = read_history(f)
         parts.append(a)
+        metas.append(m)
         last = m
     arrays = {name: np.concatenate([a[name] for a in parts]) for name, _ in COLUMNS}
     out = dict(meta if meta is not None else (last or {}))
     out["segments"] = [f.name for f in files]
+    if meta is None:
+        # a killed run's segments: the totals of them all, not of the last one alone
+        n = len(arrays["t"])
+        out.update(steps=max(n - 1, 0), sim_time_s=float(arrays["t"][-1]) if n else 0.0,
+                   wall_time_s=sum(float(m.get("wall_time_s") or 0.0) for m in metas))
     return arrays, out
 
 
 def stream_rows(path) -> int:
     """Samples flushed so far to the stream of ``history_file`` ``path`` (block headers
-    only, no CRC check: cheap enough to poll while the plant runs); 0 if there is none."""
+    only, no CRC check: cheap enough to poll while the plant runs; a rotated history's: every
+    segment's); 0 if there is none."""
     part = stream_path(path)
+    if not part.exists() and segments_of(path):
+        total = 0
+        for f in segments_of(path):
+            if f.name.endswith(PART_SUFFIX):
+                total += stream_rows(_final_path(f))
+            else:
+                with np.load(f) as h:
+                    total += len(h["t"])
+        return total
     try:
         f = open(part, "rb")
     except OSError:

@@ -280,7 +280,7 @@ class PlantNode(Node):
         if self.faults is None:
             return voltages
         if self._held_v is None:
-            self._held_v = voltages.copy()
+            self._held_v = self._v_eq.copy()       # a frame silent from t = 0 holds the equilibrium
         m = contract.MAGNETS_PER_FRAME
         for j in range(1, contract.N_FRAMES + 1):
             if self.faults.silent(j):
@@ -501,12 +501,15 @@ class PlantNode(Node):
             # a magnet reported out from t = 0: the vehicle starts at its degraded equilibrium
             start_out = [] if self.faults is None else [
                 f.index for f in self.faults.faults if f.type == "magnet_out" and f.reported and f.t_s == 0.0]
-            self.plant.reset(self.load, dz, magnets_out=start_out)
+            if start_out:
+                self.plant.reset(self.load, dz, magnets_out=start_out)
+            else:
+                self.plant.reset(self.load, dz)
             self.plant.set_speed(self.speed)
             self._load_i = 0
-            eq = core_model.equilibrium(self.params, self.load)
-            # delay_samples: until the first answer applies, the equilibrium voltages R I0
-            self._v_eq = self.params.R * np.nan_to_num(np.asarray(eq.current, dtype=float).reshape(-1), nan=0.0)
+            # delay_samples: until the first answer applies, the equilibrium voltages R I0 (of the
+            # degraded equilibrium when magnets are out from the start)
+            self._v_eq = self.params.R * self.plant.currents()
         # let the subscribers of gaps finish matching (controllers subscribe before they publish)
         time.sleep(0.2)
 

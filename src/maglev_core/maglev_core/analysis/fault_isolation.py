@@ -118,6 +118,19 @@ class FaultDetector:
         self._alarms = np.zeros(self.n, dtype=int)     # judgements in a row with any alarm
         self._last_kind = [None] * self.n
 
+    def restart(self):
+        """Start the observer again from the next sample (a step it could not integrate over:
+        missing from a log, or skipped): its flux, the delay queue, the window and the streaks.
+        The parts named stay named. A fault already present at the restart is, from then on,
+        the vehicle's normal to the observer (as at the first sample)."""
+        self.psi = None
+        self._I = self._V = None
+        self._queue.clear()
+        self._buf.clear()
+        self._streak[:] = 0
+        self._alarms[:] = 0
+        self._last_kind = [None] * self.n
+
     # -- the observer ----------------------------------------------------------------
     def step(self, t_s: float, gaps, rates, currents, voltages, v_equilibrium=None) -> list:
         """Take step k: the measured gaps and rates stamped t_k (NaN: missing), the coil
@@ -248,7 +261,7 @@ def faults_in_log(data, params) -> tuple:
     prev = None
     for n in np.flatnonzero(ok):
         if prev is not None and common[n] - common[prev] > 1.5 * T * 1e9:
-            fd.psi = None                     # a step missing from the log: start again
+            fd.restart()                      # a step missing from the log: start again
         fd.step(common[n] * 1e-9, data.gaps[ig[n]], data.gap_rates[ig[n]], data.currents[ic[n]], V[n])
         prev = n
     return fd.to_dicts(), "on"
