@@ -61,6 +61,7 @@
     diagnostics_period_s: 0.2  # period of /diagnostics (s (wall)); [0.001, 1000000]
     result_file: ""  # JSON written at exit ("" = none); text
     faults_json: ""  # the run's faults (the plant's faults_json): from the sim time of a reported magnet_out the predictions are the degraded vehicle's (docs/faults.md); "" = none; text
+    fault_detection: true  # fault detection and isolation: read the currents and every frame's voltages beside the gaps and name a faulty sensor, coil or controller (docs/faults.md; the lone car's nonlinear plant); true | false
     ack_period_steps: 10  # acknowledge on /maglev/progress every this many gaps; [1, 50]
     batch_period_s: 0.005  # nap after taking gaps, to take them in batches (never more than a quarter of the acknowledgement window at the measured rate) (s (wall)); [0.0, 1.0]
     n_cars: 1  # cars of the train watched (every car's gaps, load and gains under /maglev/car{i}/); must be the plant's; [1, 8]

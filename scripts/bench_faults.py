@@ -6,7 +6,8 @@
    step lasts in real time: the share of one core it takes to keep up;
 2. ``maglev critical --magnets-out`` (one degraded critical speed, sampled at 1 kHz) and the whole
    ``maglev degraded`` table (17 rows x 5 load cases), in seconds;
-3. the open coil's cost in the nonlinear plant: a step with and without a coil open.
+3. the open coil's cost in the nonlinear plant: a step of the closed loop with and without a coil
+   open (the PD laws told of it).
 
 Each figure is the median of ``--repeats`` runs (this 2-core machine is noisy).
 
@@ -49,7 +50,7 @@ def main():
         fd = FaultDetector(p, 1e-3)
         t0 = time.perf_counter()
         for k in range(a.steps):
-            fd.step(k * 1e-3, g[k], np.zeros(16), cur[k], V[k])
+            fd.step(k * 1e-3, g[k], np.zeros(16), cur[k], V[k], V[k])
         return (time.perf_counter() - t0) / a.steps * 1e6
 
     m, lo, hi = _median(fdi, a.repeats)
@@ -74,13 +75,24 @@ def main():
     print(f"maglev degraded table (17 x 5, 1 kHz): {m:.2f} s (min {lo:.2f}, max {hi:.2f})")
 
     def plant(open_coil):
+        # the closed loop (PD laws told of the open coil): the plant's step alone is timed
+        from maglev_core.laws import PDLaw
+        out = (0,) if open_coil else ()
+        load = model.aero_load(p, 300 / 3.6, 0.6, 0.0)
         pl = NonlinearPlant(p)
-        pl.reset(model.AeroLoad(0.0, 0.0), magnets_out=(0,) if open_coil else ())
-        v = p.R * pl.currents()
-        t0 = time.perf_counter()
+        pl.reset(load, {"z_b1": 1e-4}, magnets_out=out)
+        laws = [PDLaw(p, j, G) for j in range(1, 5)]
+        for law in laws:
+            law.set_magnets_out(out)
+            law.set_load(load)
+        spent = 0.0
         for _ in range(a.steps):
+            gp, gr = pl.gaps(), pl.gap_rates()
+            v = np.concatenate([laws[j].voltages(gp[4 * j:4 * j + 4], gr[4 * j:4 * j + 4], 1e-3) for j in range(4)])
+            t0 = time.perf_counter()
             pl.step(v, 1e-3)
-        return (time.perf_counter() - t0) / a.steps * 1e6
+            spent += time.perf_counter() - t0
+        return spent / a.steps * 1e6
 
     m0, _, _ = _median(lambda: plant(False), a.repeats)
     m1, _, _ = _median(lambda: plant(True), a.repeats)

@@ -45,6 +45,9 @@ def closed_loop(p, faults, duration, v0=380.0, rate=6.0, vmax=520.0, guideway=No
     fd = FaultDetector(p, T)
     held = plant.gaps(), plant.gap_rates()
     v_held = None
+    # what the currents message of step k carries: the voltages over the step before, and the
+    # answer they carried out (the equilibrium's before the first step)
+    last_applied = last_command = p.R * plant.currents()
     for k in range(int(round(duration / T))):
         t = k * T
         if k % 10 == 0:                           # the aero node's 100 Hz samples
@@ -60,14 +63,15 @@ def closed_loop(p, faults, duration, v0=380.0, rate=6.0, vmax=520.0, guideway=No
         miss = np.isnan(g) | np.isnan(r)
         gc, rc = np.where(miss, held[0], g), np.where(miss, held[1], r)
         held = gc, rc
+        fd.step(t, g, r, plant.currents(), last_applied, last_command)
         V = np.concatenate([laws[j].voltages(gc[4 * j:4 * j + 4], rc[4 * j:4 * j + 4], T) for j in range(4)])
-        fd.step(t, g, r, plant.currents(), V)
         applied = V.copy()
         if v_held is not None:
             for j in range(1, 5):
                 if sched.silent(j):
                     applied[4 * (j - 1):4 * j] = v_held[4 * (j - 1):4 * j]
         v_held = applied
+        last_applied, last_command = applied, V
         plant.step(applied, T)
     return fd.findings
 
@@ -93,9 +97,8 @@ def test_no_false_alarm_over_a_minute_on_a_guideway(p):
     ({"type": "sensor_stuck", "target": "f3m1"}, "sensor_stuck", None, 0.5),
     ({"type": "sensor_dropout", "target": "f4m3"}, "sensor_dropout", None, 0.5),
     ({"type": "magnet_out", "target": "f2m4", "reported": False}, "magnet_out", None, 0.5),
-    # a held voltage is close to what the controller asks while the frame is still near its
-    # equilibrium: the residuals grow with the frame's departure (about 0.6 s here)
-    ({"type": "controller_silent", "target": "f3"}, "controller", None, 1.0),
+    # the coils given other voltages than their controller answered, a window long
+    ({"type": "controller_silent", "target": "f3"}, "controller", None, 0.5),
 ])
 def test_each_kind_is_named_for_its_part(p, fault, kind, estimate, within_s):
     found = closed_loop(p, [{"t_s": 1.0, **fault}], 1.0 + within_s + 0.1)

@@ -77,6 +77,7 @@ SCENARIO_PARAMETERS = {
     "controller.process": (RUNNER, "controller_process"),
     "monitor.update_rate_hz": (MONITOR, "update_rate_hz"),
     "monitor.warn_margin_kmh": (MONITOR, "warn_margin_kmh"), "monitor.window_s": (MONITOR, "window_s"),
+    "monitor.fault_detection": (MONITOR, "fault_detection"),
     "live.port": (LIVE_VIEW, "port"), "live.host": (LIVE_VIEW, "host"),
     "live.viewer_backlog": (LIVE_VIEW, "viewer_backlog"),
     "record.max_bag_size_bytes": (RECORDER, "max_bag_size_bytes"),
@@ -326,12 +327,13 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     if vehicle is not None and not isinstance(vehicle, str):
         raise _err(src, "vehicle", f"expected a file name, got {vehicle!r}")
     monitor = _section(data, "monitor", src)
-    _check_keys(monitor, {"enabled", "update_rate_hz", "warn_margin_kmh", "window_s"}, src, "monitor.")
+    _check_keys(monitor, {"enabled", "update_rate_hz", "warn_margin_kmh", "window_s", "fault_detection"},
+                src, "monitor.")
     mon_enabled = monitor.get("enabled", True)
     if not isinstance(mon_enabled, bool):
         raise _err(src, "monitor.enabled", f"expected true or false, got {mon_enabled!r}")
     mon_params = {k: _param(monitor, k, src, "monitor.")
-                  for k in ("update_rate_hz", "warn_margin_kmh", "window_s") if k in monitor}
+                  for k in ("update_rate_hz", "warn_margin_kmh", "window_s", "fault_detection") if k in monitor}
     live = None
     if "live" in data:
         sec = _section(data, "live", src)

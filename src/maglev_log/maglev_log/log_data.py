@@ -82,10 +82,11 @@ class LogData:
     body_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     body_rate: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     body_accel: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    #: the frames' coil voltages by stamp (``/maglev/frame{j}/voltage``, V, (k, 16); NaN where a
-    #: frame's answer to that stamp is not in the log)
-    t_voltage: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    voltages: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))
+    #: on the currents' stamps: the voltage each coil was given over the step that ended there and
+    #: the controllers' answer it carried out (``/maglev/currents`` position, velocity; V, (m, 16);
+    #: NaN in a log recorded before the currents carried them)
+    coil_voltages: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))
+    coil_commands: np.ndarray = field(default_factory=lambda: np.zeros((0, 16)))
 
     @property
     def has_guideway(self) -> bool:
@@ -198,10 +199,9 @@ def load_logs(path, progress=None, namespace=None, cars=None) -> list:
     reader = mcap_log.LogReader(path)
     ns = None if namespace is None else ("/" + namespace.strip("/") if namespace.strip("/") else "")
     want = [contract.GAPS, contract.CURRENTS, contract.SPEED, contract.AERO, contract.MONITOR_EIGENVALUES,
-            contract.DIAGNOSTICS, contract.GUIDEWAY, contract.CAR_BODY, contract.LOOP] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)] + [
-        contract.voltage_topic(j) for j in range(1, contract.N_FRAMES + 1)]
+            contract.DIAGNOSTICS, contract.GUIDEWAY, contract.CAR_BODY, contract.LOOP] + [contract.gains_topic(j) for j in range(1, contract.N_FRAMES + 1)]
 
-    def needed(ch):   # /clock is counted, not decoded
+    def needed(ch):   # the voltages and /clock are counted, not decoded
         generic = re.sub(r"/maglev/car\d+/", "/maglev/", ch.topic)
         return any(generic == w or generic.endswith(w) for w in want)
 
@@ -283,12 +283,17 @@ def _vehicle_data(reader, raw, counts, ns, car, n_cars) -> LogData:
 
     cl, cd, _ = topic(contract.CURRENTS, "sensor_msgs/msg/JointState")
     cs, cur, bad_c = _bulk_joint_state(cd, "effort", names)
+    # the coils' voltages of the step that ended at each stamp, and the answers they carried out
+    # (NaN in a log recorded before the currents carried them)
+    _, coil_v, _ = _bulk_joint_state(cd, "position", names)
+    _, coil_c, _ = _bulk_joint_state(cd, "velocity", names)
     bad += bad_c
-    cs, cur = cs[cs >= 0], cur[cs >= 0]
+    keep_c = cs >= 0
+    cs, cur, coil_v, coil_c = cs[keep_c], cur[keep_c], coil_v[keep_c], coil_c[keep_c]
     if len(cs):
         o = np.argsort(cs, kind="stable")
         u = o[np.concatenate([[True], np.diff(cs[o]) > 0])]
-        cs, cur = cs[u], cur[u]
+        cs, cur, coil_v, coil_c = cs[u], cur[u], coil_v[u], coil_c[u]
     bad_count = [bad]
 
     def stamped_joint_state(name, fields, jnames):
@@ -311,15 +316,6 @@ def _vehicle_data(reader, raw, counts, ns, car, n_cars) -> LogData:
     t_gw, (gw_r, gw_rate) = stamped_joint_state(contract.GUIDEWAY, ("position", "velocity"), names)
     t_body, (b_pos, b_rate, b_acc) = stamped_joint_state(contract.CAR_BODY, ("position", "velocity", "effort"),
                                                          list(contract.CAR_BODY_NAMES))
-    # every frame's voltages, on the union of their stamps
-    nm = contract.MAGNETS_PER_FRAME
-    per_frame = [stamped_joint_state(contract.voltage_topic(j), ("effort",), names[(j - 1) * nm:j * nm])
-                 for j in range(1, contract.N_FRAMES + 1)]
-    t_v = np.unique(np.concatenate([tf for tf, _ in per_frame])) if per_frame else np.zeros(0)
-    volts = np.full((len(t_v), len(names)), np.nan)
-    for j, (tf, (vf,)) in enumerate(per_frame):
-        if len(tf):
-            volts[np.searchsorted(t_v, tf), j * nm:(j + 1) * nm] = vf
 
     def parsed(log_times, datas, parse):
         """(log times, values) of the messages that parse; the others are counted."""
@@ -395,4 +391,4 @@ def _vehicle_data(reader, raw, counts, ns, car, n_cars) -> LogData:
                    truncated=reader.truncated, duplicates_dropped=int(dup), bad_messages=bad_count[0],
                    namespace=ns, car=car, n_cars=n_cars, damaged=reader.damaged, t_guideway=t_gw, guideway_r=gw_r,
                    guideway_rate=gw_rate, t_body=t_body, body_position=b_pos, body_rate=b_rate,
-                   body_accel=b_acc, t_voltage=t_v, voltages=volts)
+                   body_accel=b_acc, coil_voltages=coil_v, coil_commands=coil_c)

@@ -127,7 +127,8 @@ class MonitorNode(Node):
         self.pub_state = self.create_publisher(JointState, contract.local(contract.MONITOR_STATE),
                                                qos_for(contract.MONITOR_STATE, "publisher"))
         # fault detection and isolation (the lone car): currents and voltages beside the gaps
-        self.fault_watch = FaultWatch(self.io, self.rejects) if self.n_cars == 1 else None
+        self.fault_watch = (FaultWatch(self.io, self.rejects) if self.n_cars == 1 and P["fault_detection"]
+                            else None)
         self.loop = WaitLoop(self.io, [*self.subs_gaps, *self.subs_aero, self.sub_speed, self.sub_diag,
                                        self.loop_decl.sub, *self.sub_gains.values(),
                                        *(self.fault_watch.subscriptions if self.fault_watch else [])])
@@ -370,7 +371,8 @@ class MonitorNode(Node):
                         self.rejects.reject(topic, why.split(":")[0], why)
                         continue
                     if self.n_cars == 1:
-                        self._found(self.fault_watch.take_gaps(ns, vals["position"], vals["velocity"]))
+                        if self.fault_watch is not None:
+                            self._found(self.fault_watch.take_gaps(ns, vals["position"], vals["velocity"]))
                         self._take_gaps(ns, vals["position"])
                     else:
                         self._take_car_gaps(n, ns, vals["position"])

@@ -17,6 +17,9 @@ MONITOR = ParameterTable("maglev_monitor", [
     Param("result_file", "string", "", "JSON written at exit (\"\" = none)"),
     Param("faults_json", "string", "", "the run's faults (the plant's faults_json): from the sim time of a "
           "reported magnet_out the predictions are the degraded vehicle's (docs/faults.md); \"\" = none"),
+    Param("fault_detection", "bool", True, "fault detection and isolation: read the currents and every "
+          "frame's voltages beside the gaps and name a faulty sensor, coil or controller (docs/faults.md; "
+          "the lone car's nonlinear plant)"),
     Param("ack_period_steps", "integer", 10, "acknowledge on /maglev/progress every this many gaps",
           range=(1, contract.ACK_WINDOW_STEPS)),
     Param("batch_period_s", "double", 0.005, "nap after taking gaps, to take them in batches "

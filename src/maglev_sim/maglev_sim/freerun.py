@@ -32,6 +32,7 @@ def run_freerun(plant, steps) -> int:
                 server.serve_cohosted(None, ready)
             server.take_answers(None)
             server.drain_inputs()
+        plant._coil_given(server.voltages, server.voltages)
         plant.plant.step(server.voltages, plant.T)
         k += 1
         plant.step = k

@@ -199,7 +199,11 @@ class PlantNode(Node):
         self.c_clock = ClockCodec()
         run = self.run_id
         self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=run)
-        self.c_cur = JointStateCodec(self.names, fields=("effort",), frame_id=run)
+        # currents: effort = coil current; position = the voltage each coil was given over the step
+        # that ends at the stamp (after the delay, a silent frame's hold and the chopper's limit),
+        # velocity = the controllers' answer that step carried out (docs/interfaces.md)
+        self.c_cur = JointStateCodec(self.names, fields=("position", "velocity", "effort"), frame_id=run)
+        self._coil_applied = self._coil_command = None
         self.c_gw = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=run)
         self.c_body = JointStateCodec(list(contract.CAR_BODY_NAMES), fields=("position", "velocity", "effort"),
                                       frame_id=run)
@@ -274,6 +278,13 @@ class PlantNode(Node):
             if f.type == "magnet_out":
                 self.plant.open_coil(f.index)
             self.get_logger().warning(f"fault at t = {t_ns / 1e9:.3f} s: {f.type} of {f.target}")
+
+    def _coil_given(self, command, applied):
+        """What the coils are given over the step now taken (published with the next currents):
+        ``applied`` after the chopper's limit, beside the ``command`` it carried out."""
+        lim = getattr(self.plant, "voltage_limit", None)
+        self._coil_applied = np.clip(applied, -lim, lim) if lim is not None else np.array(applied, dtype=float)
+        self._coil_command = np.array(command, dtype=float)
 
     def _silence(self, voltages):
         """controller_silent: a silent frame's chopper holds the last voltages it was given."""
@@ -385,7 +396,8 @@ class PlantNode(Node):
             mg, mgr = (g, gr) if self.faults is None else self.faults.measure(g, gr)
             self.server.call(t_ns, self.c_gaps.encode(t_ns, position=mg, velocity=mgr), new_step)
             self.pub_clock.publish(self.c_clock.encode(t_ns))
-            self.pub_cur.publish(self.c_cur.encode(t_ns, effort=cur))
+            self.pub_cur.publish(self.c_cur.encode(t_ns, position=self._coil_applied, velocity=self._coil_command,
+                                                   effort=cur))
         else:
             # every car's gaps (the call), then /clock and every car's currents
             m = contract.N_FRAMES * contract.MAGNETS_PER_FRAME
@@ -394,7 +406,8 @@ class PlantNode(Node):
                              new_step)
             self.pub_clock.publish(self.c_clock.encode(t_ns))
             for pub, c in zip(self.pubs_cur, cuts):
-                pub.publish(self.c_cur.encode(t_ns, effort=cur[c]))
+                pub.publish(self.c_cur.encode(t_ns, position=self._coil_applied[c], velocity=self._coil_command[c],
+                                              effort=cur[c]))
         if self.pub_gw is not None:
             r, rd = p.guideway_inputs()
             self.pub_gw.publish(self.c_gw.encode(t_ns, position=r, velocity=rd))
@@ -510,6 +523,9 @@ class PlantNode(Node):
             # delay_samples: until the first answer applies, the equilibrium voltages R I0 (of the
             # degraded equilibrium when magnets are out from the start)
             self._v_eq = self.params.R * self.plant.currents()
+        # before the first step: the equilibrium voltages (what held the start)
+        self._coil_applied = self._v_eq.copy()
+        self._coil_command = self._v_eq.copy()
         # let the subscribers of gaps finish matching (controllers subscribe before they publish)
         time.sleep(0.2)
 
@@ -653,14 +669,16 @@ class PlantNode(Node):
             self.apply_inputs(t_ns)
             self._begin_faults(t_ns)
             self.publish_step(t_ns)
-            voltages = self._silence(server.collect(k, t_ns))
+            voltages = server.collect(k, t_ns)
             if self.delay_samples:
                 # the answer to step k applies from step k + d; the equilibrium before that
                 self._v_queue.append(voltages.copy())
-                applied = (self._v_queue.popleft() if len(self._v_queue) > self.delay_samples
+                command = (self._v_queue.popleft() if len(self._v_queue) > self.delay_samples
                            else self._v_eq)
             else:
-                applied = voltages
+                command = voltages
+            applied = self._silence(np.array(command, dtype=float))
+            self._coil_given(command, applied)
             self.plant.step(applied, self.T)
             k += 1
             self.step = k
