@@ -6,7 +6,7 @@ UDPv4 alone (no shared memory: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``) and discove
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``), so the gaps and voltages cross the link, and nothing
 leaves the two namespaces. Checked: the veth's counters carry the traffic; with the link taken
 down for good mid-run the plant stops after voltage_timeout_s (status "stopped: controller
-timeout", exit EXIT_TIMEOUT, the step and the four voltage topics named in summary.json, the
+timeout", exit EXIT_TIMEOUT, the step and the voltage topics it waited for named in summary.json, the
 history and the recording up to the last step taken); with the link down for less than that and
 back, the run goes on to its end, the steps said again while it was down counted.
 
@@ -156,8 +156,10 @@ def test_link_down_stops_the_run_as_stated(netns, maglev_exe, tmp_path):
     k = s["steps"]
     assert 100 < k < 60000
     assert f"no voltage for step {k}" in s["error"]
-    for j in range(1, 5):
-        assert f"/maglev/frame{j}/voltage" in s["error"], s["error"]
+    # the frames whose answer to step k had not crossed when the link went (one or more)
+    import re
+    named = re.findall(r"/maglev/frame(\d)/voltage", s["error"])
+    assert named and set(named) <= {"1", "2", "3", "4"}, s["error"]
     h, _ = read_history(out / "plant_history.npz")
     assert len(h["t"]) == k + 1
     assert s["recording_complete"], s.get("recording_error")
