@@ -400,7 +400,7 @@ def composed():
 
 
 def _main(make, args=None, name="controller"):
-    return run_node(name, make, lambda host: host.spin(), args)
+    return run_node(name, make, lambda host: host.spin(), args, own_signals="raise")
 
 
 def main_pd(args=None):

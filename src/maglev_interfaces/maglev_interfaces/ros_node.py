@@ -35,7 +35,11 @@ def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=N
     exit code (2); SIGINT/SIGTERM (also when it interrupts a publish) end the node quietly with
     0, after ``on_interrupt(node)``. ``own_signals``: rclpy installs no signal handlers; SIGINT
     and SIGTERM only set :func:`stop_requested`, which ``spin`` must poll (the context stays
-    valid for the shutdown work of ``destroy_node``). ``destroy_node()`` runs last, always.
+    valid for the shutdown work of ``destroy_node``). ``own_signals="raise"``: rclpy installs no
+    signal handlers either, and the first SIGINT or SIGTERM raises KeyboardInterrupt in the main
+    thread (for a ``spin`` that does not poll), every later one ignored: a burst of them (a
+    terminal's Ctrl-C, then ``ros2 launch``'s) never reaches rclpy's C++ signal thread mid-exit.
+    ``destroy_node()`` runs last, always.
     """
     import signal
     import sys
@@ -47,9 +51,13 @@ def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=N
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        raising = own_signals == "raise"
 
         def _request_stop(signum, frame):
             _STOP["requested"] = True
+            if raising:
+                _shutting_down()           # the rest of a burst is ignored
+                raise KeyboardInterrupt
         signal.signal(signal.SIGINT, _request_stop)
         signal.signal(signal.SIGTERM, _request_stop)
     else:

@@ -566,7 +566,7 @@ class MonitorNode(Node):
 
 
 def main(args=None):
-    return run_node("monitor", MonitorNode, MonitorNode.spin, args)
+    return run_node("monitor", MonitorNode, MonitorNode.spin, args, own_signals="raise")
 
 
 if __name__ == "__main__":

@@ -237,7 +237,7 @@ class AeroNode(Node):
 
 
 def main(args=None):
-    return run_node("aero", AeroNode, AeroNode.spin, args)
+    return run_node("aero", AeroNode, AeroNode.spin, args, own_signals="raise")
 
 
 if __name__ == "__main__":
