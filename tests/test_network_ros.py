@@ -121,6 +121,16 @@ def _wait_loop_closed(out, run, timeout_s=120.0):
     raise AssertionError(f"the loop did not close within {timeout_s} s: {log.read_text() if log.exists() else ''}")
 
 
+def _wait_steps(out, run, rows=1000, timeout_s=120.0):
+    """Until the plant has flushed ``rows`` steps of its history (steps taken over the link)."""
+    from maglev_sim.history import stream_rows
+    t0 = time.monotonic()
+    while stream_rows(out / "plant_history.npz") < rows:
+        assert run.poll() is None, run.communicate()
+        assert time.monotonic() - t0 < timeout_s, f"fewer than {rows} steps within {timeout_s} s"
+        time.sleep(0.05)
+
+
 def _stop(*procs):
     for p in procs:
         if p.poll() is None:
@@ -142,7 +152,7 @@ def test_link_down_stops_the_run_as_stated(netns, maglev_exe, tmp_path):
     try:
         _wait_loop_closed(out, run)
         before = _bytes(netns["plant"], netns["plant_dev"])
-        time.sleep(1.0)                                   # some steps over the link
+        _wait_steps(out, run)                             # steps taken over the link
         after = _bytes(netns["plant"], netns["plant_dev"])
         _ip("-n", netns["controllers"], "link", "set", netns["controllers_dev"], "down")
         stdout, stderr = run.communicate(timeout=120)
@@ -154,7 +164,7 @@ def test_link_down_stops_the_run_as_stated(netns, maglev_exe, tmp_path):
     assert s["plant_status"] == "stopped: controller timeout", s["plant_status"]
     assert s["plant_exit_code"] == EXIT_TIMEOUT and run.returncode != 0
     k = s["steps"]
-    assert 100 < k < 60000
+    assert 1000 <= k < 60000
     assert f"no voltage for step {k}" in s["error"]
     # the frames whose answer to step k had not crossed when the link went (one or more)
     import re
@@ -170,9 +180,9 @@ def test_link_back_within_the_timeout_goes_on(netns, maglev_exe, tmp_path):
     run, ctl, out = _start(tmp_path, netns, maglev_exe, duration=4.0, voltage_timeout=10.0)
     try:
         _wait_loop_closed(out, run)
-        time.sleep(1.0)
+        _wait_steps(out, run)                             # steps taken over the link
         _ip("-n", netns["controllers"], "link", "set", netns["controllers_dev"], "down")
-        time.sleep(1.0)                                   # the plant waits, saying its step again
+        time.sleep(1.0)          # the outage itself (the stimulus, not a wait): 1 s of link down
         _ip("-n", netns["controllers"], "link", "set", netns["controllers_dev"], "up")
         stdout, stderr = run.communicate(timeout=120)
     finally:
