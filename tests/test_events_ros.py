@@ -51,7 +51,8 @@ def test_passing_train_run_records_the_cores_smallest_gap(maglev_exe, tmp_path):
                           duration_s=sc["duration_s"], load_rate_hz=sc["aero"]["publish_rate_hz"])
     s = _run(maglev_exe, SCENARIO, tmp_path / "run")
     assert s["steps"] == 3000 and s["plant_status"] == "finished"
-    assert s["recording_complete"], s.get("recording_error")
+    assert s["recording_complete"], (s.get("recording_incomplete"), s.get("final_ack_wait_s"),
+                                     (tmp_path / "run" / "recorder.log").read_text()[-3000:])
     assert not s["rejected_messages"]
     tr = s["transient"]
     want = 1e3 * core.min_gap_m

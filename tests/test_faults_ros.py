@@ -59,7 +59,7 @@ def test_magnet_and_sensor_faults_at_their_sim_times(maglev_exe, tmp_path):
     s, out = _run(maglev_exe, tmp_path, _scenario(1.5, faults), "faults")
     assert s["plant_status"] == "finished" and s["steps"] == 1500
     assert not s["rejected_messages"], s["rejected_messages"]
-    assert s["recording_complete"], s.get("recording_error")
+    assert s["recording_complete"], s.get("recording_incomplete")
     assert s["open_coils"] == ["f1m1"]
     assert [(f["type"], f["target"], f["applied_t_s"]) for f in s["faults_injected"]] == [
         (f["type"], f["target"], f["t_s"]) for f in faults]
@@ -192,4 +192,4 @@ def test_a_controller_that_dies_stops_the_run_as_stated(maglev_exe, tmp_path):
     assert f"no voltage for step {k}" in s["error"], s["error"]
     h, meta = read_history(out / "plant_history.npz")
     assert len(h["t"]) == k + 1 and h["t"][-1] == pytest.approx(k * 1e-3)
-    assert s["recording_complete"], s.get("recording_error")
+    assert s["recording_complete"], s.get("recording_incomplete")

@@ -37,7 +37,7 @@ def test_recorded_car_body_acceleration_over_a_sine_guideway(install_dir, tmp_pa
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr + p.stdout
     summary = json.loads(p.stdout)
-    assert summary["recording_complete"], summary.get("recorded")
+    assert summary["recording_complete"], summary.get("recording_incomplete")
     log = load_log(summary["mcap"])
     assert log.has_guideway and len(log.t_body) == summary["steps"] + 1
     # the profile each magnet saw: amplitude 1 mm, the front magnet ahead of the rear one

@@ -172,7 +172,7 @@ def test_link_down_stops_the_run_as_stated(netns, maglev_exe, tmp_path):
     assert named and set(named) <= {"1", "2", "3", "4"}, s["error"]
     h, _ = read_history(out / "plant_history.npz")
     assert len(h["t"]) == k + 1
-    assert s["recording_complete"], s.get("recording_error")
+    assert s["recording_complete"], s.get("recording_incomplete")
     assert s["monitor"]["gaps_received"] >= k
 
 
@@ -191,5 +191,5 @@ def test_link_back_within_the_timeout_goes_on(netns, maglev_exe, tmp_path):
     assert run.returncode == 0, stderr
     assert s["plant_status"] == "finished" and s["steps"] == 4000
     assert s["republished_steps"] > 0                    # the step said again while the link was down
-    assert s["recording_complete"], s.get("recording_error")
+    assert s["recording_complete"], s.get("recording_incomplete")
     assert not s["rejected_messages"], s["rejected_messages"]

@@ -83,3 +83,22 @@ def test_analyze_of_random_cdr_bytes_is_a_named_error(tmp_path):
     w.close()
     with pytest.raises(mcap_log.LogError, match=r"none of the 300 /maglev/gaps messages parses .*\(300 malformed\)"):
         analyze_log_file(tmp_path / "random", tmp_path / "report", plots=False)
+
+
+def test_an_incomplete_recording_says_why():
+    """recording_shortfall: each reason the recording is not complete, naming the topic and the
+    counts; none for a complete one (the voltages expected once per step the plant took)."""
+    from maglev_bringup.runner import recording_shortfall
+    ok = {"steps": 10, "published": {"/clock": 11, "/maglev/gaps": 11, "/maglev/currents": 11},
+          "recorded": {"/clock": 11, "/maglev/gaps": 11, "/maglev/currents": 11,
+                       **{f"/maglev/frame{j}/voltage": 10 for j in range(1, 5)}},
+          "recording_closed": True, "recording_lost": {}}
+    assert recording_shortfall(ok) == []
+    bad = dict(ok, recorded=dict(ok["recorded"], **{"/maglev/frame3/voltage": 9, "/maglev/gaps": 10}),
+               recording_closed=False, recording_lost={"/maglev/currents": 2},
+               recording_error="rec.mcap: OSError: [Errno 28] No space left on device")
+    why = recording_shortfall(bad)
+    assert why[0] == "write error: rec.mcap: OSError: [Errno 28] No space left on device"
+    assert why[1].startswith("the recorder did not close the log")
+    assert why[2] == "lost 2 on /maglev/currents"
+    assert why[3] == "short: /maglev/frame3/voltage 9 of 10, /maglev/gaps 10 of 11"

@@ -33,7 +33,7 @@ def test_split_bag_and_rotated_history(install_dir, tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr + p.stdout
     s = json.loads(p.stdout)
-    assert s["plant_status"] == "finished" and s["recording_complete"], s.get("recording_error")
+    assert s["plant_status"] == "finished" and s["recording_complete"], s.get("recording_incomplete")
     bag = out / "recording"
     files = [Path(x) for x in s["mcap_files"]]
     assert len(files) >= 3 and [x.name for x in files] == [f"recording_{i}.mcap" for i in range(len(files))]

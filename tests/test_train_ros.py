@@ -74,7 +74,7 @@ def test_three_car_train_over_ros_is_the_core_closed_loop(install_dir, tmp_path)
     assert np.max(np.abs(h["gaps"] - ref)) < 1e-12
 
     # every car's topics under /maglev/car{i}/, recorded completely (a voltage per step and frame)
-    assert s["recording_complete"], s["recorded"]
+    assert s["recording_complete"], s.get("recording_incomplete")
     rec = s["recorded"]
     for i in (1, 2, 3):
         for topic in ("/maglev/car{i}/gaps", "/maglev/car{i}/currents"):

@@ -393,10 +393,10 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
                            "history_to_s": float(t[-1]) if len(t) else None,
                            "recording": summary.get("mcap"), "recording_error": summary.get("recording_error")}
     if sc.record and summary.get("recorded") is not None:
-        summary["recording_complete"] = not summary.get("recording_error") and bool(
-            summary.get("recording_closed")) and all(
-            r >= p for r, p in recording_complete(summary).values()) and not any(
-            (summary.get("recording_lost") or {}).values())
+        why = recording_shortfall(summary)
+        summary["recording_complete"] = not why
+        if why:
+            summary["recording_incomplete"] = why
     if len(t) > 1:
         # the one rule of maglev run, maglev analyze and the monitor (maglev_core.analysis.observe)
         v = judge_record(t, gaps, params.delta0, sc.speed.profile != "constant", names=meta["names"])
@@ -508,6 +508,24 @@ def recording_complete(summary: dict) -> dict:
     return {t: (rec.get(t, 0), n) for t, n in pub.items()}
 
 
+def recording_shortfall(summary: dict) -> list:
+    """Why a recording is not complete, one sentence per reason ([] when it is): the writer's
+    error, a log not closed, messages lost (a gap in a publisher's sequence numbers), or a topic
+    with fewer messages than the plant published (or, of the voltages, steps it took)."""
+    why = []
+    if summary.get("recording_error"):
+        why.append(f"write error: {summary['recording_error']}")
+    if not summary.get("recording_closed"):
+        why.append("the recorder did not close the log (see recorder.log)")
+    lost = {t: n for t, n in (summary.get("recording_lost") or {}).items() if n}
+    if lost:
+        why.append("lost " + ", ".join(f"{n} on {t}" for t, n in sorted(lost.items())))
+    short = {t: (r, p) for t, (r, p) in recording_complete(summary).items() if r < p}
+    if short:
+        why.append("short: " + ", ".join(f"{t} {r} of {p}" for t, (r, p) in sorted(short.items())))
+    return why
+
+
 def format_summary(s: dict) -> str:
     def f(v, fmt="{:.1f}"):
         return "-" if v is None else fmt.format(v)
@@ -552,6 +570,8 @@ def format_summary(s: dict) -> str:
     if s.get("mcap"):
         n = s.get("recorded_messages")
         lines.append(f"  recorded: {s['mcap']} ({n} messages on {len(s.get('recorded') or {})} topics)")
+    if s.get("recording_incomplete"):
+        lines.append("  recording incomplete: " + "; ".join(s["recording_incomplete"]))
     if s.get("error"):
         lines.append(f"  error: {s['error']}")
     return "\n".join(lines)
