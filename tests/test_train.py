@@ -251,3 +251,25 @@ def test_a_disturbance_of_the_front_car_reaches_the_others_only_through_the_coup
     v = train_critical_speed(P, train_from(P, PAPER_CARS), G).critical_speed_kmh
     past = train_response(P, train_from(P, PAPER_CARS), v + 20.0, G, 20.0, dt=5e-3)
     assert past.envelope_growth_rate("car3/f4m4") > 0
+
+
+def test_the_operating_point_is_the_loops_spectrum_and_turns_at_the_search_crossing():
+    """TrainLoop.operating_point: one eigen-decomposition of the loop matrix. Its eigenvalues are
+    log(eig(Phi)) / T of the sampled transition matrix (1e-9), its critical eigenvalue the one of
+    largest |z|; it is stable 0.05 km/h below the search's 1 kHz critical speed and fails with the
+    search's mode, car and frame 0.05 km/h above it."""
+    from maglev_core.analysis.train import TrainLoop, train_critical_speed
+    P = load_vehicle_params()
+    tr = train_from(P, [(0.6, 1.0), (0.1, 0.035), (0.35, 0.78)])
+    g = Gains(1800.0, 200.0)
+    ref = train_critical_speed(P, tr, g, 1000.0)
+    loop = TrainLoop(P, tr, g, 1000.0)
+    z = np.linalg.eigvals(loop.matrix(500.0))
+    op = loop.operating_point(500.0)
+    want = np.log(z.astype(complex)) * 1000.0
+    np.testing.assert_allclose(np.sort_complex(op.eigenvalues), np.sort_complex(want), rtol=1e-9, atol=1e-9)
+    zc = z[np.argmax(np.abs(z))]
+    assert op.critical.real == pytest.approx(float(np.log(abs(zc)) * 1000.0), rel=1e-9)
+    assert loop.operating_point(ref.critical_speed_kmh - 0.05).failure_mode == "stable"
+    above = loop.operating_point(ref.critical_speed_kmh + 0.05)
+    assert (above.failure_mode, above.car, above.frame) == (ref.mode, ref.car, ref.frame)

@@ -82,3 +82,32 @@ def test_the_train_monitor_judges_every_cars_gaps_and_names_the_car_that_moved(p
     s = mon.state
     assert s.measured_verdict == "dynamic_instability"
     assert s.first_failure.car == 3 and s.first_failure.source == "measurement"
+
+
+def test_the_monitor_keeps_one_loop_along_a_ramp_and_its_numbers_are_a_fresh_loops(params):
+    """The monitor builds the train's loop once per set of coefficients and gains (what no speed
+    changes) and evaluates it at each speed: at the next speed its eigenvalues and its continuous
+    largest real part equal those of a loop built afresh there (1e-9 relative; a real part to
+    1e-8 1/s: the coefficients the monitor derives from the loads differ from the fresh loop's in
+    their last bits, and the loop's eigenvalues are that sensitive), and a change of gains builds
+    a new one."""
+    from maglev_core.analysis.train import TrainLoop, train_operating_point
+    g = Gains(1800.0, 200.0)
+    mon = TrainStabilityMonitor(params, 1000.0, 3)
+    mon.set_loop([g] * 3, 1000.0, 0)
+    _feed(mon, params, 500.0)
+    first = mon._loops_value
+    _feed(mon, params, 560.0, t=1.0)
+    assert mon._loops_value is first                       # kept along the ramp
+    cars = mon.coefficients()
+    fresh = train_operating_point(params, train_from(params, cars), g, 560.0, 1000.0)
+    s = mon.state
+    key = lambda e: np.lexsort((e.imag, e.real))
+    np.testing.assert_allclose(s.eigenvalues[key(s.eigenvalues)], fresh.eigenvalues[key(fresh.eigenvalues)],
+                               rtol=1e-9, atol=1e-9)
+    assert s.largest_real_part == pytest.approx(fresh.critical.real, abs=1e-8)
+    cont = np.linalg.eigvals(TrainLoop(params, train_from(params, cars), g).matrix(560.0))
+    assert s.continuous_largest_real_part == pytest.approx(float(np.max(cont.real)), abs=1e-8)
+    mon.set_loop([Gains(1900.0, 200.0)] * 3, 1000.0, 0)
+    _feed(mon, params, 560.0, t=2.0)
+    assert mon._loops_value is not first

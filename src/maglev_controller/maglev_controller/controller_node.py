@@ -123,7 +123,10 @@ class ControllerNode(LifecycleNode):
         self.c_v = JointStateCodec(contract.frame_magnet_names(self.frame), fields=("effort",),
                                    frame_id=self.run or "")
         self.stamps = lockstep.AnswerStamps()
-        self._last_v = None
+        self._last_v = self._last_effort = None
+        #: set by a host that runs the plant's loop in this process (maglev_interfaces.lockstep
+        #: StepServer.hand_over): called with each answer as it is published
+        self.hand_over = None
         self.load_stamp = None
         self.waiting_for_load = 0
         self.n_answered = 0
@@ -131,7 +134,10 @@ class ControllerNode(LifecycleNode):
         self.window_ns = (handover.seconds_to_ns(P["active_from_s"]),
                           handover.seconds_to_ns(P["active_until_s"]) if P["active_until_s"] else None)
         self.seen_ns = None               # the latest gaps stamp offered (answered or not)
-        self.create_timer(1.0, self._diagnostics)
+        # diagnostics once a second of wall time (stamped with the sim time reached): a timer on
+        # the ROS clock would wake the executor at every sim-time update of every frame node
+        from rclpy.clock import Clock, ClockType
+        self.create_timer(1.0, self._diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if P["autostart"]:
             self.trigger_configure()
             self.trigger_activate()         # declares the gains, active
@@ -277,10 +283,11 @@ class ControllerNode(LifecycleNode):
         self.pub_gains.publish(String(data=json.dumps(self.declaration(g))))
 
     # ---- data -----------------------------------------------------------
-    def answer(self, ns, pos, vel, load_stamp, load, eq=None, known_ff=None):
+    def answer(self, ns, pos, vel, load_stamp, load, eq=None, known_ff=None, maybe_missing=True):
         """Answer the gaps stamped ``ns`` with the load stamped ``load_stamp`` (<= ns); ``eq``: the
         equilibrium of that load, computed once for every frame of the process; ``known_ff``: the
-        16 voltage changes of the known events' feedforward for this step (None: no known events)."""
+        16 voltage changes of the known events' feedforward for this step (None: no known events);
+        ``maybe_missing`` False: the caller found no missing reading (NaN) in ``pos``, ``vel``."""
         if self.seen_ns is None or ns > self.seen_ns:
             self.seen_ns = ns
         if not self.covers(ns):
@@ -291,6 +298,8 @@ class ControllerNode(LifecycleNode):
             # it again with the same voltages, without advancing the law
             if self._last_v is not None:
                 self._publish_raw(self._last_v)
+                if self.hand_over is not None:
+                    self.hand_over(self.slot, ns, self._last_v, self._last_effort)
             return
         if kind == lockstep.AnswerStamps.STALE:      # the message is old
             self.rejects.reject(self.gaps_topic, "stale stamp",
@@ -320,7 +329,7 @@ class ControllerNode(LifecycleNode):
             self.load_stamp = load_stamp
         dt = self.stamps.dt(ns)
         p, d = pos[self.sl], vel[self.sl]
-        if np.isnan(p).any() or np.isnan(d).any():
+        if maybe_missing and (np.isnan(p).any() or np.isnan(d).any()):
             p, d = self._hold_missing(p, d)
         else:
             self._last_reading = (p, d)
@@ -328,7 +337,12 @@ class ControllerNode(LifecycleNode):
         if known_ff is not None:
             v = v + known_ff[self.sl]
         self._last_v = self.c_v.encode(ns, effort=v)
+        self._last_effort = v
         self._publish_raw(self._last_v)
+        if self.hand_over is not None:
+            # co-hosted with the plant: the answer handed to its loop as well (its DDS copy,
+            # for every other subscriber, is then not decoded there)
+            self.hand_over(self.slot, ns, self._last_v, v)
         self.n_answered += 1
 
     def _hold_missing(self, p, d):

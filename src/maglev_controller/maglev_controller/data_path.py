@@ -5,6 +5,7 @@ train's cars served as one (:class:`CarGroups`). One wait loop, every frame answ
 the nodes keep the parameters, the lifecycle, the declaration and the law."""
 from __future__ import annotations
 
+import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
@@ -93,11 +94,13 @@ class ControllerIO:
         key = inputs.stamps(idx)
         if self._eq_stamp != key:
             self._eq_stamp = key
-            self._load = self._feedforward_load(inputs.loads(idx))
+            self._load = self._feedforward_load(inputs.loads(idx), key)
             self._eq = core_model.equilibrium(self.params, self._load)
         known_ff = self._known_feedforward(ns, inputs.events(idx)[0]) if self.known_events else None
+        # a missing reading (sensor dropout: NaN) looked for once for every frame
+        maybe_missing = bool(np.isnan(pos.sum() + vel.sum()))
         for c in self.controllers:
-            c.answer(ns, pos, vel, key, self._load, self._eq, known_ff)
+            c.answer(ns, pos, vel, key, self._load, self._eq, known_ff, maybe_missing)
             c.sim_clock.advance(ns)
         for inp in inputs.cars:
             if len(inp.t) > 2 * self.KEEP_LOADS:
@@ -112,14 +115,20 @@ class ControllerIO:
         return self._known.voltages(ns, self._load, self._eq, inc,
                                     1.0 / self.loop_decl.declaration.control_rate_hz)
 
-    def _feedforward_load(self, loads):
+    def _feedforward_load(self, loads, key=None):
         """The load the car's magnets carry at equilibrium: its aero load; of a car of a train,
         plus what the couplers exert at the train's equilibrium (``loads``: every car's, car 1
-        first)."""
+        first; ``key``: their stamps, under which the train's equilibrium is kept once for every
+        car the shared load reader serves)."""
         if self.train is None:
             return loads[0]
         from maglev_core.model.train import static_train
-        return static_train(self.params, self.train, loads)[1][self.car - 1]
+        cache = self.loads.static
+        decl = self.loop_decl.declaration
+        which = (key, self.train, decl.run, decl.vehicle_file)
+        if key is None or cache[0] != which:
+            cache[:] = [which, static_train(self.params, self.train, loads)[1]]
+        return cache[1][self.car - 1]
 
     @property
     def subscriptions(self) -> list:
@@ -196,6 +205,12 @@ class ControllerIO:
         has matched it)."""
         return {c.slot: c.pub_v for c in self.controllers}
 
+    def hand_answers_to(self, hand_over):
+        """A host running the plant's loop in this process takes each answer as it is published
+        (``hand_over(slot, ns, raw, effort)``; None: no longer)."""
+        for c in self.controllers:
+            c.hand_over = hand_over
+
     def spin(self):
         loop = WaitLoop(self.io, self.subscriptions)
         import gc
@@ -236,6 +251,9 @@ class LoadReader:
                                 add_event=False)
         self.subs = self.subs + self.subs_known
         self._n_aero = len(topics)
+        #: [(stamps, train, run, vehicle file), each car's load at the train's equilibrium] of the loads
+        #: applying now (maglev_controller.data_path.ControllerIO._feedforward_load)
+        self.static = [None, None]
         self._ptrs = {s.handle.pointer for s in self.subs}
 
     def take(self, ready, run_known: bool, now_ns: int):
@@ -276,6 +294,10 @@ class CarGroups:
 
     def voltage_publishers(self) -> dict:
         return {k: v for g in self.groups for k, v in g.voltage_publishers().items()}
+
+    def hand_answers_to(self, hand_over):
+        for g in self.groups:
+            g.hand_answers_to(hand_over)
 
     @property
     def io(self):

@@ -29,6 +29,8 @@ delay, vehicle file, model) are the plant's: it declares them, latched, on ``/ma
 """
 from __future__ import annotations
 
+import collections
+import math
 import time
 
 import numpy as np
@@ -39,6 +41,9 @@ from maglev_interfaces.codecs import JointStateCodec, stamp_to_ns
 from maglev_interfaces.qos import can_match, qos_for
 from maglev_interfaces.ros_node import COMPANION_SUFFIXES
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
+
+#: :meth:`StepServer.hand_over` outside :meth:`StepServer.serve_cohosted`: not taken there
+_NOT_SERVING = object()
 
 #: the protocol's constants live with the topic contract (no ROS import), so that the nodes'
 #: parameter tables can name them: the default window and the aero lead
@@ -187,6 +192,10 @@ class StepServer:
         self._input_ptrs = {s.handle.pointer for s in self._extra} | {self.sub_progress.handle.pointer}
         self._cohost_poll = None
         self._cohost_voltage_pubs = None
+        # answers handed over by co-hosted controllers whose DDS copy has not been taken yet
+        # (a few: the copy comes within the same step; bounded should one never come)
+        self._handed = {j: collections.deque(maxlen=16) for j in self.frames}
+        self._serving_ns = _NOT_SERVING
         self.loop = WaitLoop(io, self._subscriptions())
         self.voltages = np.zeros(len(self.frames) * contract.MAGNETS_PER_FRAME)
         self.got = {}
@@ -220,6 +229,32 @@ class StepServer:
         self.loop = WaitLoop(self.io, self._subscriptions(subscriptions))
         self._cohost_poll = poll
         self._cohost_voltage_pubs = voltage_publishers
+
+    def hand_over(self, slot, ns: int, raw, effort) -> bool:
+        """A co-hosted controller's answer, handed to this loop as it is published (ROS 2's
+        intra-process shortcut: the 16 voltages without a take and a decode). Taken as
+        :meth:`take_answers` would take it (this run's, finite, stamped the step being served);
+        its DDS copy is then dropped unread when it comes. False: not taken here (its copy is
+        judged as any message, and counted if refused)."""
+        stamp_ns = self._serving_ns
+        codec = self.c_volt.get(slot)
+        if stamp_ns is _NOT_SERVING or codec is None or not codec.frame_ok(raw):
+            return False
+        if not (math.isfinite(effort[0]) and math.isfinite(effort[1]) and math.isfinite(effort[2])
+                and math.isfinite(effort[3])):
+            return False
+        if stamp_ns is not None:
+            if ns != stamp_ns:
+                return False
+        else:
+            last = self.got.get(slot)
+            if last is not None and ns < last:
+                return False
+        o = self.offset[slot]
+        self.voltages[o:o + 4] = effort
+        self.got[slot] = ns
+        self._handed[slot].append(raw)
+        return True
 
     # ---- acknowledgements ---------------------------------------------------
     def take_progress(self):
@@ -350,9 +385,14 @@ class StepServer:
             pub.publish(raw)
 
     def serve_cohosted(self, t_ns=None, ready=None):
-        """Let co-hosted participants answer what waits for them, and take their answers."""
+        """Let co-hosted participants answer what waits for them, and take their answers (handed
+        over as they publish them, :meth:`hand_over`; any other's from its subscription)."""
         if self._cohost_poll is not None:
-            self._cohost_poll(ready)
+            self._serving_ns = t_ns
+            try:
+                self._cohost_poll(ready)
+            finally:
+                self._serving_ns = _NOT_SERVING
             self.take_answers(t_ns)
 
     def collect(self, k: int, t_ns: int) -> np.ndarray:
@@ -412,7 +452,11 @@ class StepServer:
             if ready is not None and self._ptr[j] not in ready:
                 continue
             topic, codec = self.v_topics[j], self.c_volt[j]
+            handed = self._handed[j]
             for raw in take_raw(sub, self._JointState):
+                if handed and raw in handed:
+                    handed.remove(raw)        # the copy of an answer handed over: taken already
+                    continue
                 if not codec.frame_ok(raw):
                     self.rejects.ignore(topic, "another run")
                     continue

@@ -4,7 +4,7 @@
 (docs/train.md): it knows each car's aero load, the train's speed, every car's declared gains,
 the control period and delay. At the operating point it checks every car for magnet lock (its
 load plus what the couplers exert at the train's equilibrium, Eq. 14) and computes the eigenvalues
-of the train's reduced loop (:func:`maglev_core.analysis.train.train_operating_point`); it
+of the train's reduced loop (:meth:`maglev_core.analysis.train.TrainLoop.operating_point`); it
 predicts the train's critical speed along the current load direction
 (:func:`maglev_core.analysis.train.train_critical_speed`, cached while the cars' coefficients,
 gains and loop stay the same: along a speed ramp they do). The failure carries the car (and
@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from maglev_core import model
-from maglev_core.analysis.train import magnet_names, train_critical_speed, train_operating_point
+from maglev_core.analysis.train import TrainLoop, magnet_names, train_critical_speed
 from maglev_core.model import AeroLoad, simplify_gains
 from maglev_core.model.params import VehicleParams
 from maglev_core.model.train import train_from
@@ -42,6 +42,7 @@ class TrainStabilityMonitor(StabilityMonitor):
         self._names = list(magnet_names(params, self.n_cars))
         self._prediction_key = None
         self._prediction = None
+        self._loops_key = self._loops_value = None
 
     @property
     def magnet_names(self) -> list:
@@ -98,8 +99,8 @@ class TrainStabilityMonitor(StabilityMonitor):
             s.eigenvalues = np.zeros(0, complex)
             self._first(MAGNET_LOCK, t, v_kmh, "model", car=locked[0])
         elif self.gains is not None:
-            op = train_operating_point(self.params, train, self.gains, v_kmh, self.control_rate_hz,
-                                       self.delay_samples)
+            loop, loop_c = self._loops(cars)
+            op = loop.operating_point(v_kmh)
             s.eigenvalues = op.eigenvalues
             s.largest_real_part = op.critical.real
             s.critical_frequency_hz = abs(op.critical.imag) / (2 * math.pi)
@@ -107,9 +108,9 @@ class TrainStabilityMonitor(StabilityMonitor):
             if s.failure_mode:
                 s.failure_car, s.failure_frame = op.car, op.frame
                 self._first(s.failure_mode, t, v_kmh, "model", car=op.car)
-            s.continuous_largest_real_part = (
-                train_operating_point(self.params, train, self.gains, v_kmh, None).critical.real
-                if self.control_rate_hz else s.largest_real_part)
+            # the continuous loop's largest real part: eigenvalues only
+            s.continuous_largest_real_part = (loop_c.margin(v_kmh) if self.control_rate_hz
+                                              else s.largest_real_part)
         else:
             s.failure_mode = None
             s.eigenvalues = np.zeros(0, complex)
@@ -127,9 +128,24 @@ class TrainStabilityMonitor(StabilityMonitor):
         self._summarize()
         return True
 
+    def _key(self, cars) -> tuple:
+        return (tuple(float(f"{c:.{COEFFICIENT_DIGITS}g}") for car in cars for c in car), self.gains,
+                self.control_rate_hz, self.delay_samples)
+
+    def _loops(self, cars):
+        """The train's loop (as it runs) and its continuous one, kept while the cars' coefficients,
+        the gains and the loop stay (along a ramp: what no speed changes is built once)."""
+        key = self._key(cars)
+        if key != self._loops_key:
+            train = train_from(self.params, cars)
+            self._loops_value = (TrainLoop(self.params, train, self.gains, self.control_rate_hz,
+                                           self.delay_samples),
+                                 TrainLoop(self.params, train, self.gains, None))
+            self._loops_key = key
+        return self._loops_value
+
     def _predict(self, cars):
-        key = (tuple(float(f"{c:.{COEFFICIENT_DIGITS}g}") for car in cars for c in car), self.gains,
-               self.control_rate_hz, self.delay_samples)
+        key = self._key(cars)
         if key != self._prediction_key:
             train = train_from(self.params, cars)
             self._prediction = (train_critical_speed(self.params, train, self.gains, self.control_rate_hz,

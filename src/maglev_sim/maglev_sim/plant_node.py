@@ -303,8 +303,13 @@ class PlantNode(Node):
     def cohost(self, host):
         """Serve another host's data path from this loop, in this thread (ROS 2 composition):
         ``host`` has ``subscriptions``, ``poll(ready)`` and ``voltage_publishers()``, and
-        ``service_nodes`` whose parameters are served beside the plant's."""
+        ``service_nodes`` whose parameters are served beside the plant's; with
+        ``hand_answers_to(callback)`` its controllers hand each answer to the loop as they
+        publish it (:meth:`maglev_interfaces.lockstep.StepServer.hand_over`)."""
         self.server.cohost(host.subscriptions, host.poll, host.voltage_publishers)
+        if hasattr(host, "hand_answers_to"):
+            # the co-hosted controllers hand their answers to the loop as they publish them
+            host.hand_answers_to(self.server.hand_over)
         self.others.append(host)
 
     @property

@@ -177,12 +177,9 @@ def train_locus(params: VehicleParams, train, speeds_kmh, gains, control_rate_hz
     when sampled) at each speed, and the smallest equilibrium magnet force over all cars: a
     :class:`LocusResult` with ``cars`` set (NaN past a magnet lock); ``train`` a
     :class:`maglev_core.model.train.Train`."""
-    from maglev_core.analysis.eigen import check_delay
-    from maglev_core.analysis.train import _TrainLoop
-    from maglev_core.model.train import car_gains
-    rate = float(control_rate_hz) if control_rate_hz else None
-    dly = check_delay(delay_samples, None if rate is None else 1.0 / rate)
-    loop = _TrainLoop(params, train, car_gains(gains, train.n_cars), rate, dly)
+    from maglev_core.analysis.train import TrainLoop
+    loop = TrainLoop(params, train, gains, control_rate_hz, delay_samples)
+    rate = loop.rate
     speeds = np.asarray(speeds_kmh, dtype=float)
     rows, fmin = [], []
     for v in speeds:
@@ -202,7 +199,8 @@ def train_locus(params: VehicleParams, train, speeds_kmh, gains, control_rate_hz
         if r is not None:
             eig[i] = r
     (cl, cth) = train.cars[0]
-    return LocusResult(speeds, eig, np.array(fmin), cl, cth, car_gains(gains, train.n_cars)[0], rate, dly,
+    from maglev_core.model.train import car_gains
+    return LocusResult(speeds, eig, np.array(fmin), cl, cth, car_gains(gains, train.n_cars)[0], rate, loop.delay,
                        cars=tuple(train.cars))
 
 

@@ -75,11 +75,26 @@ class TrainCriticalSpeed:
                 "delay_samples": self.delay_samples, "max_speed_kmh": self.max_speed_kmh}
 
 
-class _TrainLoop:
+class TrainLoop:
     """The train's reduced loop (:func:`maglev_core.model.train.reduced_train`: no structural
-    modes) at any speed of one search: the continuous matrix, or the sampled transition matrix."""
+    modes) at any speed of one train, gains and loop: the continuous matrix, or the sampled
+    transition matrix. What no speed changes is computed once (:class:`ReducedTrainBuilder`), so
+    one object serves a search, or an online monitor along a ramp (:meth:`operating_point`).
 
-    def __init__(self, params, train, gains, rate, delay):
+    Parameters
+    ----------
+    params : VehicleParams
+    train : Train
+    gains : Gains or LoopGains, one for every frame, or one per car (:func:`car_gains`)
+    control_rate_hz : float or None
+        None: the continuous loop.
+    delay_samples : int
+    """
+
+    def __init__(self, params, train, gains, control_rate_hz=None, delay_samples: int = 0):
+        rate = float(control_rate_hz) if control_rate_hz else None
+        delay = check_delay(delay_samples, None if rate is None else 1.0 / rate)
+        gains = car_gains(gains, train.n_cars)
         self.params, self.train, self.rate, self.delay = params, train, rate, delay
         self.build = ReducedTrainBuilder(params, train, gains)          # what no speed changes, once
         self.offsets = REDUCED_CAR_STATES * np.arange(train.n_cars)   # each car's q in the state
@@ -105,6 +120,25 @@ class _TrainLoop:
             lam = complex(ev[i])
         car, frame = dominant_car_frame(V[:, i], self.params, self.offsets)
         return complex(lam.real, abs(lam.imag)), car, frame
+
+    def operating_point(self, speed_kmh) -> "TrainOperatingPoint":
+        """The loop's eigenvalues at a speed and its least stable mode: one matrix, one
+        eigen-decomposition (the search's test: the largest real part, or max |z| - 1, above 0)."""
+        speed_kmh = float(speed_kmh)
+        z, V = np.linalg.eig(self.matrix(speed_kmh))
+        if self.rate:
+            i = int(np.argmax(np.abs(z)))
+            margin = float(np.abs(z[i]) - 1.0)
+            with np.errstate(divide="ignore"):
+                ev = np.log(z.astype(complex)) * self.rate
+        else:
+            i = int(np.argmax(z.real))
+            margin = float(z[i].real)
+            ev = z.astype(complex)
+        lam = complex(ev[i].real, abs(ev[i].imag))
+        car, frame = dominant_car_frame(V[:, i], self.params, self.offsets)
+        mode = classify_eigenvalue(lam) if margin > 0 else STABLE
+        return TrainOperatingPoint(speed_kmh, ev, lam, mode, car, frame)
 
 
 def _lock_speeds(params: VehicleParams, train: Train):
@@ -140,7 +174,7 @@ def train_critical_speed(params: VehicleParams, train: Train, gains, control_rat
         frame = None
         if r.eigenvalue is not None and r.critical_speed_kmh is not None:
             # the frame of the least stable mode just past the crossing
-            frame = _TrainLoop(params, train, gl, rate, dly).crossing(r.critical_speed_kmh + 2 * tol_kmh)[2]
+            frame = TrainLoop(params, train, gl, rate, dly).crossing(r.critical_speed_kmh + 2 * tol_kmh)[2]
         elif r.locked_magnet:
             frame = int(r.locked_magnet[1])
         return TrainCriticalSpeed(
@@ -153,7 +187,7 @@ def train_critical_speed(params: VehicleParams, train: Train, gains, control_rat
     lock_v = [v for v, _ in locks if v is not None]
     v_lock = min(lock_v) if lock_v else None
     top = min(max_speed_kmh, v_lock) if v_lock is not None else max_speed_kmh
-    loop = _TrainLoop(params, train, gl, rate, dly)
+    loop = TrainLoop(params, train, gl, rate, dly)
     f = loop.margin
     found = None
     f0 = f(0.0)
@@ -270,15 +304,4 @@ def train_operating_point(params: VehicleParams, train: Train, gains, speed_kmh:
                           control_rate_hz=None, delay_samples: int = 0) -> TrainOperatingPoint:
     """The eigenvalues of the train's loop at ``speed_kmh`` and its least stable mode, with the
     search's own loop and test (:func:`train_critical_speed` crosses where this turns unstable)."""
-    rate = float(control_rate_hz) if control_rate_hz else None
-    dly = check_delay(delay_samples, None if rate is None else 1.0 / rate)
-    loop = _TrainLoop(params, train, car_gains(gains, train.n_cars), rate, dly)
-    A = loop.matrix(float(speed_kmh))
-    ev = np.linalg.eigvals(A)
-    margin = float(np.max(np.abs(ev)) - 1.0) if rate else float(np.max(ev.real))
-    if rate:
-        with np.errstate(divide="ignore"):
-            ev = np.log(ev.astype(complex)) * rate
-    lam, car, frame = loop.crossing(float(speed_kmh))
-    mode = classify_eigenvalue(lam) if margin > 0 else STABLE
-    return TrainOperatingPoint(float(speed_kmh), ev, lam, mode, car, frame)
+    return TrainLoop(params, train, gains, control_rate_hz, delay_samples).operating_point(speed_kmh)
