@@ -44,6 +44,9 @@ from maglev_interfaces.wait import WaitLoop, take_all, take_raw
 
 #: :meth:`StepServer.hand_over` outside :meth:`StepServer.serve_cohosted`: not taken there
 _NOT_SERVING = object()
+#: the queued DDS copies of handed-over answers are taken (and dropped) every this many calls
+#: (a frame whose answer was not handed over is taken from at every call)
+COPY_DRAIN_STEPS = 16
 
 #: the protocol's constants live with the topic contract (no ROS import), so that the nodes'
 #: parameter tables can name them: the default window and the aero lead
@@ -194,8 +197,9 @@ class StepServer:
         self._cohost_voltage_pubs = None
         # answers handed over by co-hosted controllers whose DDS copy has not been taken yet
         # (a few: the copy comes within the same step; bounded should one never come)
-        self._handed = {j: collections.deque(maxlen=16) for j in self.frames}
+        self._handed = {j: collections.deque(maxlen=4 * COPY_DRAIN_STEPS) for j in self.frames}
         self._serving_ns = _NOT_SERVING
+        self._copies_due = 0
         self.loop = WaitLoop(io, self._subscriptions())
         self.voltages = np.zeros(len(self.frames) * contract.MAGNETS_PER_FRAME)
         self.got = {}
@@ -393,7 +397,14 @@ class StepServer:
                 self._cohost_poll(ready)
             finally:
                 self._serving_ns = _NOT_SERVING
-            self.take_answers(t_ns)
+            # the subscriptions of frames whose answer was handed over hold only its copies:
+            # drained every COPY_DRAIN_STEPS calls (well within their queue's depth)
+            self._copies_due -= 1
+            if self._copies_due <= 0:
+                self._copies_due = COPY_DRAIN_STEPS
+                self.take_answers(t_ns)
+            else:
+                self.take_answers(t_ns, handed_skip=True)
 
     def collect(self, k: int, t_ns: int) -> np.ndarray:
         """Wait for every frame's voltages stamped t_k (the call said again on a stall) and
@@ -445,11 +456,14 @@ class StepServer:
                 self.drain_inputs()
         return self.voltages
 
-    def take_answers(self, stamp_ns=None, ready=None):
+    def take_answers(self, stamp_ns=None, ready=None, handed_skip=False):
         """Take the voltages waiting; with ``stamp_ns`` only answers to that step count (free-run:
-        None, the latest good voltages of each frame are held)."""
+        None, the latest good voltages of each frame are held). ``handed_skip``: leave the
+        frames whose answer to ``stamp_ns`` was handed over (their queue holds its copies)."""
         for j, sub in self.sub_v.items():
             if ready is not None and self._ptr[j] not in ready:
+                continue
+            if handed_skip and self._handed[j] and self.got.get(j) == stamp_ns:
                 continue
             topic, codec = self.v_topics[j], self.c_volt[j]
             handed = self._handed[j]
