@@ -47,7 +47,13 @@ def test_a_full_disk_is_a_named_error_with_a_summary(install_dir, tmp_path, tiny
     assert s.get("status") != "running" and s["steps"] > 100 and s["steps"] < 60000, s
     assert s["error"] and s["kept"]["history_samples"] > 100, s
     assert s["recording_complete"] is False
-    assert any(w.startswith("write error: ") and "No space left" in w for w in s["recording_incomplete"]), s
+    # and says why (the recorder's own write error when it hit the full disk first; a log not
+    # closed, or topics short of what the plant published, when the plant's history did)
+    why = s["recording_incomplete"]
+    assert why and all(w.startswith(("write error: ", "the recorder did not close", "lost ", "short: "))
+                       for w in why), why
+    if s.get("recording_error"):
+        assert why[0] == f"write error: {s['recording_error']}", why
     # the history: what was flushed, in order; what the summary says was kept
     arrays, meta = read_history(out / "plant_history.npz")
     assert len(arrays["t"]) == s["kept"]["history_samples"] and (arrays["t"][1:] > arrays["t"][:-1]).all()

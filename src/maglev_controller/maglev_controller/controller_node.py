@@ -134,10 +134,7 @@ class ControllerNode(LifecycleNode):
         self.window_ns = (handover.seconds_to_ns(P["active_from_s"]),
                           handover.seconds_to_ns(P["active_until_s"]) if P["active_until_s"] else None)
         self.seen_ns = None               # the latest gaps stamp offered (answered or not)
-        # diagnostics once a second of wall time (stamped with the sim time reached): a timer on
-        # the ROS clock would wake the executor at every sim-time update of every frame node
-        from rclpy.clock import Clock, ClockType
-        self.create_timer(1.0, self._diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(1.0, self._diagnostics)
         if P["autostart"]:
             self.trigger_configure()
             self.trigger_activate()         # declares the gains, active
