@@ -92,7 +92,16 @@ def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=N
             services.stop()
         if node is not None:
             node.destroy_node()
+        context = rclpy.get_default_context()
         rclpy.try_shutdown()
+        # finalise the context (the DDS participant and its threads) here, not when the
+        # interpreter exits and frees it in whatever order: a participant torn down during
+        # finalisation aborted the process now and then ("terminate called without an active
+        # exception", exit -6, under load after a SIGINT burst)
+        del node, services
+        import gc
+        gc.collect()
+        context.destroy()
     return code
 
 
