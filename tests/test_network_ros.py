@@ -121,6 +121,20 @@ def _wait_loop_closed(out, run, timeout_s=120.0):
     raise AssertionError(f"the loop did not close within {timeout_s} s: {log.read_text() if log.exists() else ''}")
 
 
+def _log_count(out, text) -> int:
+    log = out / "plant.log"
+    return log.read_text().count(text) if log.exists() else 0
+
+
+def _wait_log(out, run, text, after=0, timeout_s=120.0):
+    """Until the plant's log has more than ``after`` lines with ``text``."""
+    t0 = time.monotonic()
+    while _log_count(out, text) <= after:
+        assert run.poll() is None, run.communicate()
+        assert time.monotonic() - t0 < timeout_s, f"no {text!r} in plant.log within {timeout_s} s"
+        time.sleep(0.05)
+
+
 def _wait_steps(out, run, rows=1000, timeout_s=120.0):
     """Until the plant has flushed ``rows`` steps of its history (steps taken over the link)."""
     from maglev_sim.history import stream_rows
@@ -181,8 +195,10 @@ def test_link_back_within_the_timeout_goes_on(netns, maglev_exe, tmp_path):
     try:
         _wait_loop_closed(out, run)
         _wait_steps(out, run)                             # steps taken over the link
+        said = _log_count(out, "said again: no answer yet on")     # (a start-up stall says it too)
         _ip("-n", netns["controllers"], "link", "set", netns["controllers_dev"], "down")
-        time.sleep(1.0)          # the outage itself (the stimulus, not a wait): 1 s of link down
+        # the outage lasts until the plant has said a step again for want of its answer
+        _wait_log(out, run, "said again: no answer yet on", after=said)
         _ip("-n", netns["controllers"], "link", "set", netns["controllers_dev"], "up")
         stdout, stderr = run.communicate(timeout=120)
     finally:

@@ -244,8 +244,7 @@ class StepServer:
         codec = self.c_volt.get(slot)
         if stamp_ns is _NOT_SERVING or codec is None or not codec.frame_ok(raw):
             return False
-        if not (math.isfinite(effort[0]) and math.isfinite(effort[1]) and math.isfinite(effort[2])
-                and math.isfinite(effort[3])):
+        if not all(map(math.isfinite, effort)):
             return False
         if stamp_ns is not None:
             if ns != stamp_ns:
@@ -255,7 +254,7 @@ class StepServer:
             if last is not None and ns < last:
                 return False
         o = self.offset[slot]
-        self.voltages[o:o + 4] = effort
+        self.voltages[o:o + contract.MAGNETS_PER_FRAME] = effort
         self.got[slot] = ns
         self._handed[slot].append(raw)
         return True
@@ -430,6 +429,11 @@ class StepServer:
                 # discovery can match before the first sample gets through: say it again (the
                 # stamp makes the participants answer the same step, idempotently)
                 self._say_gaps()
+                if t_ns not in self.republished:
+                    # said once per stalled step (a run stalls rarely; a link down stalls it long)
+                    late = [self.sub_v[j].topic_name for j in self.frames if j not in self.got]
+                    self.node.get_logger().warning(f"step {k} (t = {t_ns * 1e-9:.3f} s) said again: no answer "
+                                                   f"yet on {', '.join(late) or 'none (a declaration)'}")
                 self.republished.add(t_ns)
                 self.republish_count += 1
                 stall = now + self.stall_s

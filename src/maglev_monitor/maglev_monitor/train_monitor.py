@@ -40,9 +40,7 @@ class TrainStabilityMonitor(StabilityMonitor):
         self.n_cars = int(n_cars)
         self.loads = [AeroLoad(0.0, 0.0)] * self.n_cars
         self._names = list(magnet_names(params, self.n_cars))
-        self._prediction_key = None
-        self._prediction = None
-        self._loops_key = self._loops_value = None
+        self._kept_for = self._loops_value = self._prediction = None
 
     @property
     def magnet_names(self) -> list:
@@ -128,30 +126,34 @@ class TrainStabilityMonitor(StabilityMonitor):
         self._summarize()
         return True
 
-    def _key(self, cars) -> tuple:
-        return (tuple(float(f"{c:.{COEFFICIENT_DIGITS}g}") for car in cars for c in car), self.gains,
-                self.control_rate_hz, self.delay_samples)
+    def _same_train(self, cars):
+        """Forget what was kept for other coefficients (rounded: the load over the dynamic
+        pressure carries rounding noise along a ramp), gains or loop."""
+        key = (tuple(float(f"{c:.{COEFFICIENT_DIGITS}g}") for car in cars for c in car), self.gains,
+               self.control_rate_hz, self.delay_samples)
+        if key != self._kept_for:
+            self._kept_for, self._loops_value, self._prediction = key, None, None
 
     def _loops(self, cars):
         """The train's loop (as it runs) and its continuous one, kept while the cars' coefficients,
         the gains and the loop stay (along a ramp: what no speed changes is built once)."""
-        key = self._key(cars)
-        if key != self._loops_key:
+        self._same_train(cars)
+        if self._loops_value is None:
             train = train_from(self.params, cars)
             self._loops_value = (TrainLoop(self.params, train, self.gains, self.control_rate_hz,
                                            self.delay_samples),
                                  TrainLoop(self.params, train, self.gains, None))
-            self._loops_key = key
         return self._loops_value
 
     def _predict(self, cars):
-        key = self._key(cars)
-        if key != self._prediction_key:
+        """The train's critical speed along the current load direction (as it runs, continuous),
+        kept as the loops are."""
+        self._same_train(cars)
+        if self._prediction is None:
             train = train_from(self.params, cars)
             self._prediction = (train_critical_speed(self.params, train, self.gains, self.control_rate_hz,
                                                      self.delay_samples),
                                 train_critical_speed(self.params, train, self.gains, None))
-            self._prediction_key = key
         return self._prediction
 
     # ---- the measurement ----------------------------------------------------
