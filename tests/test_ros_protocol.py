@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -116,6 +117,30 @@ def test_maglev_run_uses_the_users_domain():
     assert ros_env({"ROS_DOMAIN_ID": "17"}, domain_id=5)["ROS_DOMAIN_ID"] == "5"
     with pytest.raises(RunError, match="--domain-id"):
         ros_env({}, domain_id=300)
+
+
+def test_maglev_run_gives_the_shipped_dds_profile_unless_the_user_names_one():
+    """The nodes get config/fastdds.xml (the writers' nack suppression 20 ms and heartbeat
+    100 ms, as parsed from the file) through FASTRTPS_DEFAULT_PROFILES_FILE; a profile the user
+    names (either variable Fast DDS reads) is kept and no other is added."""
+    import xml.etree.ElementTree as ET
+
+    from maglev_bringup.runner import ros_env
+    env = ros_env({"PATH": "/bin"})
+    path = env["FASTRTPS_DEFAULT_PROFILES_FILE"]
+    assert Path(path).name == "fastdds.xml" and Path(path).is_file()
+    ns = {"d": "http://www.eprosima.com"}
+    w = ET.parse(path).getroot().find("d:profiles/d:data_writer", ns)
+    assert w.get("is_default_profile") == "true"
+
+    def duration(tag):
+        d = w.find(f"d:times/d:{tag}", ns)
+        return int(d.find("d:sec", ns).text) + int(d.find("d:nanosec", ns).text) * 1e-9
+    assert duration("nackSupressionDuration") == pytest.approx(0.020)
+    assert duration("heartbeatPeriod") == pytest.approx(0.100)
+    assert ros_env({"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"})["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
+    mine = ros_env({"FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"})
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in mine and mine["FASTDDS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
 
 
 def test_graph_names_incompatible_qos():

@@ -40,7 +40,7 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -221,9 +221,19 @@ def _nodes(context):
     return nodes
 
 
+def _dds_profile(share):
+    """The shipped Fast DDS profile (config/fastdds.xml) for every node, as ``maglev run`` gives
+    it, unless the user names a profile of their own."""
+    from maglev_bringup.runner import FASTDDS_PROFILE, FASTDDS_PROFILE_VARS
+    path = os.path.join(share, "config", FASTDDS_PROFILE)
+    if any(os.environ.get(v) for v in FASTDDS_PROFILE_VARS) or not os.path.isfile(path):
+        return []
+    return [SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", path)]
+
+
 def generate_launch_description():
     share = get_package_share_directory("maglev_bringup")
-    return LaunchDescription([
+    return LaunchDescription(_dds_profile(share) + [
         DeclareLaunchArgument("scenario", default_value="", description="scenario YAML (as for maglev run)"),
         DeclareLaunchArgument("controller", default_value="", description="pd | pid | none"),
         DeclareLaunchArgument("record", default_value="", description="true | false: MCAP recorder"),

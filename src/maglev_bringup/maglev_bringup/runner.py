@@ -61,11 +61,34 @@ def executable(name: str) -> list:
     return [sys.executable, "-c", f"import sys; from {mod} import {fn} as m; sys.exit(m())"]
 
 
+#: the Fast DDS profile of the nodes (config/fastdds.xml: the writers' nack suppression and
+#: heartbeat), given unless the user names a profile of their own
+FASTDDS_PROFILE = "fastdds.xml"
+#: the variables Fast DDS reads its profile file from (2.x, 3.x)
+FASTDDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def fastdds_profile(env) -> str | None:
+    """The Fast DDS profile file the nodes get: the user's (either of
+    :data:`FASTDDS_PROFILE_VARS`), else the shipped ``config/fastdds.xml``, else None."""
+    for v in FASTDDS_PROFILE_VARS:
+        if env.get(v):
+            return env[v]
+    from maglev_core.model.params import default_config_dir
+    path = default_config_dir() / FASTDDS_PROFILE
+    return str(path) if path.is_file() else None
+
+
 def ros_env(base=None, domain_id=None) -> dict:
     """The environment for the nodes: the user's ROS domain (``ROS_DOMAIN_ID`` as every ROS tool
-    reads it, 0 when unset; ``domain_id`` overrides it) and localhost discovery unless set."""
+    reads it, 0 when unset; ``domain_id`` overrides it), localhost discovery unless set, and the
+    shipped Fast DDS profile unless the user names one (:func:`fastdds_profile`)."""
     env = dict(os.environ if base is None else base)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if not any(env.get(v) for v in FASTDDS_PROFILE_VARS):
+        profile = fastdds_profile(env)
+        if profile is not None:
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
     if domain_id is not None:
         if not (isinstance(domain_id, int) and 0 <= domain_id <= 232):
             raise RunError(f"--domain-id: expected 0..232, got {domain_id!r}")
@@ -306,6 +329,7 @@ def finish_summary(sc, params, out: Path, prediction, wall_total, interrupted, p
     summary["realtime_priority"] = rt
     summary["ros_domain_id"] = int(domain) if str(domain).isdigit() else domain
     summary["ros_automatic_discovery_range"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    summary["fastdds_profile"] = next((env[v] for v in FASTDDS_PROFILE_VARS if env.get(v)), None)
     if run_error is not None:
         summary["error"] = str(run_error)
     try:
