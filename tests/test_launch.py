@@ -37,6 +37,7 @@ def launch_module(monkeypatch):
     actions.DeclareLaunchArgument = lambda name, default_value="", description="": ("arg", name, default_value)
     actions.OpaqueFunction = lambda function: ("fn", function)
     actions.Shutdown = lambda reason="": ("shutdown", reason)
+    actions.SetEnvironmentVariable = lambda name, value: ("env", name, value)
     subs = types.ModuleType("launch.substitutions")
     subs.LaunchConfiguration = _Config
     launch_ros = types.ModuleType("launch_ros")
@@ -182,6 +183,27 @@ def test_controller_override_and_record_off(launch_module, repo_root):
     assert _by_name(nodes)["maglev_controllers"]["parameters"][0]["law"] == "pid"
     none = set(_by_name(_nodes(launch_module, scenario=str(sc), controller="none")))
     assert not any(n.startswith("maglev_pd") or n.startswith("maglev_pid") for n in none)
+
+
+def test_the_loops_consumers_yield_to_it_and_every_node_gets_the_dds_profile(launch_module, repo_root,
+                                                                             monkeypatch):
+    """As under maglev run: the recorder, monitor and live view start under ``nice -n 5``
+    (runner.CONSUMER_NICE), the plant's process and aero as they are, with a scenario and
+    without; the shipped Fast DDS profile is set for every node unless the user names one."""
+    sc = repo_root / "config" / "scenarios" / "demo_ramp_dynamic.yaml"
+    for kw in ({"scenario": str(sc)}, {}):
+        nodes = _nodes(launch_module, record="true", live="9876", **kw)
+        prefix = {n.get("name", n["executable"]): n.get("prefix") for n in nodes}
+        assert prefix.pop("maglev_recorder") == prefix.pop("maglev_monitor") == "nice -n 5", prefix
+        assert prefix.pop("maglev_live_view") == "nice -n 5"
+        assert set(prefix.values()) == {None}, prefix
+    for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr(launch_module, "get_package_share_directory", lambda pkg: str(repo_root), raising=False)
+    env = [e for e in launch_module.generate_launch_description() if e[0] == "env"]
+    assert env == [("env", "FASTRTPS_DEFAULT_PROFILES_FILE", str(repo_root / "config" / "fastdds.xml"))]
+    monkeypatch.setenv("FASTDDS_DEFAULT_PROFILES_FILE", "/mine.xml")
+    assert not [e for e in launch_module.generate_launch_description() if e[0] == "env"]
 
 
 def test_without_scenario_uses_params_files(launch_module):

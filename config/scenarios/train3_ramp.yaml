@@ -13,3 +13,7 @@ train: {file: train_tr08_3car.yaml, disturbance_car: 1}
 controller: {type: pd, kp: 1800.0, kd: 200.0}
 disturbance: {frame: 1, dz_m: 1.0e-4}
 record: true
+# the train's model update (its 108-state sampled loop decomposed, and its continuous margin)
+# costs ~6 ms against 0.5 ms of one car: 10 updates a second of sim time (the ramp moves 0.5 km/h
+# between two, a tenth of the 1 % the failure speed is judged by) rather than the default 50
+monitor: {update_rate_hz: 10.0}

@@ -136,8 +136,17 @@ def _scenario_nodes(context, path, ns, sim_time):
             continue
         extra = {} if key == "plant" else {"use_sim_time": sim_time}
         nodes.append(Node(package=pkg, executable=exe, name=node_name, namespace=ns,
-                          parameters=[{**params, **extra}], output="screen", **_on_exit(name, summary)))
+                          parameters=[{**params, **extra}], output="screen", **_on_exit(name, summary),
+                          **_nice(name)))
     return nodes
+
+
+def _nice(name):
+    """The consumers of the loop (recorder, monitor, live view) yield to it as under ``maglev
+    run`` (``nice -n`` :data:`maglev_bringup.runner.CONSUMER_NICE`); every other node as is."""
+    from maglev_bringup.runner import consumer_nice
+    n = consumer_nice(name)
+    return {"prefix": f"nice -n {n}"} if n else {}
 
 
 def _summary_writer(sc, path, out):
@@ -208,16 +217,19 @@ def _nodes(context):
                               output="screen"))
     if _flag(context, "monitor", True):
         nodes.append(Node(package="maglev_monitor", executable="monitor", name="maglev_monitor",
-                          namespace=ns, parameters=[params, {"use_sim_time": sim_time}], output="screen"))
+                          namespace=ns, parameters=[params, {"use_sim_time": sim_time}], output="screen",
+                          **_nice("monitor")))
     if _flag(context, "record", False):
         bag = LaunchConfiguration("bag").perform(context)
         nodes.append(Node(package="maglev_log", executable="recorder", name="maglev_recorder",
                           namespace=ns, parameters=[{"output": bag, "use_sim_time": sim_time} if bag
-                                                    else {"use_sim_time": sim_time}], output="screen"))
+                                                    else {"use_sim_time": sim_time}], output="screen",
+                          **_nice("recorder")))
     live = _live(context)
     if live is not None:
         nodes.append(Node(package="maglev_monitor", executable="live_view", name="maglev_live_view",
-                          namespace=ns, parameters=[{**live, "use_sim_time": sim_time}], output="screen"))
+                          namespace=ns, parameters=[{**live, "use_sim_time": sim_time}], output="screen",
+                          **_nice("live_view")))
     return nodes
 
 

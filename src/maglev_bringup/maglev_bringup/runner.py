@@ -98,8 +98,19 @@ def ros_env(base=None, domain_id=None) -> dict:
     return env
 
 
-def _preexec(rt_priority: int = 0):
+#: the consumers of the loop's streams (they follow it within the acknowledgement window)
+CONSUMERS = ("recorder", "monitor", "live_view")
+#: how much lower than the loop they run at normal scheduling (nice +N, what any user may do):
+#: on a saturated machine the loop takes a core first and they lag within the window (the plant
+#: waits for their acknowledgements, nothing is lost); with CPU to spare it changes nothing.
+#: Three-car ramp, 2 cores, unpaced: real-time factor median 0.75 against 0.66 at nice 0.
+CONSUMER_NICE = 5
+
+
+def _preexec(rt_priority: int = 0, nice: int = 0):
     def setup():
+        if nice:
+            os.nice(nice)
         # the child gets SIGTERM if the runner dies (no orphans even on SIGKILL)
         try:
             import ctypes
@@ -114,6 +125,13 @@ def _preexec(rt_priority: int = 0):
             except (PermissionError, OSError):
                 pass  # not permitted here: normal scheduling (reported in the summary)
     return setup
+
+
+def consumer_nice(name: str, rt: int = 0) -> int:
+    """The niceness ``maglev run`` (and the launch file) gives node ``name`` over its own:
+    :data:`CONSUMER_NICE` for a consumer of the loop when the loop runs at normal scheduling
+    (``rt`` 0), else 0."""
+    return CONSUMER_NICE if name in CONSUMERS and not rt else 0
 
 
 def realtime_available(priority: int) -> bool:
@@ -167,11 +185,11 @@ class ProcessGroup:
         self.procs = {}
         self._logs = []
 
-    def start(self, name, argv, rt_priority: int = 0):
+    def start(self, name, argv, rt_priority: int = 0, nice: int = 0):
         log = open(self.log_dir / f"{name}.log", "w")
         self._logs.append(log)
         self.procs[name] = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, preexec_fn=_preexec(rt_priority))
+                                            stdin=subprocess.DEVNULL, preexec_fn=_preexec(rt_priority, nice))
 
     def stop(self, grace_s: float = 5.0, last=()):
         """SIGINT, then SIGTERM and SIGKILL to what is left; the processes named in
@@ -255,7 +273,8 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
                 prio = rt if name.startswith("controller") else 0
                 if name == "recorder" and rt > 1:
                     prio = rt - 1      # below the loop: it runs in the loop's idle time
-                group.start(name, argv, prio)
+                # at normal scheduling the consumers yield to the loop (CONSUMER_NICE)
+                group.start(name, argv, prio, consumer_nice(name, rt))
         if sc.live is not None:
             from maglev_monitor.live_view_params import LIVE_VIEW
             host = sc.live.get("host", LIVE_VIEW["host"].default)
@@ -327,6 +346,7 @@ def finish_summary(sc, params, out: Path, prediction, wall_total, interrupted, p
     summary = summarize(sc, params, out, prediction, wall_total, interrupted, plant_code)
     domain = env.get("ROS_DOMAIN_ID") or "0"
     summary["realtime_priority"] = rt
+    summary["consumer_nice"] = consumer_nice("recorder", rt)
     summary["ros_domain_id"] = int(domain) if str(domain).isdigit() else domain
     summary["ros_automatic_discovery_range"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     summary["fastdds_profile"] = next((env[v] for v in FASTDDS_PROFILE_VARS if env.get(v)), None)

@@ -48,7 +48,8 @@ class ControllerIO:
         self.names = contract.magnet_names()
         self.index = {n: i for i, n in enumerate(self.names)}
         self.c_gaps = JointStateCodec(self.names, fields=("position", "velocity"), frame_id=first.run_id)
-        self.pending = []         # raw gaps waiting for their load
+        self.pending = []         # gaps waiting for their load (raw, or handed: (ns, gaps, rates))
+        self._handed = None       # gaps handed by a plant in this process (take_gaps_from_host)
         self.rejects = first.rejects
         # the run's stamped loads (another run's ignored; non-finite, out of order, beyond the
         # horizon rejected: all counted); a car of a train holds it at the train's equilibrium:
@@ -73,24 +74,28 @@ class ControllerIO:
         last = self.controllers[0].last_ns
         return 0 if last is None else last
 
-    def _serve(self, raw):
-        """Answer one gaps message; False when its load is not there yet (keep it)."""
+    def _serve(self, item):
+        """Answer one gaps message (raw CDR, or handed by the plant of this process: ``(ns,
+        gaps, gap rates)``); False when its load is not there yet (keep it)."""
         if self.params is None:
             return False            # no loop declaration yet: no feedforward, hold the gaps
-        if not self.c_gaps.frame_ok(raw):
-            self.rejects.ignore(self.gaps_topic, "another run")
-            return True
-        ns, vals, why = self.c_gaps.decode(raw, index=self.index, missing_ok=True)
-        if why:
-            self.rejects.reject(self.gaps_topic, why.split(":")[0], why)
-            return True
+        if isinstance(item, tuple):
+            ns, pos, vel = item     # the plant's own, of this run: nothing to check or decode
+        else:
+            if not self.c_gaps.frame_ok(item):
+                self.rejects.ignore(self.gaps_topic, "another run")
+                return True
+            ns, vals, why = self.c_gaps.decode(item, index=self.index, missing_ok=True)
+            if why:
+                self.rejects.reject(self.gaps_topic, why.split(":")[0], why)
+                return True
+            pos, vel = vals["position"], vals["velocity"]
         inputs = self.loads.inputs
         if not inputs.known(ns):
             # the load for t_k has not arrived (or only loads stamped after t_k: wait for the
             # run's own): hold the gaps
             return False
         idx = inputs.at(ns)
-        pos, vel = vals["position"], vals["velocity"]
         key = inputs.stamps(idx)
         if self._eq_stamp != key:
             self._eq_stamp = key
@@ -133,7 +138,8 @@ class ControllerIO:
     @property
     def subscriptions(self) -> list:
         """What :meth:`poll` takes from (for a wait set that serves it: :meth:`spin`, or a host's)."""
-        return [self.sub_gaps, *(self.loads.subs if self.loads is not None else []), self.loop_decl.sub]
+        gaps = [] if self.sub_gaps is None else [self.sub_gaps]
+        return [*gaps, *(self.loads.subs if self.loads is not None else []), self.loop_decl.sub]
 
     def _on_loop(self):
         """The plant declared its loop: the vehicle of the feedforward and the run answered."""
@@ -187,7 +193,10 @@ class ControllerIO:
 
     def poll_gaps(self):
         """Answer the gaps waiting whose load is there (and hold the others)."""
-        new = take_raw(self.sub_gaps, JointState)
+        if self._handed is None:
+            new = take_raw(self.sub_gaps, JointState)
+        else:
+            new, self._handed = self._handed, []
         if self.pending:
             new = self.pending + new
             self.pending = []
@@ -204,6 +213,23 @@ class ControllerIO:
         """Slot (frame j, or (car i, frame j)) -> its voltage publisher (readiness of a host: who
         has matched it)."""
         return {c.slot: c.pub_v for c in self.controllers}
+
+    def take_gaps_from_host(self):
+        """A host running the plant's loop in this process hands each step's gaps (ROS 2's
+        intra-process shortcut, as :meth:`hand_answers_to` for the answers): the gaps
+        subscription goes (no DDS sample of them to deliver, take and decode here). Returns the
+        hand, ``hand(t_ns, values)`` with ``values`` [(gaps, gap rates)] of this car."""
+        if self._handed is None:
+            self._handed = []
+            self.io.destroy_subscription(self.sub_gaps)
+            self.sub_gaps = None
+        return self.hand_gaps
+
+    def hand_gaps(self, t_ns: int, values):
+        """The gaps of the step stamped ``t_ns`` (``values``: [(gaps, gap rates)] of this car),
+        answered at the next :meth:`poll`."""
+        (pos, vel), = values
+        self._handed.append((t_ns, pos, vel))
 
     def hand_answers_to(self, hand_over):
         """A host running the plant's loop in this process takes each answer as it is published
@@ -298,6 +324,19 @@ class CarGroups:
     def hand_answers_to(self, hand_over):
         for g in self.groups:
             g.hand_answers_to(hand_over)
+
+    def take_gaps_from_host(self):
+        """As :meth:`ControllerIO.take_gaps_from_host`, for every car: the hand takes each car's
+        (gaps, gap rates), car order."""
+        hands = {g.car: g.take_gaps_from_host() for g in self.groups}
+        cars = contract.cars_of(self.groups[0].n_cars)
+
+        def hand(t_ns, values):
+            for car, v in zip(cars, values):
+                h = hands.get(car)
+                if h is not None:
+                    h(t_ns, [v])
+        return hand
 
     @property
     def io(self):

@@ -195,6 +195,8 @@ class StepServer:
         self._input_ptrs = {s.handle.pointer for s in self._extra} | {self.sub_progress.handle.pointer}
         self._cohost_poll = None
         self._cohost_voltage_pubs = None
+        self._cohost_gaps = None   # the co-hosted data path's hand for each step's gaps, or None
+        self._gaps_values = None   # of the step called: each car's (gaps, gap rates) as published
         # answers handed over by co-hosted controllers whose DDS copy has not been taken yet
         # (a few: the copy comes within the same step; bounded should one never come)
         self._handed = {j: collections.deque(maxlen=4 * COPY_DRAIN_STEPS) for j in self.frames}
@@ -221,18 +223,21 @@ class StepServer:
         return (list(self.sub_v.values()) + [self.sub_progress] + self.roster.subscriptions
                 + self._extra + list(cohosted))
 
-    def cohost(self, subscriptions, poll, voltage_publishers=None):
+    def cohost(self, subscriptions, poll, voltage_publishers=None, hand_gaps=None):
         """Serve other nodes' data path from this loop, in this thread (ROS 2 composition):
         ``poll(ready)`` takes what waits on ``subscriptions`` and answers without waiting; it is
         called right after each call and after every wake-up of the wait set. DDS hands a message
         to a subscriber of the same process inside ``publish``, so a step's gaps and voltages pass
         without waking another thread. ``voltage_publishers()`` -> {frame j: its publisher}
         (readiness: a named participant that subscribes to a frame's voltages is matched; keyed
-        by slot, :attr:`frames`)."""
+        by slot, :attr:`frames`). ``hand_gaps(t_ns, values)``: the co-hosted controllers take
+        each step's gaps from the loop's hand rather than from a subscription (``values``: each
+        car's (gaps, gap rates) as published, car order), once per call."""
         self.loop.destroy()
         self.loop = WaitLoop(self.io, self._subscriptions(subscriptions))
         self._cohost_poll = poll
         self._cohost_voltage_pubs = voltage_publishers
+        self._cohost_gaps = hand_gaps
 
     def hand_over(self, slot, ns: int, raw, effort) -> bool:
         """A co-hosted controller's answer, handed to this loop as it is published (ROS 2's
@@ -372,15 +377,23 @@ class StepServer:
             self.on_inputs()
 
     # ---- a step -------------------------------------------------------------
-    def call(self, t_ns: int, gaps_bytes, new_step: bool = True):
+    def call(self, t_ns: int, gaps_bytes, new_step: bool = True, values=None):
         """Publish the step's gaps (first: the answering participants start at once; of a train,
         a list of each car's in car order). With ``new_step`` the answers of the last step are
-        forgotten first (lock-step; a co-hosted participant answers inside ``publish``); free-run
-        keeps the latest of each frame."""
+        forgotten first (lock-step); free-run keeps the latest of each frame. ``values``: each
+        car's (gaps, gap rates) the messages carry, handed to co-hosted controllers that take
+        them so (:meth:`cohost`; required then)."""
         self._gaps_bytes = [gaps_bytes] if isinstance(gaps_bytes, (bytes, bytearray, memoryview)) else gaps_bytes
         if new_step:
             self.got = {}
         self._say_gaps()
+        if self._cohost_gaps is not None:
+            if values is None or len(values) != len(self._gaps_bytes):
+                raise ValueError("the co-hosted controllers take their gaps from the call: give "
+                                 "each car's (gaps, gap rates)")
+            # handed once: unlike a DDS sample it cannot be lost (a stall says it again on DDS
+            # for the other participants only)
+            self._cohost_gaps(t_ns, values)
         self.published_ns = max(self.published_ns, t_ns)
 
     def _say_gaps(self):
@@ -519,7 +532,7 @@ class StepServer:
             out.append("no voltage publisher on " + ", ".join(self.sub_v[j].topic_name for j in missing))
         if not self.ack_from:
             out += [f"no subscriber of {step_publishers[t].topic_name}" for t in self.gaps_topics
-                    if step_publishers[t].get_subscription_count() < 1]
+                    if self._answered_on_dds(t) and step_publishers[t].get_subscription_count() < 1]
             return out
         acking = self._graph_names(self.io.get_publishers_info_by_topic, contract.PROGRESS)
         if acking is None:
@@ -546,8 +559,9 @@ class StepServer:
             # for a durability the publisher does not offer never will) must have matched it:
             # then no named participant is still waiting to, whoever else listens
             compatible = [i for i in infos if can_match(pub.qos_profile, i.qos_profile)]
-            need = max(len(compatible),
-                       len(named) + (1 if topic in self.gaps_topics or topic in self.v_topics.values() else 0))
+            answerer = topic in self.v_topics.values() or (topic in self.gaps_topics
+                                                           and self._answered_on_dds(topic))
+            need = max(len(compatible), len(named) + (1 if answerer else 0))
             have = pub.get_subscription_count()
             if have < need:
                 out.append(f"{topic}: {have} matched subscriptions, expected {need} "
@@ -559,6 +573,16 @@ class StepServer:
             out.append(f"the graph of the step's streams changed {now - self._graph_seen[1]:.2f} s ago "
                        f"(waiting {GRAPH_SETTLE_S:g} s for it to settle)")
         return out
+
+    def _answered_on_dds(self, gaps_topic) -> bool:
+        """Whether a frame of that car reads its gaps from DDS: one not co-hosted, or every one
+        when the co-hosted controllers are not handed the gaps."""
+        if self._cohost_gaps is None:
+            return True
+        car = self.cars[self.gaps_topics.index(gaps_topic)]
+        cohosted = set(self._cohost_voltage_pubs()) if self._cohost_voltage_pubs is not None else set()
+        mine = self.frames if car == 0 else [s for s in self.frames if s[0] == car]
+        return any(s not in cohosted for s in mine)
 
     def destroy(self):
         self.loop.destroy()

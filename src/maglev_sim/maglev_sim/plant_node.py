@@ -305,8 +305,14 @@ class PlantNode(Node):
         ``host`` has ``subscriptions``, ``poll(ready)`` and ``voltage_publishers()``, and
         ``service_nodes`` whose parameters are served beside the plant's; with
         ``hand_answers_to(callback)`` its controllers hand each answer to the loop as they
-        publish it (:meth:`maglev_interfaces.lockstep.StepServer.hand_over`)."""
-        self.server.cohost(host.subscriptions, host.poll, host.voltage_publishers)
+        publish it (:meth:`maglev_interfaces.lockstep.StepServer.hand_over`); with
+        ``take_gaps_from_host()`` (which returns the hand) they are handed each step's gaps."""
+        hand_gaps = None
+        if hasattr(host, "take_gaps_from_host"):
+            # the co-hosted controllers are handed each step's gaps (no DDS sample of them in
+            # this process: their subscription goes)
+            hand_gaps = host.take_gaps_from_host()
+        self.server.cohost(host.subscriptions, host.poll, host.voltage_publishers, hand_gaps)
         if hasattr(host, "hand_answers_to"):
             # the co-hosted controllers hand their answers to the loop as they publish them
             host.hand_answers_to(self.server.hand_over)
@@ -399,7 +405,8 @@ class PlantNode(Node):
         if self.n_cars == 1:
             # the gaps as measured (the faults' sensors); the history keeps the true ones
             mg, mgr = (g, gr) if self.faults is None else self.faults.measure(g, gr)
-            self.server.call(t_ns, self.c_gaps.encode(t_ns, position=mg, velocity=mgr), new_step)
+            self.server.call(t_ns, self.c_gaps.encode(t_ns, position=mg, velocity=mgr), new_step,
+                             [(np.array(mg, dtype=float), np.array(mgr, dtype=float))])
             self.pub_clock.publish(self.c_clock.encode(t_ns))
             self.pub_cur.publish(self.c_cur.encode(t_ns, position=self._coil_applied, velocity=self._coil_command,
                                                    effort=cur))
@@ -408,7 +415,7 @@ class PlantNode(Node):
             m = contract.N_FRAMES * contract.MAGNETS_PER_FRAME
             cuts = [slice(m * n, m * (n + 1)) for n in range(self.n_cars)]
             self.server.call(t_ns, [self.c_gaps.encode(t_ns, position=g[c], velocity=gr[c]) for c in cuts],
-                             new_step)
+                             new_step, [(g[c].copy(), gr[c].copy()) for c in cuts])
             self.pub_clock.publish(self.c_clock.encode(t_ns))
             for pub, c in zip(self.pubs_cur, cuts):
                 pub.publish(self.c_cur.encode(t_ns, position=self._coil_applied[c], velocity=self._coil_command[c],
