@@ -138,12 +138,18 @@ class ServiceThread:
         self.thread = threading.Thread(target=self._spin, daemon=True, name="ros-services")
         self.thread.start()
 
+    #: the longest the executor waits before it looks at the stop flag again (stop() wakes it at
+    #: once; each wake-up builds the wait set of every node served, ~2 ms for the 13 of a
+    #: three-car train's process: at 0.1 s that was 2 % of a core)
+    WAKE_S = 1.0
+
     def _spin(self):
-        # spin_once with a short timeout rather than spin(): the thread ends within 0.1 s of
-        # stop(), before the nodes are destroyed, whatever state the context is in
+        # spin_once with a timeout rather than spin(): the thread ends promptly after stop()
+        # (which wakes the executor), before the nodes are destroyed, whatever state the
+        # context is in
         try:
             while not self._stop.is_set() and self._context.ok():
-                self.executor.spin_once(timeout_sec=0.1)
+                self.executor.spin_once(timeout_sec=self.WAKE_S)
         except Exception as exc:  # noqa: BLE001 - sorted below
             if self._stop.is_set() or not self._context.ok():
                 return              # a shutdown race: the node is going anyway
@@ -154,6 +160,10 @@ class ServiceThread:
 
     def stop(self):
         self._stop.set()
+        try:
+            self.executor.wake()
+        except Exception:  # noqa: BLE001 - a context already shut down: the wait ends anyway
+            pass
         self.thread.join(timeout=5.0)
         try:
             self.executor.shutdown(timeout_sec=1.0)
