@@ -187,14 +187,15 @@ def test_controller_override_and_record_off(launch_module, repo_root):
 
 def test_the_loops_consumers_yield_to_it_and_every_node_gets_the_dds_profile(launch_module, repo_root,
                                                                              monkeypatch):
-    """As under maglev run: the recorder, monitor and live view start under ``nice -n 5``
-    (runner.CONSUMER_NICE), the plant's process and aero as they are, with a scenario and
-    without; the shipped Fast DDS profile is set for every node unless the user names one."""
+    """As under maglev run: the monitor and live view start under ``nice -n 5``
+    (runner.CONSUMER_NICE), the plant's process, aero and the recorder as they are, with a
+    scenario and without; the shipped Fast DDS profile is set for every node unless the user
+    names one."""
     sc = repo_root / "config" / "scenarios" / "demo_ramp_dynamic.yaml"
     for kw in ({"scenario": str(sc)}, {}):
         nodes = _nodes(launch_module, record="true", live="9876", **kw)
         prefix = {n.get("name", n["executable"]): n.get("prefix") for n in nodes}
-        assert prefix.pop("maglev_recorder") == prefix.pop("maglev_monitor") == "nice -n 5", prefix
+        assert "maglev_recorder" in prefix and prefix.pop("maglev_monitor") == "nice -n 5", prefix
         assert prefix.pop("maglev_live_view") == "nice -n 5"
         assert set(prefix.values()) == {None}, prefix
     for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):

@@ -105,22 +105,22 @@ def test_an_incomplete_recording_says_why():
 
 
 def test_the_loops_consumers_start_nicer_than_the_loop(tmp_path):
-    """maglev run starts the recorder, monitor and live view CONSUMER_NICE (5) above its own
-    niceness, every other node at its own, and none nicer under SCHED_FIFO (the ProcessGroup's
-    real start of a child that reports ``os.nice(0)``)."""
+    """maglev run starts the monitor and live view CONSUMER_NICE (5) above its own niceness,
+    every other node (the recorder too) at its own, and none nicer under SCHED_FIFO (the
+    ProcessGroup's real start of a child that reports ``os.nice(0)``)."""
     import os
     import sys
 
     from maglev_bringup.runner import CONSUMER_NICE, ProcessGroup, consumer_nice
     assert CONSUMER_NICE == 5
-    assert [consumer_nice(n) for n in ("recorder", "monitor", "live_view")] == [5, 5, 5]
-    assert [consumer_nice(n) for n in ("plant", "aero", "controllers")] == [0, 0, 0]
-    assert consumer_nice("recorder", rt=10) == 0
+    assert [consumer_nice(n) for n in ("monitor", "live_view")] == [5, 5]
+    assert [consumer_nice(n) for n in ("plant", "aero", "controllers", "recorder")] == [0, 0, 0, 0]
+    assert consumer_nice("monitor", rt=10) == 0
     group = ProcessGroup(dict(os.environ), tmp_path)
     mine = os.nice(0)
-    for name in ("recorder", "aero"):
+    for name in ("monitor", "aero"):
         group.start(name, [sys.executable, "-c", "import os; print(os.nice(0))"], 0, consumer_nice(name))
         assert group.procs[name].wait(timeout=30) == 0
     group.stop()                           # (both have ended: it closes their logs)
-    got = {n: int((tmp_path / f"{n}.log").read_text()) for n in ("recorder", "aero")}
-    assert got == {"recorder": min(mine + 5, 19), "aero": mine}, got
+    got = {n: int((tmp_path / f"{n}.log").read_text()) for n in ("monitor", "aero")}
+    assert got == {"monitor": min(mine + 5, 19), "aero": mine}, got

@@ -142,8 +142,8 @@ def _scenario_nodes(context, path, ns, sim_time):
 
 
 def _nice(name):
-    """The consumers of the loop (recorder, monitor, live view) yield to it as under ``maglev
-    run`` (``nice -n`` :data:`maglev_bringup.runner.CONSUMER_NICE`); every other node as is."""
+    """The consumers of the loop that yield to it (monitor, live view) as under ``maglev run``
+    (``nice -n`` :data:`maglev_bringup.runner.CONSUMER_NICE`); every other node as is."""
     from maglev_bringup.runner import consumer_nice
     n = consumer_nice(name)
     return {"prefix": f"nice -n {n}"} if n else {}

@@ -98,12 +98,14 @@ def ros_env(base=None, domain_id=None) -> dict:
     return env
 
 
-#: the consumers of the loop's streams (they follow it within the acknowledgement window)
-CONSUMERS = ("recorder", "monitor", "live_view")
+#: the consumers of the loop's streams that yield to it (they follow it within the
+#: acknowledgement window). Not the recorder: its DDS threads must keep up with discovery and
+#: the transport (at nice +5 under a loaded CI machine it matched an outside controller's writer
+#: after that controller's first answers, and the log missed them)
+CONSUMERS = ("monitor", "live_view")
 #: how much lower than the loop they run at normal scheduling (nice +N, what any user may do):
 #: on a saturated machine the loop takes a core first and they lag within the window (the plant
 #: waits for their acknowledgements, nothing is lost); with CPU to spare it changes nothing.
-#: Three-car ramp, 2 cores, unpaced: real-time factor median 0.75 against 0.66 at nice 0.
 CONSUMER_NICE = 5
 
 
@@ -291,7 +293,11 @@ def run_scenario(scenario_path, out_dir, quiet=False, domain_id=None, overwrite=
                        if j not in sc.external_frames]
             else:
                 ctl = None
-            _wait_for_recorder(out, ctl, group, sc)
+            # the frames left to an outside controller (it answers from step 0): their voltages
+            # too, or the recorder may match that writer after its first answers
+            outside = ([] if sc.controller_type == "external" else
+                       [(i, j) for i in contract.cars_of(sc.n_cars) for j in sc.external_frames])
+            _wait_for_recorder(out, ctl, group, sc, outside=outside)
         group.start("plant", cmds["plant"], rt)
         plant = group.procs["plant"]
         limit = 120.0 + 20.0 * sc.duration_s
@@ -346,7 +352,7 @@ def finish_summary(sc, params, out: Path, prediction, wall_total, interrupted, p
     summary = summarize(sc, params, out, prediction, wall_total, interrupted, plant_code)
     domain = env.get("ROS_DOMAIN_ID") or "0"
     summary["realtime_priority"] = rt
-    summary["consumer_nice"] = consumer_nice("recorder", rt)
+    summary["consumer_nice"] = consumer_nice("monitor", rt)
     summary["ros_domain_id"] = int(domain) if str(domain).isdigit() else domain
     summary["ros_automatic_discovery_range"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     summary["fastdds_profile"] = next((env[v] for v in FASTDDS_PROFILE_VARS if env.get(v)), None)
@@ -495,14 +501,16 @@ def _live_view_summary(out: Path) -> dict | None:
         return None
 
 
-def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
+def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None, outside=()):
     """Before the plant starts: wait until the recorder has matched the publishers that are
     up already (aero, speed, each controller's voltage and gains), so the log misses no step
     (the plant itself waits for the recorder's subscriptions of /clock, gaps, currents).
     ``controllers``: the (car, frame) of each controller node of their own process (car 0: the
     lone car), [] for external ones, None for controllers in the plant's process (the plant waits
     for the recorder's match of their voltages; their gains are latched, so a late match still
-    records them)."""
+    records them). ``outside``: the (car, frame) of frames left to an outside controller beside
+    ours (``controller.external_frames``): their voltages too (an outside writer the recorder
+    matched after its first answers left them out of the log: ``recording_complete`` false)."""
     cars = contract.cars_of(sc.n_cars)
     need = [contract.car_topic(contract.AERO, i) for i in cars] + [contract.SPEED]
     for i, j in controllers or ():
@@ -512,6 +520,8 @@ def _wait_for_recorder(out: Path, controllers, group, sc, timeout_s=None):
     elif not controllers:    # external controllers: their voltages at least (gains are optional)
         need += [contract.car_topic(contract.voltage_topic(j), i) for i in cars
                  for j in range(1, contract.N_FRAMES + 1)]
+    need += [contract.car_topic(contract.voltage_topic(j), i) for i, j in outside
+             if contract.car_topic(contract.voltage_topic(j), i) not in need]
     stats = out / RECORDER_STATS
     deadline = time.monotonic() + (timeout_s or sc.startup_timeout_s)
     missing = need
