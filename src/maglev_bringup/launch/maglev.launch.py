@@ -144,7 +144,7 @@ def _scenario_nodes(context, path, ns, sim_time):
 def _nice(name):
     """The consumers of the loop that yield to it (monitor, live view) as under ``maglev run``
     (``nice -n`` :data:`maglev_bringup.runner.CONSUMER_NICE`); every other node as is."""
-    from maglev_bringup.runner import consumer_nice
+    from maglev_bringup.node_env import consumer_nice
     n = consumer_nice(name)
     return {"prefix": f"nice -n {n}"} if n else {}
 
@@ -236,7 +236,7 @@ def _nodes(context):
 def _dds_profile(share):
     """The shipped Fast DDS profile (config/fastdds.xml) for every node, as ``maglev run`` gives
     it, unless the user names a profile of their own."""
-    from maglev_bringup.runner import FASTDDS_PROFILE, FASTDDS_PROFILE_VARS
+    from maglev_bringup.node_env import FASTDDS_PROFILE, FASTDDS_PROFILE_VARS
     path = os.path.join(share, "config", FASTDDS_PROFILE)
     if any(os.environ.get(v) for v in FASTDDS_PROFILE_VARS) or not os.path.isfile(path):
         return []

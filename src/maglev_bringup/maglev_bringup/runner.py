@@ -35,6 +35,8 @@ from maglev_bringup.system import (EXECUTABLES, MODULES, RECORDER_STATS, RECORDI
 from maglev_bringup.prediction import predict, predict_transient  # noqa: F401
 from maglev_bringup.run_output import (RUN_FILES, RUN_MARK, SUMMARY_RESERVE_BYTES, RunError,  # noqa: F401
                                        prepare_output, reserve_summary, write_summary)
+from maglev_bringup.node_env import (CONSUMER_NICE, CONSUMERS, FASTDDS_PROFILE,  # noqa: F401
+                                     FASTDDS_PROFILE_VARS, consumer_nice, fastdds_profile)
 
 
 def _installed_executable(pkg: str, exe: str):
@@ -51,6 +53,7 @@ def _installed_executable(pkg: str, exe: str):
     return path if path.is_file() and os.access(path, os.X_OK) else None
 
 
+
 def executable(name: str) -> list:
     """Command line of a node executable, resolved like ``ros2 run`` (ament index)."""
     pkg, exe = EXECUTABLES[name]
@@ -59,24 +62,6 @@ def executable(name: str) -> list:
         return [str(path)]
     mod, fn = MODULES[name]
     return [sys.executable, "-c", f"import sys; from {mod} import {fn} as m; sys.exit(m())"]
-
-
-#: the Fast DDS profile of the nodes (config/fastdds.xml: the writers' nack suppression and
-#: heartbeat), given unless the user names a profile of their own
-FASTDDS_PROFILE = "fastdds.xml"
-#: the variables Fast DDS reads its profile file from (2.x, 3.x)
-FASTDDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-
-
-def fastdds_profile(env) -> str | None:
-    """The Fast DDS profile file the nodes get: the user's (either of
-    :data:`FASTDDS_PROFILE_VARS`), else the shipped ``config/fastdds.xml``, else None."""
-    for v in FASTDDS_PROFILE_VARS:
-        if env.get(v):
-            return env[v]
-    from maglev_core.model.params import default_config_dir
-    path = default_config_dir() / FASTDDS_PROFILE
-    return str(path) if path.is_file() else None
 
 
 def ros_env(base=None, domain_id=None) -> dict:
@@ -98,17 +83,6 @@ def ros_env(base=None, domain_id=None) -> dict:
     return env
 
 
-#: the consumers of the loop's streams that yield to it (they follow it within the
-#: acknowledgement window). Not the recorder: its DDS threads must keep up with discovery and
-#: the transport (at nice +5 under a loaded CI machine it matched an outside controller's writer
-#: after that controller's first answers, and the log missed them)
-CONSUMERS = ("monitor", "live_view")
-#: how much lower than the loop they run at normal scheduling (nice +N, what any user may do):
-#: on a saturated machine the loop takes a core first and they lag within the window (the plant
-#: waits for their acknowledgements, nothing is lost); with CPU to spare it changes nothing.
-CONSUMER_NICE = 5
-
-
 def _preexec(rt_priority: int = 0, nice: int = 0):
     def setup():
         if nice:
@@ -127,13 +101,6 @@ def _preexec(rt_priority: int = 0, nice: int = 0):
             except (PermissionError, OSError):
                 pass  # not permitted here: normal scheduling (reported in the summary)
     return setup
-
-
-def consumer_nice(name: str, rt: int = 0) -> int:
-    """The niceness ``maglev run`` (and the launch file) gives node ``name`` over its own:
-    :data:`CONSUMER_NICE` for a consumer of the loop when the loop runs at normal scheduling
-    (``rt`` 0), else 0."""
-    return CONSUMER_NICE if name in CONSUMERS and not rt else 0
 
 
 def realtime_available(priority: int) -> bool:

@@ -162,8 +162,8 @@ class ServiceThread:
         self._stop.set()
         try:
             self.executor.wake()
-        except Exception:  # noqa: BLE001 - a context already shut down: the wait ends anyway
-            pass
+        except Exception as exc:  # noqa: BLE001 - kept for whoever asks; the wait ends within WAKE_S
+            self.error = self.error or exc
         self.thread.join(timeout=5.0)
         try:
             self.executor.shutdown(timeout_sec=1.0)
