@@ -80,7 +80,9 @@ def _line(name, s):
     if s.get("real_time_factor_target"):
         pace = (f"; paced: at most {1e3 * (s.get('pace_lag_max_s') or 0):.1f} ms behind schedule, "
                 f"{s.get('pace_late_steps') or 0} steps more than a period late")
+    cpu = s.get("loop_cpu_per_step_ms")
     return (f"  {name:13s} RTF {s['real_time_factor']:.4f}  ({s['steps']} steps, wall {s['wall_time_s']:.2f} s; "
+            f"loop thread {'?' if cpu is None else f'{1e3 * cpu:.0f}'} us CPU/step; "
             f"controllers {'in the plant process' if s.get('controller_process') == 'with_plant' else 'own process'}"
             f"{pace}; recording {rec}; waited {s.get('ack_wait_s') or 0:.2f} s for acknowledgements; "
             f"stall re-publishes {s.get('republished_steps')}; SCHED_FIFO "

@@ -337,6 +337,7 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
     hist = out / "plant_history.npz"
     summary = {"scenario": sc.source, "name": sc.extra.get("name"), "steps": 0, "sim_time_s": 0.0,
                "wall_time_s": None, "real_time_factor": None, "wall_time_total_s": wall_total,
+               "loop_cpu_s": None, "loop_cpu_per_step_ms": None,
                "control_rate_hz": sc.control_rate_hz, "plant_model": sc.plant_model,
                "plant_mode": sc.plant_mode, "controller": sc.controller_type,
                "gains": {"kp": sc.kp, "kd": sc.kd, "ki": sc.ki}, "cl": sc.cl, "cth": sc.cth,
@@ -384,6 +385,9 @@ def summarize(sc, params, out, prediction, wall_total, interrupted, plant_code) 
     summary.update(steps=meta["steps"], sim_time_s=meta["sim_time_s"], wall_time_s=meta["wall_time_s"],
                    real_time_factor=(meta["sim_time_s"] / meta["wall_time_s"]
                                      if meta["wall_time_s"] else None),
+                   loop_cpu_s=meta.get("loop_cpu_s"),
+                   loop_cpu_per_step_ms=(1e3 * meta["loop_cpu_s"] / meta["steps"]
+                                         if meta.get("loop_cpu_s") is not None and meta["steps"] else None),
                    plant_status=meta["status"], rejected_messages=meta["rejected"],
                    run_id=meta.get("run_id"), ignored_messages=meta.get("ignored", {}),
                    neighbours=meta.get("neighbours", {}),

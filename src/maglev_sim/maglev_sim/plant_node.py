@@ -235,6 +235,8 @@ class PlantNode(Node):
         self.pace_lag_max_s = 0.0   # paced: the most a step started behind its due time (wall s)
         self.pace_late_steps = 0    # paced: steps started more than one period behind
         self.wall_loop = 0.0
+        self.cpu_loop = 0.0     # the loop thread's CPU over the same span (time.thread_time)
+        self.cpu_start, self._loop_cpu_end = 0.0, None
 
     def _check_train(self, P):
         """A train runs the nonlinear plant in lock-step on a flat guideway (what TrainPlant is)."""
@@ -561,6 +563,7 @@ class PlantNode(Node):
         gc.collect()
         gc.freeze()   # start-up objects need no more collecting: keeps GC pauses out of the loop
         self.wall_start = self.pace_origin = time.monotonic()
+        self.cpu_start, self._loop_cpu_end = time.thread_time(), None
         code = EXIT_OK
         try:
             if self.mode == "lockstep":
@@ -591,6 +594,7 @@ class PlantNode(Node):
             code = EXIT_DISK
         finally:
             self.wall_loop = (self._loop_end or time.monotonic()) - self.wall_start
+            self.cpu_loop = (self._loop_cpu_end or time.thread_time()) - self.cpu_start
             self._diagnostics(force=True)
         if self.status == "stopped: state diverged":
             self.get_logger().error(self.error)
@@ -700,6 +704,7 @@ class PlantNode(Node):
                 self.get_logger().info(f"loop closed with all {len(server.frames)} frames after "
                                        f"{time.monotonic() - self.wall_start:.2f} s")
                 self.wall_start = self.pace_origin = time.monotonic() - self.T / max(self.rtf_target, 1.0)
+                self.cpu_start = time.thread_time()
             if not self.check_state():
                 break
             self._diagnostics()
@@ -711,6 +716,7 @@ class PlantNode(Node):
         self.publish_step(t_ns)
         server.serve_cohosted(t_ns)           # the co-hosted controllers answer the last step too
         self._loop_end = time.monotonic()     # the loop's wall time ends here; what follows is closing
+        self._loop_cpu_end = time.thread_time()
         server.final_acks(t_ns)
         self.final_ack_wait_s = time.monotonic() - self._loop_end
         if self.status == "running":
@@ -722,6 +728,7 @@ class PlantNode(Node):
             return
         s = self.server
         meta = {"steps": self.step, "sim_time_s": self.step * self.T, "wall_time_s": self.wall_loop,
+                "loop_cpu_s": self.cpu_loop,
                 "status": self.status, "error": self.error, "model": self.model_kind,
                 "mode": self.mode, "control_rate_hz": self.rate,
                 "rejected": self.rejects.as_dict(), "rejected_total": self.rejects.total,
