@@ -10,6 +10,8 @@ What is checked:
   currents of the whole run equal, bit for bit, those of a run without the handover;
 * with other gains the monitor re-predicts from the new declaration: after the handover its
   predicted critical speed is the core's for the per-frame gains (to 0.1 km/h; the same solver);
+* the plant takes no DDS copy of what its co-hosted controllers hand it (no subscription of
+  frame 1's voltages), and subscribes to frame 2's once an outside node declares it;
 * the outgoing node, deactivated by its lifecycle service after the handover, says so, and its
   window edge cannot be set to a time the frame has passed;
 * two controllers declared for one step stop the run with a message naming both.
@@ -129,6 +131,20 @@ def _wait_line(log: Path, prefix: str, proc, timeout_s=120.0) -> str:
     raise AssertionError(f"{log.name}: no line {prefix!r} within {timeout_s} s: {log.read_text()}")
 
 
+def _readers(srv, topic) -> set:
+    """The node names subscribed to ``topic``, as the graph (``ros2 topic info -v``) lists them."""
+    return {i.node_name for i in srv.node.get_subscriptions_info_by_topic(topic)}
+
+
+def _spin_graph_until(srv, proc, cond, limit_s=60.0):
+    """Until ``cond()`` holds of the graph; fails if ``proc`` ended first (limit_s: a safety net)."""
+    t0 = time.monotonic()
+    while not cond():
+        assert proc.poll() is None, "the run ended first"
+        assert time.monotonic() - t0 < limit_s, "the graph never showed it"
+        srv.rclpy.spin_once(srv.node, timeout_sec=0.05)
+
+
 def _swap_run(maglev_exe, tmp_path, name, kp, kd):
     """A run in which frame 2 goes from our PD to the outside controller at T_SWAP: the outside
     one declares [T_SWAP, no end) from its start, ours is given active_until_s T_SWAP through its
@@ -145,6 +161,12 @@ def _swap_run(maglev_exe, tmp_path, name, kp, kd):
         assert srv.state(OLD) == "active"
         first = int(_wait_line(log, "first t_ns=", ext).split("=")[1])
         assert first == int(T_SWAP * 1e9)
+        # the plant takes the answers of its co-hosted controllers by hand, with no DDS copy:
+        # frame 1 (only ours declared it) has no subscription of the plant's; frame 2, declared
+        # by the outside controller too, has one again (its answers come over DDS)
+        _spin_graph_until(srv, run, lambda: "maglev_plant_io" in _readers(srv, "/maglev/frame2/voltage"))
+        frame1 = _readers(srv, "/maglev/frame1/voltage")
+        assert frame1 == {"maglev_recorder_io"}, frame1          # the recorder's data path only
         assert srv.lifecycle(OLD, "deactivate")
         assert srv.state(OLD) == "inactive"
         late = srv.set_double(OLD, "active_until_s", 1.0)        # a time the frame has passed

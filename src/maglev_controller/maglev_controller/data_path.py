@@ -214,6 +214,11 @@ class ControllerIO:
         has matched it)."""
         return {c.slot: c.pub_v for c in self.controllers}
 
+    def answering_nodes(self) -> dict:
+        """Slot -> the fully qualified name of the controller answering it here (a host that is
+        handed every answer needs no DDS copy of them while only these have declared the slots)."""
+        return {c.slot: c.get_fully_qualified_name() for c in self.controllers}
+
     def take_gaps_from_host(self):
         """A host running the plant's loop in this process hands each step's gaps (ROS 2's
         intra-process shortcut, as :meth:`hand_answers_to` for the answers): the gaps
@@ -324,6 +329,9 @@ class CarGroups:
     def hand_answers_to(self, hand_over):
         for g in self.groups:
             g.hand_answers_to(hand_over)
+
+    def answering_nodes(self) -> dict:
+        return {k: v for g in self.groups for k, v in g.answering_nodes().items()}
 
     def take_gaps_from_host(self):
         """As :meth:`ControllerIO.take_gaps_from_host`, for every car: the hand takes each car's

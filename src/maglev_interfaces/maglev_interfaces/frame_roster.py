@@ -36,6 +36,7 @@ class FrameRoster:
         self._dirty = True           # a declaration came in since the last check
         self._next_edge = 0          # the next window edge after the last check (ns)
         self._problem_since = None
+        self.version = 0             # counts the declarations that changed a slot's roster
 
     @property
     def subscriptions(self) -> list:
@@ -59,6 +60,7 @@ class FrameRoster:
                 changed |= self.roster.add(slot, d)
         if changed:
             self._dirty = True
+            self.version += 1
         return changed
 
     def problems(self, t_ns: int) -> list:

@@ -192,6 +192,7 @@ class StepServer:
                        for j in self.frames}
         self._ptr = {j: s.handle.pointer for j, s in self.sub_v.items()}
         self._extra = list(extra_subscriptions)
+        self._roster_ptrs = {s.handle.pointer for s in self.roster.subscriptions}
         self._input_ptrs = {s.handle.pointer for s in self._extra} | {self.sub_progress.handle.pointer}
         self._cohost_poll = None
         self._cohost_voltage_pubs = None
@@ -200,6 +201,15 @@ class StepServer:
         # answers handed over by co-hosted controllers whose DDS copy has not been taken yet
         # (a few: the copy comes within the same step; bounded should one never come)
         self._handed = {j: collections.deque(maxlen=4 * COPY_DRAIN_STEPS) for j in self.frames}
+        #: slots whose every answer is handed over by the one co-hosted controller declared for
+        #: them (:meth:`answers_handed`): no DDS subscription of their voltages here (DDS would
+        #: deliver each answer twice in this process: ~12 us a write); slot -> that node's name
+        self._dormant = {}
+        #: of a dormant slot, the answers handed over but not taken at once (judged by
+        #: :meth:`take_answers` as the subscription's would be)
+        self._inbox = {j: collections.deque() for j in self.frames}
+        self._cohost_subs = []
+        self._roster_seen = None
         self._serving_ns = _NOT_SERVING
         self._copies_due = 0
         self.loop = WaitLoop(io, self._subscriptions())
@@ -233,18 +243,71 @@ class StepServer:
         by slot, :attr:`frames`). ``hand_gaps(t_ns, values)``: the co-hosted controllers take
         each step's gaps from the loop's hand rather than from a subscription (``values``: each
         car's (gaps, gap rates) as published, car order), once per call."""
-        self.loop.destroy()
-        self.loop = WaitLoop(self.io, self._subscriptions(subscriptions))
+        self._cohost_subs = list(subscriptions)
+        self._rebuild_loop()
         self._cohost_poll = poll
         self._cohost_voltage_pubs = voltage_publishers
         self._cohost_gaps = hand_gaps
+
+    def answers_handed(self, nodes: dict):
+        """The co-hosted controllers hand every answer over (:meth:`hand_over`): ``nodes`` slot ->
+        the fully qualified name of the one that answers it. Their slots keep no subscription of
+        their voltages while only that node has declared them (:class:`FrameRoster`); a
+        declaration of any other node (a frame handed over to an outside controller) brings the
+        subscription back at once, before its window opens (and should its first answers come
+        before the match, the stall's call said again gets them)."""
+        for slot, name in nodes.items():
+            if slot in self.sub_v and slot not in self._dormant:
+                self._dormant[slot] = name
+                sub = self.sub_v.pop(slot)
+                self._ptr.pop(slot, None)
+                self._handed[slot].clear()
+                self.io.destroy_subscription(sub)
+        self._wake_declared(rebuild=False)
+        self._rebuild_loop()
+
+    def _rebuild_loop(self):
+        self.loop.destroy()
+        self.loop = WaitLoop(self.io, self._subscriptions(self._cohost_subs))
+
+    def _wake_declared(self, rebuild=True):
+        """A dormant slot declared by another node than its co-hosted one gets its voltage
+        subscription back (the handover's outside controller answers on DDS)."""
+        self._roster_seen = self.roster.version
+        woke = []
+        for slot, name in list(self._dormant.items()):
+            if any(n != name for n in self.roster.roster.by_slot.get(slot, {})):
+                del self._dormant[slot]
+                self.sub_v[slot] = self.io.create_subscription(
+                    self._JointState, contract.local(self.v_topics[slot]), lambda m: None,
+                    qos_for(self.v_topics[slot], "lockstep"), raw=True)
+                self._ptr[slot] = self.sub_v[slot].handle.pointer
+                woke.append(slot)
+        if woke and rebuild:
+            self._rebuild_loop()
+        return woke
+
+    def voltage_topic_name(self, slot) -> str:
+        """Slot's voltage topic as resolved (namespace, remaps), as ros2 topic list shows it."""
+        sub = self.sub_v.get(slot)
+        if sub is not None:
+            return sub.topic_name
+        return self.io.resolve_topic_name(contract.local(self.v_topics[slot]))
 
     def hand_over(self, slot, ns: int, raw, effort) -> bool:
         """A co-hosted controller's answer, handed to this loop as it is published (ROS 2's
         intra-process shortcut: the 16 voltages without a take and a decode). Taken as
         :meth:`take_answers` would take it (this run's, finite, stamped the step being served);
-        its DDS copy is then dropped unread when it comes. False: not taken here (its copy is
-        judged as any message, and counted if refused)."""
+        its DDS copy is then dropped unread when it comes. False: not taken here (its copy, or of
+        a slot with no subscription here the answer itself, is judged as any message, and
+        counted if refused)."""
+        if self._take_handed(slot, ns, raw, effort):
+            return True
+        if slot in self._dormant:
+            self._inbox[slot].append(raw)     # no DDS copy comes: judged as one would be
+        return False
+
+    def _take_handed(self, slot, ns, raw, effort) -> bool:
         stamp_ns = self._serving_ns
         codec = self.c_volt.get(slot)
         if stamp_ns is _NOT_SERVING or codec is None or not codec.frame_ok(raw):
@@ -261,7 +324,8 @@ class StepServer:
         o = self.offset[slot]
         self.voltages[o:o + contract.MAGNETS_PER_FRAME] = effort
         self.got[slot] = ns
-        self._handed[slot].append(raw)
+        if slot not in self._dormant:
+            self._handed[slot].append(raw)    # its DDS copy comes to this process's subscription
         return True
 
     # ---- acknowledgements ---------------------------------------------------
@@ -433,6 +497,8 @@ class StepServer:
             if len(self.got) >= n:
                 # every frame answered: from the one controller each declares for t_k?
                 problems = self.roster.problems(t_ns)
+                if self._dormant and self.roster.version != self._roster_seen:
+                    self._wake_declared()
                 if not problems:
                     break
             if self.stop():
@@ -444,7 +510,7 @@ class StepServer:
                 self._say_gaps()
                 if t_ns not in self.republished:
                     # said once per stalled step (a run stalls rarely; a link down stalls it long)
-                    late = [self.sub_v[j].topic_name for j in self.frames if j not in self.got]
+                    late = [self.voltage_topic_name(j) for j in self.frames if j not in self.got]
                     self.node.get_logger().warning(f"step {k} (t = {t_ns * 1e-9:.3f} s) said again: no answer "
                                                    f"yet on {', '.join(late) or 'none (a declaration)'}")
                 self.republished.add(t_ns)
@@ -455,7 +521,7 @@ class StepServer:
                     continue
             remaining = deadline - now
             if remaining <= 0:
-                missing = [self.sub_v[j].topic_name for j in self.frames if j not in self.got]
+                missing = [self.voltage_topic_name(j) for j in self.frames if j not in self.got]
                 if not missing and problems:
                     raise StepTimeout(f"no single controller for step {k} (t = {t_ns * 1e-9:.3f} s) "
                                       f"within {self.voltage_timeout:g} s: " + "; ".join(problems))
@@ -471,20 +537,33 @@ class StepServer:
                 self.take_answers(t_ns, ready)
             if not ready.isdisjoint(self._input_ptrs):
                 self.drain_inputs()
+            if self._dormant and not ready.isdisjoint(self._roster_ptrs):
+                # a declaration while the step waits: another node's for a dormant slot brings
+                # its subscription back before that node's answers are looked for
+                self.roster.take()
+                if self.roster.version != self._roster_seen:
+                    self._wake_declared()
         return self.voltages
 
     def take_answers(self, stamp_ns=None, ready=None, handed_skip=False):
         """Take the voltages waiting; with ``stamp_ns`` only answers to that step count (free-run:
         None, the latest good voltages of each frame are held). ``handed_skip``: leave the
         frames whose answer to ``stamp_ns`` was handed over (their queue holds its copies)."""
-        for j, sub in self.sub_v.items():
-            if ready is not None and self._ptr[j] not in ready:
-                continue
-            if handed_skip and self._handed[j] and self.got.get(j) == stamp_ns:
-                continue
+        for j in self.frames:
+            sub, inbox = self.sub_v.get(j), self._inbox[j]
+            if sub is None or (ready is not None and self._ptr[j] not in ready) or (
+                    handed_skip and self._handed[j] and self.got.get(j) == stamp_ns):
+                if not inbox:
+                    continue
+                new = []
+            else:
+                new = take_raw(sub, self._JointState)
+            if inbox:
+                new = list(inbox) + new
+                inbox.clear()
             topic, codec = self.v_topics[j], self.c_volt[j]
             handed = self._handed[j]
-            for raw in take_raw(sub, self._JointState):
+            for raw in new:
                 if handed and raw in handed:
                     handed.remove(raw)        # the copy of an answer handed over: taken already
                     continue
@@ -526,10 +605,11 @@ class StepServer:
         if self._cohost_poll is not None:
             self._cohost_poll(None)
         out = []
-        missing = [j for j in self.frames if self.sub_v[j].get_publisher_count() < 1]
+        # a dormant slot's publisher is its co-hosted controller's (answers_handed)
+        missing = [j for j in self.frames if j in self.sub_v and self.sub_v[j].get_publisher_count() < 1]
         if missing:
             # the topics as resolved (namespace, remaps), as ros2 topic list shows them
-            out.append("no voltage publisher on " + ", ".join(self.sub_v[j].topic_name for j in missing))
+            out.append("no voltage publisher on " + ", ".join(self.voltage_topic_name(j) for j in missing))
         if not self.ack_from:
             out += [f"no subscriber of {step_publishers[t].topic_name}" for t in self.gaps_topics
                     if self._answered_on_dds(t) and step_publishers[t].get_subscription_count() < 1]
@@ -559,7 +639,7 @@ class StepServer:
             # for a durability the publisher does not offer never will) must have matched it:
             # then no named participant is still waiting to, whoever else listens
             compatible = [i for i in infos if can_match(pub.qos_profile, i.qos_profile)]
-            answerer = topic in self.v_topics.values() or (topic in self.gaps_topics
+            answerer = topic in self._subscribed_v_topics() or (topic in self.gaps_topics
                                                            and self._answered_on_dds(topic))
             need = max(len(compatible), len(named) + (1 if answerer else 0))
             have = pub.get_subscription_count()
@@ -573,6 +653,10 @@ class StepServer:
             out.append(f"the graph of the step's streams changed {now - self._graph_seen[1]:.2f} s ago "
                        f"(waiting {GRAPH_SETTLE_S:g} s for it to settle)")
         return out
+
+    def _subscribed_v_topics(self) -> set:
+        """The voltage topics this server subscribes to (a dormant slot's: not)."""
+        return {self.v_topics[j] for j in self.sub_v}
 
     def _answered_on_dds(self, gaps_topic) -> bool:
         """Whether a frame of that car reads its gaps from DDS: one not co-hosted, or every one

@@ -307,7 +307,8 @@ class PlantNode(Node):
         ``host`` has ``subscriptions``, ``poll(ready)`` and ``voltage_publishers()``, and
         ``service_nodes`` whose parameters are served beside the plant's; with
         ``hand_answers_to(callback)`` its controllers hand each answer to the loop as they
-        publish it (:meth:`maglev_interfaces.lockstep.StepServer.hand_over`); with
+        publish it (:meth:`maglev_interfaces.lockstep.StepServer.hand_over`; with
+        ``answering_nodes()`` too, the loop takes no DDS copy of them); with
         ``take_gaps_from_host()`` (which returns the hand) they are handed each step's gaps."""
         hand_gaps = None
         if hasattr(host, "take_gaps_from_host"):
@@ -318,6 +319,10 @@ class PlantNode(Node):
         if hasattr(host, "hand_answers_to"):
             # the co-hosted controllers hand their answers to the loop as they publish them
             host.hand_answers_to(self.server.hand_over)
+            if hasattr(host, "answering_nodes"):
+                # every answer comes by hand: no DDS copy of them to this process while only
+                # these nodes declare their frames (an outside declaration brings it back)
+                self.server.answers_handed(host.answering_nodes())
         self.others.append(host)
 
     @property
