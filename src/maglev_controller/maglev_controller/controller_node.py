@@ -342,6 +342,21 @@ class ControllerNode(LifecycleNode):
             self.hand_over(self.slot, ns, self._last_v, v)
         self.n_answered += 1
 
+    def answer_with(self, ns, pos, vel, v):
+        """:meth:`answer` of the new stamp ``ns`` with the voltages ``v`` its law gives, computed
+        with the other frames' (:meth:`ControllerIO._answer_pd`, which checked what
+        :meth:`answer` checks first: active, in the window, a new stamp, the load set, no fault)."""
+        if self.seen_ns is None or ns > self.seen_ns:
+            self.seen_ns = ns
+        self.stamps.dt(ns)
+        self._last_reading = (pos[self.sl], vel[self.sl])
+        self._last_v = self.c_v.encode(ns, effort=v)
+        self._last_effort = v
+        self._publish_raw(self._last_v)
+        if self.hand_over is not None:
+            self.hand_over(self.slot, ns, self._last_v, v)
+        self.n_answered += 1
+
     def _hold_missing(self, p, d):
         """sensor_dropout: a magnet's missing reading (NaN) is its last one (the nominal gap and
         rate 0 before any), each held step counted."""

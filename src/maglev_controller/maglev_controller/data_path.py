@@ -5,6 +5,8 @@ train's cars served as one (:class:`CarGroups`). One wait loop, every frame answ
 the nodes keep the parameters, the lifecycle, the declaration and the law."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
@@ -20,6 +22,7 @@ from maglev_interfaces.ros_node import io_node
 from maglev_interfaces.wait import WaitLoop, take_all, take_raw
 
 from .known_feedforward import RunFeedforward
+from .laws import PDLaw
 
 
 class ControllerIO:
@@ -60,6 +63,7 @@ class ControllerIO:
         self.loads = None if shared_loads else LoadReader(self.io, self.rejects, self._ours,
                                                           self.n_cars if self.car else 1, self.known_events)
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
+        self._pd_terms = None      # (laws, R I0, kp, kd, delta0) of the frames' PD laws in one pass
         # the known events' feedforward, advanced once per step of the run, whatever the frames
         self._known = None
 
@@ -102,15 +106,48 @@ class ControllerIO:
             self._load = self._feedforward_load(inputs.loads(idx), key)
             self._eq = core_model.equilibrium(self.params, self._load)
         known_ff = self._known_feedforward(ns, inputs.events(idx)[0]) if self.known_events else None
-        # a missing reading (sensor dropout: NaN) looked for once for every frame
-        maybe_missing = bool(np.isnan(pos.sum() + vel.sum()))
+        # a missing reading (sensor dropout: NaN) looked for once for every frame (a NaN makes
+        # either product NaN; an infinity alone cannot: as the per-frame check, it is no NaN)
+        maybe_missing = math.isnan(pos.dot(pos) + vel.dot(vel))
+        if known_ff is None and not maybe_missing and self._all_plain_pd(ns, key):
+            self._answer_pd(ns, pos, vel)
+        else:
+            for c in self.controllers:
+                c.answer(ns, pos, vel, key, self._load, self._eq, known_ff, maybe_missing)
         for c in self.controllers:
-            c.answer(ns, pos, vel, key, self._load, self._eq, known_ff, maybe_missing)
             c.sim_clock.advance(ns)
         for inp in inputs.cars:
             if len(inp.t) > 2 * self.KEEP_LOADS:
                 inp.forget_before(len(inp.t) - self.KEEP_LOADS)
         return True
+
+    def _all_plain_pd(self, ns, key) -> bool:
+        """Whether every frame answers the new stamp ``ns`` with our PD law as it stands: each
+        active in its window, the load ``key`` the one its feedforward was set for, no faults
+        reported to it. Then :meth:`_answer_pd` evaluates the frames' laws in one pass."""
+        for c in self.controllers:
+            if type(c.law) is not PDLaw or c.faults or c.load_stamp != key or not c.covers(ns):
+                return False
+            if c.stamps.classify(ns) != lockstep.AnswerStamps.NEW:
+                return False
+        return True
+
+    def _answer_pd(self, ns, pos, vel):
+        """The PD laws of every frame in one pass over the car's 16 magnets: the per-frame law's
+        operations element by element (``V = R I0 + kp (delta - delta0) + kd ddelta/dt``, left
+        to right), hence its voltages bit for bit; each frame then publishes its answer."""
+        cs = self.controllers
+        laws = [(c.law.feedforward, c.law.gains) for c in cs]
+        cache = self._pd_terms
+        if cache is None or any(a is not b or g is not h for (a, g), (b, h) in zip(laws, cache[0])):
+            ff, kp, kd = np.zeros(len(pos)), np.zeros(len(pos)), np.zeros(len(pos))
+            for c, (f, g) in zip(cs, laws):
+                ff[c.sl], kp[c.sl], kd[c.sl] = f, g.kp, g.kd
+            self._pd_terms = cache = (laws, ff, kp, kd, cs[0].law.params.delta0)
+        _, ff, kp, kd, delta0 = cache
+        v = ff + kp * (pos - delta0) + kd * vel
+        for c in cs:
+            c.answer_with(ns, pos, vel, v[c.sl])
 
     def _known_feedforward(self, ns, inc):
         """The known events' voltage changes for the step stamped ``ns`` (``inc``: their load
