@@ -4,7 +4,7 @@ frame's voltages bit for bit as that frame's own law (maglev_core.laws.PDLaw.vol
 tolerance 0 (np.array_equal), with frames of different gains and loads, after a gain change and
 after a load change (the one-pass terms are rebuilt when a law's gains or feedforward change);
 and that it stands aside (the per-frame path answers) for a law that is not exactly our PD, a
-frame outside its window or a stamp said again.
+frame outside its window, a fault given to it, or a stamp said again.
 """
 from types import SimpleNamespace
 
@@ -31,7 +31,7 @@ class _Frame(SimpleNamespace):
 def _io(laws):
     io = ControllerIO.__new__(ControllerIO)      # no ROS: only the one-pass path is exercised
     io._pd_terms = None
-    io.controllers = [_Frame(law=law, sl=slice(4 * j, 4 * j + 4), faults=(), load_stamp="k",
+    io.controllers = [_Frame(law=law, sl=slice(4 * j, 4 * j + 4), faults=(),
                              window=(0, 1 << 62), stamps=AnswerStamps(), answers=[])
                       for j, law in enumerate(laws)]
     return io
@@ -50,7 +50,7 @@ def _check(io, laws, rng, ns):
     p = laws[0].params
     pos = p.delta0 + 1e-4 * rng.standard_normal(16)
     vel = 1e-3 * rng.standard_normal(16)
-    assert io._all_plain_pd(ns, "k")
+    assert io._all_plain_pd(ns)
     io._answer_pd(ns, pos, vel)
     for j, (c, law) in enumerate(zip(io.controllers, laws)):
         expect = law.voltages(pos[4 * j:4 * j + 4], vel[4 * j:4 * j + 4], 1e-3)
@@ -72,7 +72,7 @@ def test_one_pass_is_each_frames_law_bit_for_bit():
     _check(io, laws, rng, 21 * 1_000_000)
 
 
-@pytest.mark.parametrize("why", ["pid", "window", "again", "load", "fault"])
+@pytest.mark.parametrize("why", ["pid", "window", "again", "fault"])
 def test_one_pass_stands_aside(why):
     p = load_vehicle_params()
     laws = _laws(p, [(1800.0, 200.0)] * 4, [AeroLoad(0.0, 0.0)] * 4)
@@ -84,8 +84,6 @@ def test_one_pass_stands_aside(why):
         c.window = (5_000_000, 1 << 62)
     elif why == "again":
         c.stamps.dt(1_000_000)                        # frame 4 answered this stamp already
-    elif why == "load":
-        c.load_stamp = "the last load"
     elif why == "fault":
         c.faults = ("a fault reported to the controller",)
-    assert not io._all_plain_pd(1_000_000, "k")
+    assert not io._all_plain_pd(1_000_000)

@@ -316,14 +316,7 @@ class ControllerNode(LifecycleNode):
             self.law.magnets_out = out
             self.load_stamp = None
         if load_stamp != self.load_stamp:
-            if out:
-                self.law.set_load(load)
-            elif eq is not None and type(self.law).set_load is ControlLaw.set_load:
-                # what ControlLaw.set_load computes, from the equilibrium shared by the frames
-                self.law.feedforward = self.law.params.R * np.nan_to_num(eq.current[self.frame - 1], nan=0.0)
-            else:
-                self.law.set_load(load)
-            self.load_stamp = load_stamp
+            self.take_load(load_stamp, load, eq, out)
         dt = self.stamps.dt(ns)
         p, d = pos[self.sl], vel[self.sl]
         if maybe_missing and (np.isnan(p).any() or np.isnan(d).any()):
@@ -341,6 +334,18 @@ class ControllerNode(LifecycleNode):
             # for every other subscriber, is then not decoded there)
             self.hand_over(self.slot, ns, self._last_v, v)
         self.n_answered += 1
+
+    def take_load(self, load_stamp, load, eq=None, out=()):
+        """The load stamped ``load_stamp`` applies from this step: the law's feedforward (with
+        ``eq``, its equilibrium shared by the frames; ``out``: the magnets reported open)."""
+        if out:
+            self.law.set_load(load)
+        elif eq is not None and type(self.law).set_load is ControlLaw.set_load:
+            # what ControlLaw.set_load computes, from the equilibrium shared by the frames
+            self.law.feedforward = self.law.params.R * np.nan_to_num(eq.current[self.frame - 1], nan=0.0)
+        else:
+            self.law.set_load(load)
+        self.load_stamp = load_stamp
 
     def answer_with(self, ns, pos, vel, v):
         """:meth:`answer` of the new stamp ``ns`` with the voltages ``v`` its law gives, computed

@@ -109,7 +109,10 @@ class ControllerIO:
         # a missing reading (sensor dropout: NaN) looked for once for every frame (a NaN makes
         # either product NaN; an infinity alone cannot: as the per-frame check, it is no NaN)
         maybe_missing = math.isnan(pos.dot(pos) + vel.dot(vel))
-        if known_ff is None and not maybe_missing and self._all_plain_pd(ns, key):
+        if known_ff is None and not maybe_missing and self._all_plain_pd(ns):
+            for c in self.controllers:
+                if c.load_stamp != key:
+                    c.take_load(key, self._load, self._eq)    # as answer() would, first
             self._answer_pd(ns, pos, vel)
         else:
             for c in self.controllers:
@@ -121,12 +124,12 @@ class ControllerIO:
                 inp.forget_before(len(inp.t) - self.KEEP_LOADS)
         return True
 
-    def _all_plain_pd(self, ns, key) -> bool:
-        """Whether every frame answers the new stamp ``ns`` with our PD law as it stands: each
-        active in its window, the load ``key`` the one its feedforward was set for, no faults
-        reported to it. Then :meth:`_answer_pd` evaluates the frames' laws in one pass."""
+    def _all_plain_pd(self, ns) -> bool:
+        """Whether every frame answers the new stamp ``ns`` with our PD law: each active in its
+        window, no faults given to it. Then :meth:`_answer_pd` evaluates the frames' laws in one
+        pass (the load of the step set first, as :meth:`ControllerNode.answer` sets it)."""
         for c in self.controllers:
-            if type(c.law) is not PDLaw or c.faults or c.load_stamp != key or not c.covers(ns):
+            if type(c.law) is not PDLaw or c.faults or not c.covers(ns):
                 return False
             if c.stamps.classify(ns) != lockstep.AnswerStamps.NEW:
                 return False
