@@ -54,6 +54,7 @@ class TrainPlant:
         for i, ld in enumerate(self._loads):
             self._set_car_load(i, ld)
         self._alloc()
+        self._gaps_now = None       # the gaps of the state now, once computed (_gaps)
         self.time = 0.0
         self.speed_mps = 0.0
 
@@ -139,6 +140,7 @@ class TrainPlant:
             y[_N * (int(car) - 1) + model.DOF_NAMES.index(name)] += float(v)
         y = y.reshape(-1, _N)
         self._Q[:], self._I[:] = y[:, :20], y[:, 20:]
+        self._gaps_now = None
         self.time = 0.0
 
     @property
@@ -216,6 +218,7 @@ class TrainPlant:
             acc += k4
             acc *= h / 6.0
             S += acc
+        self._gaps_now = None
         self.time += dt
 
     def _per_car(self, rate: bool):
@@ -225,8 +228,16 @@ class TrainPlant:
             dot(qv[rate], o)
         return out
 
+    def _gaps(self) -> np.ndarray:
+        """The gaps of the state now, computed once per state (a step reads them four times:
+        the published gaps, the step's contact check, the loop's divergence and stop checks)."""
+        g = self._gaps_now
+        if g is None:
+            g = self._gaps_now = np.add(self.p.delta0, self._per_car(False)).reshape(-1)
+        return g
+
     def gaps(self) -> np.ndarray:
-        return np.add(self.p.delta0, self._per_car(False)).reshape(-1)
+        return self._gaps().copy()
 
     def gap_rates(self) -> np.ndarray:
         return self._per_car(True).flatten()
@@ -235,10 +246,10 @@ class TrainPlant:
         return self._I.flatten()
 
     def min_gap(self) -> float:
-        return float(self.gaps().min())
+        return float(self._gaps().min())
 
     def at_stop(self, tol: float = STOP_TOLERANCE_M) -> np.ndarray:
-        return self.gaps() <= self.stop_gap + tol
+        return self._gaps() <= self.stop_gap + tol
 
     def is_finite(self) -> bool:
         return bool(np.isfinite(self._S).all())
