@@ -191,8 +191,13 @@ def test_a_run_survives_its_neighbours(install_dir, tmp_path):
 
     # every foreign input ignored and counted; nothing of the neighbour rejected as A's own
     ign = sa["ignored_messages"]
-    for topic in ("/maglev/aero", "/maglev/speed", "/maglev/frame2/voltage", "/maglev/progress"):
+    for topic in ("/maglev/aero", "/maglev/speed", "/maglev/progress"):
         assert ign.get(topic, {}).get("another run", 0) > 0, (topic, ign)
+    # the plant takes frame 2's answers by hand from its co-hosted controller (no subscription of
+    # that topic, only ours declared it): the foreign voltages reach the recorder, which counts them
+    assert "/maglev/frame2/voltage" not in ign, ign
+    assert sa["recording_ignored"].get("/maglev/frame2/voltage", {}).get("another run", 0) > 0, \
+        sa["recording_ignored"]
     assert not sa["rejected_messages"], sa["rejected_messages"]
     nbs = sa["neighbours"]
     assert "/hostile_neighbour" in nbs.get("/clock", []) and "/hostile_neighbour" in nbs.get("/maglev/gaps", [])

@@ -326,6 +326,10 @@ class ControllerNode(LifecycleNode):
         v = self.law.voltages(p, d, dt)
         if known_ff is not None:
             v = v + known_ff[self.sl]
+        self._send(ns, v)
+
+    def _send(self, ns, v):
+        """Publish the answer to the stamp ``ns`` (the voltages ``v``), kept for a call said again."""
         self._last_v = self.c_v.encode(ns, effort=v)
         self._last_effort = v
         self._publish_raw(self._last_v)
@@ -355,12 +359,7 @@ class ControllerNode(LifecycleNode):
             self.seen_ns = ns
         self.stamps.dt(ns)
         self._last_reading = (pos[self.sl], vel[self.sl])
-        self._last_v = self.c_v.encode(ns, effort=v)
-        self._last_effort = v
-        self._publish_raw(self._last_v)
-        if self.hand_over is not None:
-            self.hand_over(self.slot, ns, self._last_v, v)
-        self.n_answered += 1
+        self._send(ns, v)
 
     def _hold_missing(self, p, d):
         """sensor_dropout: a magnet's missing reading (NaN) is its last one (the nominal gap and
