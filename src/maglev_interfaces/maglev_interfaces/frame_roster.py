@@ -117,6 +117,10 @@ class FrameRoster:
                 if self.logger is not None:
                     self.logger.warning(f"{topic}: {', '.join(gone)} left the graph; its declaration is dropped")
 
+    def declarers(self, slot) -> list:
+        """The nodes whose declarations of ``slot`` are held (whatever their windows)."""
+        return list(self.roster.by_slot.get(slot, {}))
+
     def drivers(self) -> dict:
         """Slot -> the node that drove it at the last step checked (None: undeclared)."""
         return dict(self._driver)
