@@ -71,6 +71,16 @@ def test_the_monitors_choice_and_the_next_edge():
     assert (r.next_edge(0), r.next_edge(2 * S), r.next_edge(3 * S)) == (2 * S, 3 * S, None)
 
 
+def test_a_monitor_behind_the_plant_keeps_the_outgoing_driver_until_its_end():
+    """The outgoing controller deactivated after the handover at 3 s: a monitor whose sim time
+    is still 2.99 s when that declaration arrives reads the frame by the outgoing one (its ended
+    window covers 2.99 s), and by the incoming one from 3 s."""
+    r = Roster()
+    r.add(2, _decl("/ours", 0.0, 3.0, state="inactive"))
+    r.add(2, _decl("/theirs", 3.0))
+    assert r.latest(2, int(2.99 * S)).node == "/ours" and r.latest(2, 3 * S).node == "/theirs"
+
+
 def test_a_declaration_equal_to_the_last_changes_nothing():
     r = Roster()
     assert r.add(1, _decl("/a")) and not r.add(1, _decl("/a"))

@@ -45,6 +45,11 @@ class Declaration:
         return (self.state == "active" and t_ns >= self.active_from_ns
                 and (self.active_until_ns is None or t_ns < self.active_until_ns))
 
+    def drove(self, t_ns: int) -> bool:
+        """Whether its ended window covers ``t_ns``, whatever its state now: a controller
+        deactivated after it handed over still drove the steps before its ``active_until``."""
+        return self.active_until_ns is not None and self.active_from_ns <= t_ns < self.active_until_ns
+
     def window(self) -> str:
         end = "no end" if self.active_until_ns is None else f"{self.active_until_ns * 1e-9:.6g} s"
         return f"{self.node} ({self.state}, from {self.active_from_ns * 1e-9:.6g} s, until {end})"
@@ -131,9 +136,14 @@ class Roster:
 
     def latest(self, slot, t_ns: int):
         """The declaration to read frame ``slot`` by at ``t_ns`` (a monitor's): the one covering
-        it, else (none or several) the one that starts latest; None when nobody declared it."""
+        it, else the one whose ended window covers it (deactivated since), else (none or
+        several) the one that starts latest; None when nobody declared it."""
         decls = list(self.by_slot.get(slot, {}).values())
-        pool = [d for d in decls if d.covers(t_ns)] or decls
+        # a reader behind the plant (the monitor, up to the acknowledgement window) may take a
+        # deactivation before it reaches the handover's time: the ended window still names
+        # the driver of the steps before it
+        pool = ([d for d in decls if d.covers(t_ns)] or [d for d in decls if d.drove(t_ns)]
+                or decls)
         return max(pool, key=lambda d: d.active_from_ns) if pool else None
 
     def next_edge(self, t_ns: int) -> int | None:
