@@ -146,3 +146,38 @@ def test_a_sample_whose_pair_never_comes_is_dropped_and_counted():
         inp.add_load(load(k * 10 * MS, 1.0), 0)
     assert inp.t == [10 * MS, 20 * MS, 30 * MS]
     assert c.rejected == {("/maglev/speed", "sample without its pair"): 1}
+
+
+def _raw_load(ns, lift, moment=0.0, run="R"):
+    return cdr.encode_wrench_stamped(ns, (0.0, 0.0, lift), (0.0, moment, 0.0), frame_id=run)
+
+
+def _raw_speed(ns, v, run="R"):
+    return cdr.encode_twist_stamped(ns, (v, 0.0, 0.0), frame_id=run)
+
+
+def test_the_cdr_bytes_of_a_sample_are_held_as_the_message_is():
+    """The hot path takes loads and speeds serialized (no message object): the same sequence as
+    bytes and as messages leaves the same samples and the same counts, values bit for bit; bytes
+    that are no WrenchStamped / TwistStamped are rejected as malformed and counted, never raised."""
+    seq = [("load", 0, 1.25, -0.5, "R"), ("speed", 0, 150.0, 0, "R"), ("load", 10 * MS, 0.1 + 0.2, 3e-17, "R"),
+           ("speed", 10 * MS, 149.99999999999997, 0, "R"), ("load", 20 * MS, float("nan"), 0.0, "R"),
+           ("load", 20 * MS, 5.0, 0.0, "other"), ("speed", 20 * MS, -1.0, 0, "R"), ("load", 5 * MS, 2.0, 0.0, "R")]
+    held = []
+    for raw in (False, True):
+        c = _Counts()
+        inp = StampedInputs(c, lambda f: f == "R")
+        for kind, ns, a, b, run in seq:
+            if kind == "load":
+                inp.add_load(_raw_load(ns, a, b, run) if raw else load(ns, a, b, run), 0)
+            else:
+                inp.add_speed(_raw_speed(ns, a, run) if raw else speed(ns, a, run), 0)
+        held.append((inp.t, [(x.lift, x.moment) for x in inp.loads], inp.speeds, c.rejected, c.ignored))
+    assert held[0] == held[1]
+    assert held[1][0] == [0, 10 * MS] and held[1][1][1] == (0.1 + 0.2, 3e-17)
+    c = _Counts()
+    inp = StampedInputs(c, lambda f: f == "R")
+    inp.add_load(_raw_load(0, 1.0)[:20], 0)                  # truncated
+    inp.add_speed(b"\x01\x00\x00\x00" + bytes(40), 0)         # big-endian encapsulation
+    assert inp.t == [] and c.rejected == {("/maglev/aero", "malformed message"): 1,
+                                          ("/maglev/speed", "malformed message"): 1}

@@ -19,7 +19,7 @@ from maglev_interfaces.codecs import JointStateCodec
 from maglev_interfaces.inputs import CarInputs
 from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import io_node
-from maglev_interfaces.wait import WaitLoop, take_all, take_raw
+from maglev_interfaces.wait import WaitLoop, take_raw
 
 from .known_feedforward import RunFeedforward
 from .laws import PDLaw
@@ -332,10 +332,10 @@ class LoadReader:
         subscription). Before the run is known they wait in their queue: they are latched."""
         if run_known and (ready is None or not self._ptrs.isdisjoint(ready)):
             for n, sub in enumerate(self.subs[:self._n_aero]):
-                for m in take_all(sub, WrenchStamped):
+                for m in take_raw(sub, WrenchStamped):
                     self.inputs.add_load(n, m, now_ns)
             for n, sub in enumerate(self.subs_known):
-                for m in take_all(sub, WrenchStamped):
+                for m in take_raw(sub, WrenchStamped):
                     self.inputs.add_event(n, m, now_ns)
 
 

@@ -8,8 +8,37 @@ from __future__ import annotations
 import bisect
 import math
 
-from maglev_interfaces import contract
+from maglev_interfaces import cdr, contract
 from maglev_interfaces.codecs import stamp_to_ns
+
+_RAW = (bytes, bytearray, memoryview)
+
+
+def _wrench(m, topic, rejects):
+    """``(frame_id, stamp ns, force.z, torque.y)`` of a WrenchStamped or of its CDR bytes (a
+    raw take builds no message object: scripts/bench_take.py, a load taken and held in ~12 us
+    against ~34 us); None when the bytes are no WrenchStamped (rejected, counted)."""
+    if isinstance(m, _RAW):
+        try:
+            d = cdr.parse_wrench_stamped(m)
+        except cdr.CdrError as exc:
+            rejects.reject(topic, "malformed message", str(exc))
+            return None
+        return d["frame_id"], d["stamp_ns"], d["force"][2], d["torque"][1]
+    return m.header.frame_id, stamp_to_ns(m.header.stamp), m.wrench.force.z, m.wrench.torque.y
+
+
+def _speed(m, rejects):
+    """``(frame_id, stamp ns, twist.linear.x)`` of a TwistStamped or of its CDR bytes (as
+    :func:`_wrench`)."""
+    if isinstance(m, _RAW):
+        try:
+            d = cdr.parse_twist_stamped(m)
+        except cdr.CdrError as exc:
+            rejects.reject(contract.SPEED, "malformed message", str(exc))
+            return None
+        return d["frame_id"], d["stamp_ns"], d["linear"][0]
+    return m.header.frame_id, stamp_to_ns(m.header.stamp), m.twist.linear.x
 
 
 class StampedInputs:
@@ -77,11 +106,14 @@ class StampedInputs:
         return set(self.t[-64:])
 
     def add_load(self, m, now_ns: int):
-        if not self.ours(m.header.frame_id):
-            self.rejects.ignore(self.aero_topic, "another run", repr(m.header.frame_id))
+        """A load sample: a WrenchStamped (force.z = lift, torque.y = moment) or its CDR bytes."""
+        w = _wrench(m, self.aero_topic, self.rejects)
+        if w is None:
             return
-        lift, mom = m.wrench.force.z, m.wrench.torque.y
-        t = stamp_to_ns(m.header.stamp)
+        frame_id, t, lift, mom = w
+        if not self.ours(frame_id):
+            self.rejects.ignore(self.aero_topic, "another run", repr(frame_id))
+            return
         if not (math.isfinite(lift) and math.isfinite(mom)):
             self.rejects.reject(self.aero_topic, "non-finite value", f"lift={lift}, moment={mom}")
             return
@@ -93,11 +125,13 @@ class StampedInputs:
     def add_event(self, m, now_ns: int):
         """An event increment (``event_topic``): force.z = dF, torque.y = dM."""
         topic = self.event_topic
-        if not self.ours(m.header.frame_id):
-            self.rejects.ignore(topic, "another run", repr(m.header.frame_id))
+        w = _wrench(m, topic, self.rejects)
+        if w is None:
             return
-        lift, mom = m.wrench.force.z, m.wrench.torque.y
-        t = stamp_to_ns(m.header.stamp)
+        frame_id, t, lift, mom = w
+        if not self.ours(frame_id):
+            self.rejects.ignore(topic, "another run", repr(frame_id))
+            return
         if not (math.isfinite(lift) and math.isfinite(mom)):
             self.rejects.reject(topic, "non-finite value", f"lift={lift}, moment={mom}")
             return
@@ -107,11 +141,16 @@ class StampedInputs:
         self._commit()
 
     def add_speed(self, m, now_ns: int):
-        if not self.ours(m.header.frame_id):
-            self.rejects.ignore(contract.SPEED, "another run", repr(m.header.frame_id))
+        """A speed sample: a TwistStamped (twist.linear.x) or its CDR bytes."""
+        sp = _speed(m, self.rejects)
+        if sp is not None:
+            self.add_speed_of(*sp, now_ns)
+
+    def add_speed_of(self, frame_id, t: int, v: float, now_ns: int):
+        """:meth:`add_speed` of a sample read already: its frame_id, stamp (ns) and speed."""
+        if not self.ours(frame_id):
+            self.rejects.ignore(contract.SPEED, "another run", repr(frame_id))
             return
-        v = m.twist.linear.x
-        t = stamp_to_ns(m.header.stamp)
         if not (math.isfinite(v) and v >= 0):
             self.rejects.reject(contract.SPEED, "non-finite or negative speed", repr(v))
             return
@@ -189,9 +228,11 @@ class CarInputs:
             c.reset()
 
     def add_speed(self, m, now_ns: int):
-        """The run's speed sample, for every car's pairing."""
-        for c in self.cars:
-            c.add_speed(m, now_ns)
+        """The run's speed sample (a TwistStamped or its CDR bytes), for every car's pairing."""
+        sp = _speed(m, self.cars[0].rejects)
+        if sp is not None:
+            for c in self.cars:
+                c.add_speed_of(*sp, now_ns)
 
     def add_load(self, n: int, m, now_ns: int):
         """A load of car ``n`` (0-based: the order of ``aero_topics``)."""

@@ -37,10 +37,10 @@ import time
 import numpy as np
 
 from maglev_core.errors import MaglevError
-from maglev_interfaces import contract, identity
-from maglev_interfaces.codecs import JointStateCodec, stamp_to_ns
+from maglev_interfaces import cdr, contract, identity
+from maglev_interfaces.codecs import JointStateCodec
 from maglev_interfaces.qos import qos_for
-from maglev_interfaces.wait import WaitLoop, take_all, take_raw
+from maglev_interfaces.wait import WaitLoop, take_raw
 
 #: :meth:`StepServer.hand_over` outside :meth:`StepServer.serve_cohosted`: not taken there
 _NOT_SERVING = object()
@@ -314,14 +314,18 @@ class StepServer(GraphReadiness):
 
     # ---- acknowledgements ---------------------------------------------------
     def take_progress(self):
-        for m in take_all(self.sub_progress, self._Header):
-            if not m.frame_id:
+        for raw in take_raw(self.sub_progress, self._Header):
+            try:        # (the CDR read at once: no message object for each of ~300 a second)
+                ns, frame_id = cdr.parse_header(cdr.Cursor(raw))
+            except cdr.CdrError as exc:
+                self.rejects.reject(contract.PROGRESS, "malformed message", str(exc))
                 continue
-            name, run = identity.parse_ack_frame(m.frame_id)
+            if not frame_id:
+                continue
+            name, run = identity.parse_ack_frame(frame_id)
             if run != self.run:
-                self.rejects.ignore(contract.PROGRESS, "another run", f"{m.frame_id!r}")
+                self.rejects.ignore(contract.PROGRESS, "another run", f"{frame_id!r}")
                 continue
-            ns = stamp_to_ns(m.stamp)
             if ns > self.published_ns:        # not a step of this run (one still closing)
                 self.stale_acks += 1
                 continue

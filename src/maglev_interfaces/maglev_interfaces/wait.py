@@ -86,14 +86,30 @@ class Batcher:
 
 
 def take_all(subscription, msg_type, raw: bool = False):
-    """Every message waiting on a subscription, oldest first (CDR bytes when ``raw``)."""
+    """Every message waiting on a subscription, oldest first (CDR bytes when ``raw``).
+
+    Taken serialized either way, and deserialized here unless ``raw`` (the same message as a
+    typed take): the 1 kHz loop looks at some twenty subscriptions a step that mostly hold
+    nothing, and a typed take of an empty one costs rclpy about twice a serialized one
+    (scripts/bench_take.py: ~1.1 us against ~0.5 us)."""
     take = subscription.handle.take_message
     out = []
     while True:
-        r = take(msg_type, raw)
+        r = take(msg_type, True)
         if r is None:
             return out
         out.append(r[0])
+        if not raw:
+            out[-1] = _deserialize(r[0], msg_type)
+
+
+def _deserialize(data, msg_type):
+    """rclpy's ``deserialize_message`` (imported at the first message: this module imports
+    without ROS)."""
+    global _deserialize
+    from rclpy.serialization import deserialize_message
+    _deserialize = deserialize_message
+    return deserialize_message(data, msg_type)
 
 
 def take_raw(subscription, msg_type):

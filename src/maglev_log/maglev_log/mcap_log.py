@@ -33,6 +33,7 @@ from __future__ import annotations
 import datetime as _dt
 import os
 import re
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -360,6 +361,94 @@ def _pack_chunk_indexes(writer):
         setattr(writer, attr, _PackedChunkIndexes())
 
 
+#: a Message record's head: opcode, record length, channel id, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_OPCODE = 0x05
+
+
+class _MessageAppender:
+    """What ``mcap.writer.Writer.add_message`` does with a chunked writer, in one struct pack
+    per message: the record appended to the open chunk, its message index entry, the chunk's
+    and the file's statistics, the chunk completed past ``chunk_size``. The bytes are the
+    library's (tests/test_mcap_fast_append.py compares whole files); about a third of its cost,
+    which the recorder pays for each of the ~19,000 messages a second of a three-car run.
+
+    Built by :func:`_message_appender` only on the layout of mcap 1.x (requirements.txt pins
+    1.6.0); on another layout the writer's own ``add_message`` is used."""
+
+    def __init__(self, writer, builder, stats, chunk_size, finalize):
+        self._builder = builder
+        self._indices = builder.message_indices
+        self._stats = stats
+        self._counts = stats.channel_message_counts
+        self._chunk_size = chunk_size
+        self._finalize = finalize
+        self._MessageIndex = _packed_message_index()
+
+    def add(self, channel_id: int, log_time: int, data, publish_time: int, sequence: int):
+        stats, b = self._stats, self._builder
+        if stats.message_count == 0:
+            stats.message_start_time = log_time
+        elif log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        self._counts[channel_id] += 1
+        stats.message_count += 1
+        if b.num_messages == 0:
+            b.message_start_time = log_time
+        elif log_time < b.message_start_time:
+            b.message_start_time = log_time
+        if log_time > b.message_end_time:
+            b.message_end_time = log_time
+        buf = b.record_writer._buffer      # (a completed chunk's reset gives it a new one)
+        index = self._indices.get(channel_id)
+        if not index:
+            index = self._indices[channel_id] = self._MessageIndex(channel_id=channel_id, records=[])
+        index.records.append((log_time, buf.tell()))
+        b.num_messages += 1
+        buf.write(_MESSAGE_HEAD.pack(_MESSAGE_OPCODE, 22 + len(data), channel_id, sequence, log_time,
+                                     publish_time))
+        buf.write(data)
+        if buf.tell() > self._chunk_size:
+            self._finalize()
+
+
+def _packed_message_index():
+    """mcap's ``MessageIndex`` whose entries are written in one pack (the same bytes)."""
+    from mcap.opcode import Opcode
+    from mcap.records import MessageIndex
+    import numpy as np
+
+    class PackedMessageIndex(MessageIndex):
+        def write(self, stream):
+            stream.start_record(Opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(len(self.records) * 16)
+            stream.write(np.asarray(self.records, dtype="<u8").tobytes())
+            stream.finish_record()
+    return PackedMessageIndex
+
+
+def _message_appender(writer):
+    """A :class:`_MessageAppender` of ``writer`` (started, chunked), or None when its internals
+    are not mcap 1.x's (then ``add_message`` it is)."""
+    from io import BytesIO
+    builder = getattr(writer, "_Writer__chunk_builder", None)
+    stats = getattr(writer, "_Writer__statistics", None)
+    size = getattr(writer, "_Writer__chunk_size", None)
+    finalize = getattr(writer, "_Writer__finalize_chunk", None)
+    rw = getattr(builder, "record_writer", None)
+    if (builder is None or stats is None or not isinstance(size, int) or finalize is None
+            or not isinstance(getattr(rw, "_buffer", None), BytesIO)
+            or not isinstance(getattr(builder, "message_indices", None), dict)
+            or not all(hasattr(builder, a) for a in ("num_messages", "message_start_time", "message_end_time"))
+            or not all(hasattr(stats, a) for a in ("message_count", "message_start_time", "message_end_time",
+                                                   "channel_message_counts"))):
+        return None
+    return _MessageAppender(writer, builder, stats, size, finalize)
+
+
 class BagWriter:
     """Writes one rosbag2-compatible MCAP log (see the module docstring).
 
@@ -421,6 +510,7 @@ class BagWriter:
                  "none": CompressionType.NONE}[self.compression]
         self._w = Writer(self._file, chunk_size=self._chunk_size, compression=ctype)
         _pack_chunk_indexes(self._w)
+        self._append = _message_appender(self._w)
         self._w.start(profile=PROFILE, library=f"maglev recorder (mcap python), rosbag2 v{ROSBAG2_VERSION}")
         self._file.flush()
         self._cur = {"path": path.name, "first": None, "last": None, "count": 0}
@@ -513,9 +603,9 @@ class BagWriter:
                              (self.max_bag_duration_ns and log_time_ns - cur["first"] >= self.max_bag_duration_ns)):
             self._split()
             cur = self._cur
-        self._w.add_message(rec.channel_id, log_time_ns, data,
-                            log_time_ns if publish_time_ns is None else publish_time_ns,
-                            sequence & 0xFFFFFFFF)
+        add = self._w.add_message if self._append is None else self._append.add
+        add(rec.channel_id, log_time_ns, data, log_time_ns if publish_time_ns is None else publish_time_ns,
+            sequence & 0xFFFFFFFF)
         rec.count += 1
         if rec.first_ns is None:
             rec.first_ns = log_time_ns

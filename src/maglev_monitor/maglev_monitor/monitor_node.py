@@ -341,11 +341,11 @@ class MonitorNode(Node):
         if ptr(self.loop_decl.sub) in ready and self.loop_decl.poll():
             self._on_loop()
         if ptr(self.sub_speed) in ready:
-            for m in take_all(self.sub_speed, TwistStamped):
+            for m in take_raw(self.sub_speed, TwistStamped):
                 self.car_inputs.add_speed(m, self.sim_ns)
         for n, sub in enumerate(self.subs_aero):
             if ptr(sub) in ready:
-                for m in take_all(sub, WrenchStamped):
+                for m in take_raw(sub, WrenchStamped):
                     self.car_inputs.add_load(n, m, self.sim_ns)
         self._apply_inputs(self.sim_ns)
         for key, sub in self.sub_gains.items():

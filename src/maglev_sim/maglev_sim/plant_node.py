@@ -49,7 +49,7 @@ from maglev_interfaces.qos import qos_for
 from maglev_interfaces.ros_node import (Rejects, check_parameter_changes, declare_table,
                                         diagnostic_status, io_node, ros_domain, run_node, stop_requested,
                                         unmatched)
-from maglev_interfaces.wait import take_all
+from maglev_interfaces.wait import take_raw
 from maglev_sim.history import HistoryError, open_history
 from maglev_sim.neighbours import NeighbourWatch
 from maglev_sim.plant_params import PLANT
@@ -352,13 +352,13 @@ class PlantNode(Node):
         one rejected, both counted: maglev_interfaces.inputs)."""
         now = self.step * self.T_ns
         inp = self.car_inputs
-        for m in take_all(self.sub_speed, TwistStamped):
+        for m in take_raw(self.sub_speed, TwistStamped):
             inp.add_speed(m, now)
         for n, sub in enumerate(self.subs_aero):
-            for m in take_all(sub, WrenchStamped):
+            for m in take_raw(sub, WrenchStamped):
                 inp.add_load(n, m, now)
         for n, sub in enumerate(self.subs_event):
-            for m in take_all(sub, WrenchStamped):
+            for m in take_raw(sub, WrenchStamped):
                 inp.add_event(n, m, now)
         if self.load is None and inp.at(0) is not None:
             self.loads = inp.loads(inp.at(0))
