@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -107,8 +108,7 @@ class Train:
         """(2N,): the car bodies' static (z_i, theta_i) under generalised forces ``forces`` (2N,;
         down and front-down +) on them, their secondary springs (frames at the nominal gap) and
         the couplers: the one static solve of the train."""
-        K = np.kron(np.eye(self.n_cars), structure(params).Ks[:2, :2]) + self.coupler_matrices()[0]
-        return np.linalg.solve(K, forces)
+        return np.linalg.solve(_static_matrices(params, self)[0], forces)
 
     def coupler_terms(self, params: VehicleParams, offsets, pos, vel) -> tuple:
         """The couplers' forces in a loop matrix: ``((index, value), (index, value))``, the
@@ -131,6 +131,18 @@ class Train:
         return [aero_load(params, speed_mps, float(a), float(b)) for a, b in self.effective_coefficients(params)]
 
 
+@lru_cache(maxsize=16)
+def _static_matrices(params: VehicleParams, train: Train) -> tuple:
+    """``(K, K_c)``, read-only: the car bodies' static stiffness (secondary springs and
+    couplers) and the couplers' alone, (2N, 2N). A frame controller of a train solves the static
+    problem at every new load (100 a second per car): built once, not each time."""
+    kc = train.coupler_matrices()[0]
+    K = np.kron(np.eye(train.n_cars), structure(params).Ks[:2, :2]) + kc
+    K.flags.writeable = False
+    kc.flags.writeable = False
+    return K, kc
+
+
 def static_train(params: VehicleParams, train: Train, loads) -> tuple:
     """``(body, effective_loads)`` of a train at rest under each car's real load ``loads``
     (AeroLoad, car 1 first): the car bodies' static (z_i, theta_i) (2N,; m, rad, down and
@@ -146,7 +158,7 @@ def static_train(params: VehicleParams, train: Train, loads) -> tuple:
     f[0::2] = [-ld.lift for ld in loads]
     f[1::2] = [ld.moment for ld in loads]
     body = train.static_bodies(params, f)
-    fc = -train.coupler_matrices()[0] @ body   # what the couplers exert on each body
+    fc = -_static_matrices(params, train)[1] @ body   # what the couplers exert on each body
     return body, [AeroLoad(ld.lift - fc[2 * i], ld.moment + fc[2 * i + 1]) for i, ld in enumerate(loads)]
 
 
