@@ -330,7 +330,7 @@ class ControllerNode(LifecycleNode):
 
     def _send(self, ns, v):
         """Publish the answer to the stamp ``ns`` (the voltages ``v``), kept for a call said again."""
-        self._last_v = self.c_v.encode(ns, effort=v)
+        self._last_v = self.c_v.encode_one(ns, v)
         self._last_effort = v
         self._publish_raw(self._last_v)
         if self.hand_over is not None:

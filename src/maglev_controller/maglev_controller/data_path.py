@@ -66,6 +66,7 @@ class ControllerIO:
         self._pd_terms = None      # (laws, R I0, kp, kd, delta0) of the frames' PD laws in one pass
         # the known events' feedforward, advanced once per step of the run, whatever the frames
         self._known = None
+        self._clock_due = -1      # the first sim time that moves a frame node's ROS clock
 
     @property
     def car_inputs(self) -> CarInputs:
@@ -117,8 +118,10 @@ class ControllerIO:
         else:
             for c in self.controllers:
                 c.answer(ns, pos, vel, key, self._load, self._eq, known_ff, maybe_missing)
-        for c in self.controllers:
-            c.sim_clock.advance(ns)
+        if ns >= self._clock_due:
+            for c in self.controllers:
+                c.sim_clock.advance(ns)
+            self._clock_due = min(c.sim_clock.next_ns for c in self.controllers)
         for inp in inputs.cars:
             if len(inp.t) > 2 * self.KEEP_LOADS:
                 inp.forget_before(len(inp.t) - self.KEEP_LOADS)

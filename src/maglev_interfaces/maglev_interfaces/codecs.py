@@ -9,6 +9,9 @@ import numpy as np
 
 from maglev_interfaces import cdr as _cdr
 
+#: a Header stamp (sec, nanosec) as CDR writes it
+_STAMP = _struct.Struct("<iI")
+
 def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
@@ -98,14 +101,24 @@ class JointStateCodec:
         self._count_0 = _struct.pack("<I", 0)
         self._views = {f: np.frombuffer(self.template, dtype="<f8", count=self.n, offset=o)
                        for f, o in self._offsets.items()}
+        self._view_one = self._views[self.fields[0]] if len(self.fields) == 1 else None
 
     _walk = staticmethod(_cdr.joint_state_layout)
 
     def encode(self, stamp_ns: int, **values) -> bytes:
         t = self.template
-        _struct.pack_into("<iI", t, 4, int(stamp_ns // 1_000_000_000), int(stamp_ns % 1_000_000_000))
+        _STAMP.pack_into(t, 4, *divmod(int(stamp_ns), 1_000_000_000))
+        views = self._views
         for f, v in values.items():
-            self._views[f][:] = v
+            views[f][:] = v
+        return bytes(t)
+
+    def encode_one(self, stamp_ns: int, values) -> bytes:
+        """:meth:`encode` of a codec of one field (a frame's voltages: ``effort``), without the
+        keywords (12 answers a step of a three-car train)."""
+        t = self.template
+        _STAMP.pack_into(t, 4, *divmod(int(stamp_ns), 1_000_000_000))
+        self._view_one[:] = values
         return bytes(t)
 
     def frame_ok(self, b) -> bool:

@@ -242,18 +242,25 @@ class CarInputs:
         """An event increment of car ``n`` (0-based)."""
         self.cars[n].add_event(m, now_ns)
 
+    # (known, at and stamps are asked by every car's data path at every step: plain loops)
     def known(self, t_ns: int) -> bool:
-        return all(c.known(t_ns) for c in self.cars)
+        for c in self.cars:
+            t = c.t
+            if not t or t[-1] < t_ns or t[0] > t_ns:
+                return False
+        return True
 
     def at(self, t_ns: int):
         """The index of each car's sample applying at ``t_ns`` (a tuple), or None while a car has
         none stamped at or before it."""
-        idx = tuple(c.at(t_ns) for c in self.cars)
+        right = bisect.bisect_right
+        idx = tuple([right(c.t, t_ns) - 1 for c in self.cars])
         return None if min(idx) < 0 else idx
 
     def stamps(self, idx) -> tuple:
         """The stamps of the samples ``idx`` (what identifies the inputs applying)."""
-        return tuple(c.t[i] for c, i in zip(self.cars, idx))
+        cars = self.cars
+        return tuple([cars[n].t[i] for n, i in enumerate(idx)])
 
     def loads(self, idx) -> list:
         return [c.loads[i] for c, i in zip(self.cars, idx)]

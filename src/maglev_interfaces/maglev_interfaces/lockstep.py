@@ -109,6 +109,18 @@ class RecentStamps:
         return iter(self.first)
 
 
+def _all_finite(v) -> bool:
+    """Whether every value of ``v`` is finite: a finite v . v says so at once (a NaN or an
+    infinity makes it NaN or infinite); else, or when v is no array, each value is looked at
+    (a finite v whose square overflows is still finite)."""
+    try:
+        if math.isfinite(v.dot(v)):
+            return True
+    except (AttributeError, TypeError, ValueError):
+        pass
+    return all(map(math.isfinite, v))
+
+
 class StepServer(GraphReadiness):
     """The plant's side of the protocol, over its data-path node ``io``.
 
@@ -296,7 +308,7 @@ class StepServer(GraphReadiness):
         codec = self.c_volt.get(slot)
         if stamp_ns is _NOT_SERVING or codec is None or not codec.frame_ok(raw):
             return False
-        if not all(map(math.isfinite, effort)):
+        if not _all_finite(effort):
             return False
         if stamp_ns is not None:
             if ns != stamp_ns:

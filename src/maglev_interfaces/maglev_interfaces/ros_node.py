@@ -203,6 +203,12 @@ class SimClock:
     def active(self) -> bool:
         return self._ts is not None and self._ts.ros_time_is_active
 
+    @property
+    def next_ns(self) -> int:
+        """The first sim time (ns) that moves the clock: :meth:`advance` of an earlier one does
+        nothing (a data path serving several nodes calls none of theirs before the first)."""
+        return self._last + self._step
+
     def advance(self, ns: int):
         """The sim time reached (ns): the node's ROS clock reads it from now on."""
         if ns is None or ns < self._last + self._step or not self.active:

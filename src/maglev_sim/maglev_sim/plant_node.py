@@ -422,7 +422,7 @@ class PlantNode(Node):
             m = contract.N_FRAMES * contract.MAGNETS_PER_FRAME
             cuts = [slice(m * n, m * (n + 1)) for n in range(self.n_cars)]
             self.server.call(t_ns, [self.c_gaps.encode(t_ns, position=g[c], velocity=gr[c]) for c in cuts],
-                             new_step, [(g[c].copy(), gr[c].copy()) for c in cuts])
+                             new_step, [(g[c], gr[c]) for c in cuts])   # (g, gr: this step's own arrays)
             self.pub_clock.publish(self.c_clock.encode(t_ns))
             for pub, c in zip(self.pubs_cur, cuts):
                 pub.publish(self.c_cur.encode(t_ns, position=self._coil_applied[c], velocity=self._coil_command[c],
