@@ -339,14 +339,16 @@ class ControllerNode(LifecycleNode):
             self.hand_over(self.slot, ns, self._last_v, v)
         self.n_answered += 1
 
-    def take_load(self, load_stamp, load, eq=None, out=()):
+    def take_load(self, load_stamp, load, eq=None, out=(), current0=None):
         """The load stamped ``load_stamp`` applies from this step: the law's feedforward (with
-        ``eq``, its equilibrium shared by the frames; ``out``: the magnets reported open)."""
+        ``eq``, its equilibrium shared by the frames, and ``current0``, its currents with 0 for a
+        NaN, shared too; ``out``: the magnets reported open)."""
         if out:
             self.law.set_load(load)
         elif eq is not None and type(self.law).set_load is ControlLaw.set_load:
             # what ControlLaw.set_load computes, from the equilibrium shared by the frames
-            self.law.feedforward = self.law.params.R * np.nan_to_num(eq.current[self.frame - 1], nan=0.0)
+            i0 = np.nan_to_num(eq.current[self.frame - 1], nan=0.0) if current0 is None else current0[self.frame - 1]
+            self.law.feedforward = self.law.params.R * i0
         else:
             self.law.set_load(load)
         self.load_stamp = load_stamp

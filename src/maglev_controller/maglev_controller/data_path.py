@@ -63,6 +63,7 @@ class ControllerIO:
         self.loads = None if shared_loads else LoadReader(self.io, self.rejects, self._ours,
                                                           self.n_cars if self.car else 1, self.known_events)
         self._eq_stamp, self._eq = None, None    # the equilibrium of the load applied now
+        self._current0 = None     # its currents, 0 where NaN (the frames' feedforward)
         self._pd_terms = None      # (laws, R I0, kp, kd, delta0) of the frames' PD laws in one pass
         # the known events' feedforward, advanced once per step of the run, whatever the frames
         self._known = None
@@ -106,6 +107,7 @@ class ControllerIO:
             self._eq_stamp = key
             self._load = self._feedforward_load(inputs.loads(idx), key)
             self._eq = core_model.equilibrium(self.params, self._load)
+            self._current0 = None
         known_ff = self._known_feedforward(ns, inputs.events(idx)[0]) if self.known_events else None
         # a missing reading (sensor dropout: NaN) looked for once for every frame (a NaN makes
         # either product NaN; an infinity alone cannot: as the per-frame check, it is no NaN)
@@ -113,7 +115,9 @@ class ControllerIO:
         if known_ff is None and not maybe_missing and self._all_plain_pd(ns):
             for c in self.controllers:
                 if c.load_stamp != key:
-                    c.take_load(key, self._load, self._eq)    # as answer() would, first
+                    if self._current0 is None:      # (the frames' I0 rows, NaN as 0, taken once)
+                        self._current0 = np.nan_to_num(self._eq.current, nan=0.0)
+                    c.take_load(key, self._load, self._eq, current0=self._current0)  # as answer() would
             self._answer_pd(ns, pos, vel)
         else:
             for c in self.controllers:
@@ -123,7 +127,7 @@ class ControllerIO:
                 c.sim_clock.advance(ns)
             self._clock_due = min(c.sim_clock.next_ns for c in self.controllers)
         for inp in inputs.cars:
-            if len(inp.t) > 2 * self.KEEP_LOADS:
+            if len(inp.t) - self.KEEP_LOADS > inp.FORGET_AFTER:   # (what forget_before drops)
                 inp.forget_before(len(inp.t) - self.KEEP_LOADS)
         return True
 

@@ -203,9 +203,14 @@ class StampedInputs:
         one at or before it)."""
         return bool(self.t) and self.t[-1] >= t_ns and self.t[0] <= t_ns
 
+    #: :meth:`forget_before` drops nothing before this many samples can go (one deletion of
+    #: many rather than one a sample)
+    FORGET_AFTER = 512
+
     def forget_before(self, i: int) -> int:
-        """Drop the samples before index ``i`` (they can no longer apply); the new index of ``i``."""
-        if i > 512:
+        """Drop the samples before index ``i`` (they can no longer apply) once more than
+        :data:`FORGET_AFTER` can go; the new index of ``i``."""
+        if i > self.FORGET_AFTER:
             del self.t[:i], self.loads[:i], self.speeds[:i], self.events[:i]
             return 0
         return i
