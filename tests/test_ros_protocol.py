@@ -120,9 +120,10 @@ def test_maglev_run_uses_the_users_domain():
 
 
 def test_maglev_run_gives_the_shipped_dds_profile_unless_the_user_names_one():
-    """The nodes get config/fastdds.xml (the writers' nack suppression 20 ms and heartbeat
-    100 ms, as parsed from the file) through FASTRTPS_DEFAULT_PROFILES_FILE; a profile the user
-    names (either variable Fast DDS reads) is kept and no other is added."""
+    """The nodes get config/fastdds.xml (the writers' nack suppression 20 ms, heartbeat 50 ms,
+    no heartbeat piggybacked on a write, as parsed from the file) through
+    FASTRTPS_DEFAULT_PROFILES_FILE; a profile the user names (either variable Fast DDS reads) is
+    kept and no other is added."""
     import xml.etree.ElementTree as ET
 
     from maglev_bringup.runner import ros_env
@@ -137,7 +138,8 @@ def test_maglev_run_gives_the_shipped_dds_profile_unless_the_user_names_one():
         d = w.find(f"d:times/d:{tag}", ns)
         return int(d.find("d:sec", ns).text) + int(d.find("d:nanosec", ns).text) * 1e-9
     assert duration("nackSupressionDuration") == pytest.approx(0.020)
-    assert duration("heartbeatPeriod") == pytest.approx(0.100)
+    assert duration("heartbeatPeriod") == pytest.approx(0.050)
+    assert w.find("d:qos/d:disable_heartbeat_piggyback", ns).text == "true"
     assert ros_env({"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"})["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
     mine = ros_env({"FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"})
     assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in mine and mine["FASTDDS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
