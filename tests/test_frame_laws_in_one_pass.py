@@ -23,14 +23,16 @@ class _Frame(SimpleNamespace):
     def covers(self, ns):
         return self.window[0] <= ns < self.window[1]
 
-    def answer_with(self, ns, pos, vel, v):
+    def answer_with(self, ns, pos, vel, v, hand=True):
         self.stamps.dt(ns)
         self.answers.append(v.copy())
+        return b"raw%d" % len(self.answers)
 
 
 def _io(laws):
     io = ControllerIO.__new__(ControllerIO)      # no ROS: only the one-pass path is exercised
     io._pd_terms = None
+    io._hand_many = None
     io.controllers = [_Frame(law=law, sl=slice(4 * j, 4 * j + 4), faults=(),
                              window=(0, 1 << 62), stamps=AnswerStamps(), answers=[])
                       for j, law in enumerate(laws)]
@@ -87,3 +89,25 @@ def test_one_pass_stands_aside(why):
     elif why == "fault":
         c.faults = ("a fault reported to the controller",)
     assert not io._all_plain_pd(1_000_000)
+
+
+def test_a_co_hosted_cars_frames_are_handed_over_together():
+    """Co-hosted with the plant (a hand_over_many given), the one-pass path publishes each
+    frame's answer and then hands the car's over in one call: every frame's slot, its bytes and
+    its voltages, and the car's 16 voltages for the one finiteness check, bit for bit."""
+    p = load_vehicle_params()
+    laws = _laws(p, [(1800.0, 200.0), (1500.0, 180.0), (2100.3, 211.7), (1799.9, 199.99)],
+                 [AeroLoad(53809.0, 0.0)] * 4)
+    io = _io(laws)
+    for j, c in enumerate(io.controllers, start=1):
+        c.slot = (2, j)
+    handed = []
+    io._hand_many = lambda slots, ns, raws, efforts, values: handed.append((slots, ns, raws, efforts, values))
+    io._slots = [c.slot for c in io.controllers]
+    rng = np.random.default_rng(3)
+    _check(io, laws, rng, 1_000_000)
+    (slots, ns, raws, efforts, values), = handed
+    assert slots == [(2, 1), (2, 2), (2, 3), (2, 4)] and ns == 1_000_000 and raws == [b"raw1"] * 4
+    for c, e in zip(io.controllers, efforts):
+        assert np.array_equal(e, c.answers[-1])
+    assert np.array_equal(values, np.concatenate(efforts))

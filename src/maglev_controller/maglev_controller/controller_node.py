@@ -328,16 +328,19 @@ class ControllerNode(LifecycleNode):
             v = v + known_ff[self.sl]
         self._send(ns, v)
 
-    def _send(self, ns, v):
-        """Publish the answer to the stamp ``ns`` (the voltages ``v``), kept for a call said again."""
-        self._last_v = self.c_v.encode_one(ns, v)
+    def _send(self, ns, v, hand: bool = True):
+        """Publish the answer to the stamp ``ns`` (the voltages ``v``), kept for a call said
+        again; its CDR bytes. ``hand`` False: not handed to a co-hosting loop here (the caller
+        hands the frames of a car together, :meth:`ControllerIO._answer_pd`)."""
+        self._last_v = raw = self.c_v.encode_one(ns, v)
         self._last_effort = v
-        self._publish_raw(self._last_v)
-        if self.hand_over is not None:
+        self._publish_raw(raw)
+        if hand and self.hand_over is not None:
             # co-hosted with the plant: the answer handed to its loop as well (its DDS copy,
             # for every other subscriber, is then not decoded there)
-            self.hand_over(self.slot, ns, self._last_v, v)
+            self.hand_over(self.slot, ns, raw, v)
         self.n_answered += 1
+        return raw
 
     def take_load(self, load_stamp, load, eq=None, out=(), current0=None):
         """The load stamped ``load_stamp`` applies from this step: the law's feedforward (with
@@ -353,15 +356,16 @@ class ControllerNode(LifecycleNode):
             self.law.set_load(load)
         self.load_stamp = load_stamp
 
-    def answer_with(self, ns, pos, vel, v):
+    def answer_with(self, ns, pos, vel, v, hand: bool = True):
         """:meth:`answer` of the new stamp ``ns`` with the voltages ``v`` its law gives, computed
         with the other frames' (:meth:`ControllerIO._answer_pd`, which checked what
-        :meth:`answer` checks first: active, in the window, a new stamp, the load set, no fault)."""
+        :meth:`answer` checks first: active, in the window, a new stamp, the load set, no fault);
+        the answer's CDR bytes (``hand`` False: not handed over here, :meth:`_send`)."""
         if self.seen_ns is None or ns > self.seen_ns:
             self.seen_ns = ns
         self.stamps.dt(ns)
         self._last_reading = (pos[self.sl], vel[self.sl])
-        self._send(ns, v)
+        return self._send(ns, v, hand)
 
     def _hold_missing(self, p, d):
         """sensor_dropout: a magnet's missing reading (NaN) is its last one (the nominal gap and

@@ -68,6 +68,8 @@ class ControllerIO:
         # the known events' feedforward, advanced once per step of the run, whatever the frames
         self._known = None
         self._clock_due = -1      # the first sim time that moves a frame node's ROS clock
+        self._hand_many = None    # a co-hosting loop's hand for the frames' answers together
+        self._slots = [c.slot for c in self.controllers]
 
     @property
     def car_inputs(self) -> CarInputs:
@@ -156,8 +158,16 @@ class ControllerIO:
             self._pd_terms = cache = (laws, ff, kp, kd, cs[0].law.params.delta0)
         _, ff, kp, kd, delta0 = cache
         v = ff + kp * (pos - delta0) + kd * vel
-        for c in cs:
-            c.answer_with(ns, pos, vel, v[c.sl])
+        many = self._hand_many
+        if many is None:
+            for c in cs:
+                c.answer_with(ns, pos, vel, v[c.sl])
+            return
+        # co-hosted with the plant: each frame publishes its answer, then the car's are handed
+        # over together (StepServer.hand_over_many judges each as hand_over would)
+        parts = [v[c.sl] for c in cs]
+        raws = [c.answer_with(ns, pos, vel, e, hand=False) for c, e in zip(cs, parts)]
+        many(self._slots, ns, raws, parts, v)
 
     def _known_feedforward(self, ns, inc):
         """The known events' voltage changes for the step stamped ``ns`` (``inc``: their load
@@ -283,11 +293,15 @@ class ControllerIO:
         (pos, vel), = values
         self._handed.append((t_ns, pos, vel))
 
-    def hand_answers_to(self, hand_over):
+    def hand_answers_to(self, hand_over, hand_over_many=None):
         """A host running the plant's loop in this process takes each answer as it is published
-        (``hand_over(slot, ns, raw, effort)``; None: no longer)."""
+        (``hand_over(slot, ns, raw, effort)``; None: no longer); with ``hand_over_many(slots,
+        ns, raws, efforts, values)`` the frames the one-pass path answers (:meth:`_answer_pd`)
+        are handed over together (``values``: every effort, one array to check for finiteness)."""
         for c in self.controllers:
             c.hand_over = hand_over
+        self._hand_many = hand_over_many if hand_over is not None else None
+        self._slots = [c.slot for c in self.controllers]
 
     def spin(self):
         loop = WaitLoop(self.io, self.subscriptions)
@@ -373,9 +387,9 @@ class CarGroups:
     def voltage_publishers(self) -> dict:
         return {k: v for g in self.groups for k, v in g.voltage_publishers().items()}
 
-    def hand_answers_to(self, hand_over):
+    def hand_answers_to(self, hand_over, hand_over_many=None):
         for g in self.groups:
-            g.hand_answers_to(hand_over)
+            g.hand_answers_to(hand_over, hand_over_many)
 
     def answering_nodes(self) -> dict:
         return {k: v for g in self.groups for k, v in g.answering_nodes().items()}

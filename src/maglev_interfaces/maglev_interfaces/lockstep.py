@@ -303,6 +303,31 @@ class StepServer(GraphReadiness):
             self._inbox[slot].append(raw)     # no DDS copy comes: judged as one would be
         return False
 
+    def hand_over_many(self, slots, ns: int, raws, efforts, values=None):
+        """:meth:`hand_over` of several answers to the stamp ``ns`` at once (a car's frames
+        answered in one pass): each slot's answer taken exactly as :meth:`hand_over` takes it,
+        its finiteness looked at once over ``values`` (every effort, one array); any answer
+        that is not simply taken (not finite, not the step served, not this run's, older than
+        the latest taken) goes through :meth:`hand_over` itself."""
+        stamp_ns = self._serving_ns
+        if (stamp_ns is _NOT_SERVING or (stamp_ns is not None and ns != stamp_ns)
+                or not _all_finite(np.concatenate(efforts) if values is None else values)):
+            for slot, raw, effort in zip(slots, raws, efforts):
+                self.hand_over(slot, ns, raw, effort)
+            return
+        c_volt, got, offset, dormant, handed = self.c_volt, self.got, self.offset, self._dormant, self._handed
+        m = contract.MAGNETS_PER_FRAME
+        for slot, raw, effort in zip(slots, raws, efforts):
+            codec = c_volt.get(slot)
+            if codec is None or not codec.frame_ok(raw) or (stamp_ns is None and got.get(slot, ns) > ns):
+                self.hand_over(slot, ns, raw, effort)
+                continue
+            o = offset[slot]
+            self.voltages[o:o + m] = effort
+            got[slot] = ns
+            if slot not in dormant:
+                handed[slot].append(raw)
+
     def _take_handed(self, slot, ns, raw, effort) -> bool:
         stamp_ns = self._serving_ns
         codec = self.c_volt.get(slot)

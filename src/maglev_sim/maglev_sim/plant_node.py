@@ -318,7 +318,7 @@ class PlantNode(Node):
         self.server.cohost(host.subscriptions, host.poll, host.voltage_publishers, hand_gaps)
         if hasattr(host, "hand_answers_to"):
             # the co-hosted controllers hand their answers to the loop as they publish them
-            host.hand_answers_to(self.server.hand_over)
+            host.hand_answers_to(self.server.hand_over, self.server.hand_over_many)
             if hasattr(host, "answering_nodes"):
                 # every answer comes by hand: no DDS copy of them to this process while only
                 # these nodes declare their frames (an outside declaration brings it back)
