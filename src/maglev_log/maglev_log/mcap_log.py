@@ -386,6 +386,8 @@ class _MessageAppender:
         self._MessageIndex = _packed_message_index()
 
     def add(self, channel_id: int, log_time: int, data, publish_time: int, sequence: int):
+        # the file's and the chunk's time ranges are widened written out, not by a helper: this
+        # runs for every message of the run (a call costs a tenth of it)
         stats, b = self._stats, self._builder
         if stats.message_count == 0:
             stats.message_start_time = log_time
