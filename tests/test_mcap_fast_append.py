@@ -1,4 +1,4 @@
-"""The recorder's message append (mcap_log._MessageAppender) writes the bytes mcap's own
+"""The recorder's message append (mcap_fast.MessageAppender, used by mcap_log.BagWriter) writes the bytes mcap's own
 ``Writer.add_message`` writes: whole files compared, for several channels, log times out of
 order, chunks completed by size, by flush, and a bag split into files; and the files read back
 with the mcap reader and rosbags message for message."""

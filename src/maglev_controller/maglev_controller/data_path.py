@@ -69,7 +69,7 @@ class ControllerIO:
         self._known = None
         self._clock_due = -1      # the first sim time that moves a frame node's ROS clock
         self._hand_many = None    # a co-hosting loop's hand for the frames' answers together
-        self._slots = [c.slot for c in self.controllers]
+        self._slots = [c.slot for c in self.controllers]   # (what hand_over_many is given)
 
     @property
     def car_inputs(self) -> CarInputs:
@@ -301,7 +301,6 @@ class ControllerIO:
         for c in self.controllers:
             c.hand_over = hand_over
         self._hand_many = hand_over_many if hand_over is not None else None
-        self._slots = [c.slot for c in self.controllers]
 
     def spin(self):
         loop = WaitLoop(self.io, self.subscriptions)
