@@ -54,6 +54,10 @@ ACK_WINDOW_STEPS = contract.ACK_WINDOW_STEPS
 AERO_LEAD_PERIODS = contract.AERO_LEAD_PERIODS
 #: the plant may run this far ahead of the wall clock before it sleeps (s)
 PACE_SLACK_S = 0.005
+#: a wait for the participants (their acknowledgements, an input) longer than this (wall s) is a
+#: pause (SIGSTOP, a stalled disk): the paced loop goes on from its end. A shorter one is lag like
+#: a slow step's, made up after it (a consumer's burst of work must not cost the run its pace)
+PACE_PAUSE_S = 0.25
 
 
 class StepTimeout(MaglevError, RuntimeError):
@@ -218,7 +222,7 @@ class StepServer(GraphReadiness):
         self.republish_count = 0   # every call said again
         self.late_duplicates = 0
         self.ack_wait_s = 0.0
-        self.ack_waits = []        # the first waits longer than PACE_SLACK_S: (sim t, wall s)
+        self.ack_waits = []        # the first waits longer than PACE_SLACK_S: (sim t, wall s, waited for)
         self.graph_errors = 0
         self._graph_seen = None    # (what the graph showed of the step's streams, since when)
         self._gaps_bytes = None
@@ -386,6 +390,11 @@ class StepServer(GraphReadiness):
         if inputs_ready() and self.window_open(k):
             return 0.0
         t0 = time.monotonic()
+        need = (k - self.ack_window) * self.T_ns
+        # who the step waits for (the summary's ack_waits): the consumers behind the window, the input
+        late = [a for a in self.ack_from if self.acked.get(a, -1) < need] if k >= self.ack_window else []
+        if not inputs_ready():
+            late.append(contract.AERO)
         next_check = t0 + 0.5
         warned = False
         while True:
@@ -416,7 +425,7 @@ class StepServer(GraphReadiness):
         waited = time.monotonic() - t0
         self.ack_wait_s += waited
         if waited > PACE_SLACK_S and len(self.ack_waits) < 20:
-            self.ack_waits.append((round(t_ns * 1e-9, 6), round(waited, 4)))
+            self.ack_waits.append((round(t_ns * 1e-9, 6), round(waited, 4), late))
         return waited
 
     def final_acks(self, t_ns: int, limit_s: float = 10.0):

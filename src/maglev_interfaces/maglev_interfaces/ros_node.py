@@ -68,6 +68,7 @@ def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=N
     try:
         node = make_node()
         services = ServiceThread(*getattr(node, "service_nodes", [node]))
+        prime_log_callers()
         result = spin(node)
         code = result if isinstance(result, int) else 0
     except MaglevError as exc:
@@ -103,6 +104,18 @@ def run_node(name, make_node, spin, args=None, own_signals=False, on_interrupt=N
         gc.collect()
         context.destroy()
     return code
+
+
+def prime_log_callers():
+    """Before a node's loop: what rclpy's logger does on its first call, done now.
+
+    Every rclpy log call names its caller through ``inspect.getframeinfo``, and the first one
+    in a process maps every module loaded to its file: 25-60 ms on this host. A node's first
+    warning in the middle of its loop (the monitor's first failure, the plant's first magnet at
+    a limit) stalled it that long, past the loop's acknowledgement window; later calls cost
+    about 0.5 ms. Called again after lazy imports, it maps only the new modules."""
+    import inspect
+    inspect.getframeinfo(sys._getframe())
 
 
 def _shutting_down():

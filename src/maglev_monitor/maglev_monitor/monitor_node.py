@@ -496,12 +496,15 @@ class MonitorNode(Node):
             if ready:
                 self._drain(ready)
                 self.sim_clock.advance(self.sim_ns)
+                self.ack.flush()            # all that was taken, before the work below or a nap
             # sim time only from the gaps stamps (a gain change is shown at once by the core);
             # while no gaps flow (no plant yet, a paused log) sim time stands still, and an input
             # that changed is shown at once rather than held back by the sim-time rate limit
             idle = self.last_gaps_wall is None or time.monotonic() - self.last_gaps_wall > self.stale_after
+            updated = False
             try:
-                if (self.core.update_now if idle else self.core.update_model)(self.sim_t):
+                updated = (self.core.update_now if idle else self.core.update_model)(self.sim_t)
+                if updated:
                     self._publish_eigenvalues()
             except (ValueError, ArithmeticError, MaglevError) as exc:
                 # a loop the model cannot take (never a reason to stop watching): said and counted
@@ -510,7 +513,10 @@ class MonitorNode(Node):
                                         throttle_duration_sec=5.0)
             if self.past is not None and self.past.poll(self.core):
                 self._diagnostics(force=True)      # the table is in: said at once
-            self.core.judge_measurement(self.sim_t)
+            if not updated:
+                # one of the two computations a pass (a train's each takes milliseconds): the
+                # gaps that came meanwhile are taken and acknowledged between them
+                self.core.judge_measurement(self.sim_t)
             f = self.core.state.first_failure
             if f is not None and not self._reported_first:
                 self._reported_first = True
@@ -518,7 +524,6 @@ class MonitorNode(Node):
                                           f"t = {f.sim_time_s:.3f} s ({f.source})")
                 self._diagnostics(force=True)
             self._diagnostics()
-            self.ack.flush()                # all that was taken, before a nap or when caught up
             if ready and not self._gaps_ptrs.isdisjoint(ready):
                 self.batch.nap(self.n_gaps)
 

@@ -669,12 +669,13 @@ class PlantNode(Node):
                     self.pace_late_steps += 1
 
     def _open_step(self, k, t_ns):
-        """Before step k: the window and the load stamped for t_k; a pause of the participants
-        pauses the loop, and pacing goes on from now. The stamped inputs are taken every step
+        """Before step k: the window and the load stamped for t_k. A pause of the participants
+        (a wait longer than ``PACE_PAUSE_S``) pauses the loop, and pacing goes on from its end; a
+        shorter wait is lag, made up as a slow step's is. The stamped inputs are taken every step
         (a neighbour flooding their topics must not overrun the reader's queue)."""
         self._drain_aero()
         waited = self.server.wait_window(k, lambda: self.horizon_ok(t_ns), max(self.voltage_timeout, 5.0))
-        if waited > lockstep.PACE_SLACK_S and self.pace_origin is not None:
+        if waited > lockstep.PACE_PAUSE_S and self.pace_origin is not None:
             self.pace_origin += waited
 
     def _run_lockstep(self, steps):
