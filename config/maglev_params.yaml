@@ -27,7 +27,7 @@
     diagnostics_period_s: 1.0  # period of /diagnostics (s (wall)); [0.001, 1000000]
     real_time_factor: 1.0  # pace to this real-time factor; 0 = as fast as possible; [0.0, 1000000]
     stall_republish_s: 0.05  # say a step's gaps again after this wall time (s); [0.0001, 10.0]
-    ack_window_steps: 50  # step k waits for acknowledgement of t_(k - window) (steps); [1, 98]
+    ack_window_steps: 80  # step k waits for acknowledgement of t_(k - window) (steps); [1, 98]
     guideway_json: ""  # the scenario's guideway irregularity (JSON of maglev_core.ride.guideway.parse_spec, docs/guideway.md); "" = a flat guideway; text
     guideway_max_speed_mps: 200.0  # fastest speed of the run: how much guideway to tabulate (m/s); [0.0, 10000]
     guideway_duration_s: 60.0  # length of the run: how much guideway to tabulate (s); [0.0, 1000000000]
@@ -62,7 +62,7 @@
     result_file: ""  # JSON written at exit ("" = none); text
     faults_json: ""  # the run's faults (the plant's faults_json): from the sim time of a reported magnet_out the predictions are the degraded vehicle's (docs/faults.md); "" = none; text
     fault_detection: true  # fault detection and isolation: read the currents and every frame's voltages beside the gaps and name a faulty sensor, coil or controller (docs/faults.md; the lone car's nonlinear plant); true | false
-    ack_period_steps: 10  # acknowledge on /maglev/progress every this many gaps; [1, 50]
+    ack_period_steps: 10  # acknowledge on /maglev/progress every this many gaps; [1, 80]
     batch_period_s: 0.005  # nap after taking gaps, to take them in batches (never more than a quarter of the acknowledgement window at the measured rate) (s (wall)); [0.0, 1.0]
     n_cars: 1  # cars of the train watched (every car's gaps, load and gains under /maglev/car{i}/); must be the plant's; [1, 8]
     past_boundary: true  # compute what lies past the predicted critical speed for the loop that runs (the nonlinear outcome at 1.05, 1.1 and 1.2 of it, and the kind of bifurcation), once per loop, in a worker process; true | false

@@ -326,8 +326,9 @@ def test_sigstop_of_the_recorder_pauses_the_loop_and_loses_nothing(maglev_exe, t
             during = probe.clock[-1]
         finally:
             os.kill(pid, signal.SIGCONT)
-        # paused: at most the window (50 steps) past what the recorder had acknowledged
-        assert during <= acked + 0.050 + 1e-9, (acked, during)
+        # paused: at most the window (ACK_WINDOW_STEPS at 1 kHz) past what the recorder had acknowledged
+        from maglev_interfaces import contract
+        assert during <= acked + contract.ACK_WINDOW_STEPS * 1e-3 + 1e-9, (acked, during)
         assert during < 3.9
     finally:
         code, stdout, err = _finish(run)
@@ -335,7 +336,6 @@ def test_sigstop_of_the_recorder_pauses_the_loop_and_loses_nothing(maglev_exe, t
     s = json.loads(stdout)
     assert s["steps"] == 4000 and s["recording_complete"], s.get("recorded")
     assert s["recording_lost"] == {}
-    from maglev_interfaces import contract
     for t in (contract.CLOCK, contract.GAPS, contract.CURRENTS):
         assert s["recorded"][t] == s["published"][t], t
     for j in range(1, 5):

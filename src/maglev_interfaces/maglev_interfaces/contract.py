@@ -133,8 +133,11 @@ QOS_DEPTH = 100
 STATE_READER_DEPTH = 1000
 
 #: default window of the acknowledgement protocol: the plant publishes step k only once every
-#: consumer it waits for has acknowledged t_(k - ACK_WINDOW_STEPS)
-ACK_WINDOW_STEPS = 50
+#: consumer it waits for has acknowledged t_(k - ACK_WINDOW_STEPS). 80 (was 50): the train's
+#: monitor, at nice +5 beside a busy loop, takes 13-30 ms of wall time for one eigen-update of
+#: the three cars' loop and then drains what came meanwhile; at 50 the loop waited for it a few
+#: times a second (docs/train.md, Speed). Unacknowledged samples stay below QOS_DEPTH.
+ACK_WINDOW_STEPS = 80
 
 #: the farthest ahead of the step being taken (s of sim time) that a stamped input (an aero
 #: sample) may be: one stamped later is refused and counted (the aero node's lead must be shorter)
