@@ -63,6 +63,7 @@ from .fault_watch import FaultWatch
 from .monitor_core import ERROR, OK, WARN, StabilityMonitor
 from .monitor_params import MONITOR
 from .past_worker import PastWorker
+from .train_steps import TrainSteps
 
 EIGENVALUES_TOPIC = contract.MONITOR_EIGENVALUES
 STATUS_NAME = "maglev stability monitor"
@@ -133,7 +134,7 @@ class MonitorNode(Node):
                                        self.loop_decl.sub, *self.sub_gains.values(),
                                        *(self.fault_watch.subscriptions if self.fault_watch else [])])
         self._gaps_ptrs = {s.handle.pointer for s in self.subs_gaps}
-        self._partial = {}         # a train: stamp -> each car's gaps, until all are in
+        self._partial = TrainSteps(self.n_cars)   # a train: each car's gaps of a stamp, until all are in
         self.c_gaps = JointStateCodec(contract.magnet_names(), frame_id=P["run_id"])
         self.prediction_errors = 0
         self.index = {n: i for i, n in enumerate(contract.magnet_names())}
@@ -251,7 +252,7 @@ class MonitorNode(Node):
             if not self.loop_decl.fixed_run:
                 self.car_inputs.reset()    # a new run: its own inputs from its start
                 self._in_i = -1
-                self._partial = {}
+                self._partial.clear()
         if decl.vehicle_file != self.vehicle_file:
             try:
                 params = load_vehicle_params(decl.vehicle_file or None)
@@ -378,30 +379,16 @@ class MonitorNode(Node):
                         self._take_car_gaps(n, ns, vals["position"])
 
     def _take_car_gaps(self, n, ns, gaps):
-        """Car n's gaps of stamp ns (0-based): the step is taken once every car's are in (in
-        stamp order; a stamp left incomplete behind a complete later one will not complete: the
-        plant publishes every car's gaps of a step together)."""
+        """Car n's gaps of stamp ns (0-based): the step is taken once every car's are in
+        (:class:`maglev_monitor.train_steps.TrainSteps`; a stamp given up is counted)."""
         if self.n_gaps and self.sim_ns - 1_000_000_000 <= ns <= self.sim_ns and ns not in self._partial:
             return                               # a step the plant said again, taken already
-        part = self._partial.setdefault(ns, [None] * self.n_cars)
-        part[n] = gaps
-        stamps = sorted(self._partial)
-        for k, t in enumerate(stamps):
-            cars = self._partial[t]
-            if any(g is None for g in cars):
-                if any(all(g is not None for g in self._partial[u]) for u in stamps[k + 1:]):
-                    # a later step is complete: this one will not be (the topics arrive
-                    # independently, but each in order)
-                    self.rejects.reject(self.gaps_topics[cars.index(None)], "incomplete step",
-                                        f"stamp {t * 1e-9:.6f} s: not every car's gaps")
-                    del self._partial[t]
-                    continue
-                break
-            del self._partial[t]
-            self._take_gaps(t, np.concatenate(cars))
-        if len(self._partial) > 1000:            # a broken publisher: never grow without bound
-            for t in sorted(self._partial)[:-1000]:
-                del self._partial[t]
+        complete, given_up = self._partial.add(n, ns, gaps)
+        for t, missing in given_up:
+            self.rejects.reject(self.gaps_topics[missing], "incomplete step",
+                                f"stamp {t * 1e-9:.6f} s: not every car's gaps")
+        if complete is not None:
+            self._take_gaps(*complete)
 
     def _take_gaps(self, ns, gaps):
         miss = np.isnan(gaps)
