@@ -379,6 +379,10 @@ class StepServer(GraphReadiness):
         need = (k - self.ack_window) * self.T_ns
         return all(self.acked.get(a, -1) >= need for a in self.ack_from)
 
+    def _behind(self, need_ns: int) -> list:
+        """The acknowledging participants that have not acknowledged ``need_ns`` yet."""
+        return [a for a in self.ack_from if self.acked.get(a, -1) < need_ns]
+
     def wait_window(self, k: int, inputs_ready, limit_s: float, pace=None):
         """Before step k: the acknowledgements of step k - W, and ``inputs_ready()`` (the plant's
         own inputs for t_k; its drain is :attr:`on_inputs`). A participant gone ends the run
@@ -387,14 +391,13 @@ class StepServer(GraphReadiness):
         if inputs_ready() and self.window_open(k):
             return 0.0
         self.drain_inputs()
-        if inputs_ready() and self.window_open(k):
+        ok_in, ok_ack = inputs_ready(), self.window_open(k)
+        if ok_in and ok_ack:
             return 0.0
         t0 = time.monotonic()
         need = (k - self.ack_window) * self.T_ns
         # who the step waits for (the summary's ack_waits): the consumers behind the window, the input
-        late = [a for a in self.ack_from if self.acked.get(a, -1) < need] if k >= self.ack_window else []
-        if not inputs_ready():
-            late.append(contract.AERO)
+        waited_for = ([] if ok_ack else self._behind(need)) + ([] if ok_in else [contract.AERO])
         next_check = t0 + 0.5
         warned = False
         while True:
@@ -411,21 +414,20 @@ class StepServer(GraphReadiness):
                                   f"/clock)")
             if now >= next_check:
                 next_check = now + 0.5
-                need = (k - self.ack_window) * self.T_ns
                 gone = [a for a in self.participants_gone() if self.acked.get(a, -1) < need]
                 if gone:
                     raise StepTimeout(f"acknowledging consumer gone: {', '.join(gone)} no longer "
                                       f"publishes on {contract.PROGRESS} (step {k}, t = {t_ns * 1e-9:.3f} s)")
                 if not warned and now - t0 > 1.0 and not ok_ack:
                     warned = True
-                    late = [a for a in self.ack_from if self.acked.get(a, -1) < need]
+                    late = self._behind(need)
                     self.node.get_logger().warning(f"step {k} waits for {', '.join(late)} to acknowledge "
                                                    f"t = {need * 1e-9:.3f} s on {contract.PROGRESS}")
             self.loop.wait(0.05)
         waited = time.monotonic() - t0
         self.ack_wait_s += waited
         if waited > PACE_SLACK_S and len(self.ack_waits) < 20:
-            self.ack_waits.append((round(t_ns * 1e-9, 6), round(waited, 4), late))
+            self.ack_waits.append((round(t_ns * 1e-9, 6), round(waited, 4), waited_for))
         return waited
 
     def final_acks(self, t_ns: int, limit_s: float = 10.0):

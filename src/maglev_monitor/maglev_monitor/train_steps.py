@@ -24,8 +24,6 @@ class TrainSteps:
     def __init__(self, n_cars: int):
         self.n_cars = int(n_cars)
         self._pending = {}        # stamp -> [cars still missing, [each car's gaps or None]]
-        self._newest = None       # the newest stamp held so far
-        self._in_order = True     # stamps were first seen in increasing order: the dict is sorted
 
     def __contains__(self, ns) -> bool:
         return ns in self._pending
@@ -35,15 +33,10 @@ class TrainSteps:
 
     def clear(self):
         self._pending.clear()
-        self._newest, self._in_order = None, True
 
     def add(self, n: int, ns: int, gaps):
         entry = self._pending.get(ns)
         if entry is None:
-            if self._newest is not None and ns < self._newest:
-                self._in_order = False
-            else:
-                self._newest = ns
             entry = self._pending[ns] = [self.n_cars, [None] * self.n_cars]
         cars = entry[1]
         if cars[n] is None:
@@ -56,13 +49,9 @@ class TrainSteps:
                     given_up.append((t, _first_missing(self._pending.pop(t)[1])))
             return None, given_up
         del self._pending[ns]
-        # what is still held older than ns will not complete. Held in the order first seen: when
-        # that was increasing (a healthy loop) the oldest is the first key, else every key is looked at
-        if self._pending and (not self._in_order or next(iter(self._pending)) < ns):
-            for t in sorted(t for t in self._pending if t < ns):
-                given_up.append((t, _first_missing(self._pending.pop(t)[1])))
-        if not self._pending:
-            self._newest, self._in_order = None, True
+        # what is still held older than ns will not complete (held: the later stamps of a batch)
+        for t in sorted(t for t in self._pending if t < ns):
+            given_up.append((t, _first_missing(self._pending.pop(t)[1])))
         return (ns, np.concatenate(cars)), given_up
 
 
